@@ -1,0 +1,141 @@
+#include "core/file_util.h"
+
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <cerrno>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+
+#include "core/error.h"
+
+namespace fs = std::filesystem;
+
+namespace pleno {
+namespace {
+
+struct Fd {
+  int fd = -1;
+  ~Fd() {
+    if (fd >= 0) ::close(fd);
+  }
+};
+
+std::string errno_text() { return std::strerror(errno); }
+
+}  // namespace
+
+std::vector<uint8_t> read_file_bytes(const std::string& path, uint64_t max_bytes) {
+  Fd f;
+  f.fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (f.fd < 0) throw_error(path, "", "cannot open: " + errno_text());
+  struct stat st {};
+  if (::fstat(f.fd, &st) != 0) throw_error(path, "", "cannot stat: " + errno_text());
+  if (S_ISDIR(st.st_mode)) throw_error(path, "", "is a directory; expected a file");
+  if (static_cast<uint64_t>(st.st_size) > max_bytes)
+    throw_error(path, "", "file of " + std::to_string(st.st_size) + " bytes exceeds the limit of " +
+                              std::to_string(max_bytes) + " bytes");
+  std::vector<uint8_t> out(static_cast<size_t>(st.st_size));
+  size_t got = 0;
+  while (got < out.size()) {
+    ssize_t r = ::read(f.fd, out.data() + got, out.size() - got);
+    if (r < 0) {
+      if (errno == EINTR) continue;
+      throw_error(path, "", "read failed: " + errno_text());
+    }
+    if (r == 0) break;
+    got += static_cast<size_t>(r);
+  }
+  out.resize(got);
+  return out;
+}
+
+std::string read_file_text(const std::string& path, uint64_t max_bytes) {
+  std::vector<uint8_t> b = read_file_bytes(path, max_bytes);
+  return std::string(b.begin(), b.end());
+}
+
+std::vector<uint8_t> read_file_prefix(const std::string& path, size_t n) {
+  Fd f;
+  f.fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (f.fd < 0) throw_error(path, "", "cannot open: " + errno_text());
+  std::vector<uint8_t> out(n);
+  size_t got = 0;
+  while (got < n) {
+    ssize_t r = ::read(f.fd, out.data() + got, n - got);
+    if (r < 0) {
+      if (errno == EINTR) continue;
+      if (errno == EISDIR) throw_error(path, "", "is a directory; expected a file");
+      throw_error(path, "", "read failed: " + errno_text());
+    }
+    if (r == 0) break;
+    got += static_cast<size_t>(r);
+  }
+  out.resize(got);
+  return out;
+}
+
+void ensure_parent_dir(const std::string& path) {
+  fs::path parent = fs::path(path).parent_path();
+  if (parent.empty()) return;
+  std::error_code ec;
+  fs::create_directories(parent, ec);
+  if (ec) throw_error(parent.string(), "", "cannot create directory: " + ec.message());
+}
+
+std::string temp_path_for(const std::string& path) {
+  static std::atomic<uint64_t> counter{0};
+  fs::path p(path);
+  std::string name = "." + p.filename().string() + ".tmp-" + std::to_string(::getpid()) + "-" +
+                     std::to_string(counter.fetch_add(1));
+  return (p.parent_path() / name).string();
+}
+
+void commit_temp_file(const std::string& tmp, const std::string& path) {
+  {
+    Fd f;
+    f.fd = ::open(tmp.c_str(), O_RDONLY | O_CLOEXEC);
+    if (f.fd < 0 || ::fsync(f.fd) != 0) {
+      std::string why = errno_text();
+      std::remove(tmp.c_str());
+      throw_error(path, "", "cannot flush temporary file: " + why);
+    }
+  }
+  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
+    std::string why = errno_text();
+    std::remove(tmp.c_str());
+    throw_error(path, "", "cannot replace file: " + why);
+  }
+  fs::path parent = fs::path(path).parent_path();
+  Fd d;
+  d.fd = ::open(parent.empty() ? "." : parent.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+  if (d.fd >= 0) ::fsync(d.fd);
+}
+
+void write_file_atomic(const std::string& path, const void* data, size_t size) {
+  ensure_parent_dir(path);
+  const std::string tmp = temp_path_for(path);
+  {
+    Fd f;
+    f.fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+    if (f.fd < 0) throw_error(path, "", "cannot create temporary file: " + errno_text());
+    const auto* p = static_cast<const uint8_t*>(data);
+    size_t done = 0;
+    while (done < size) {
+      ssize_t w = ::write(f.fd, p + done, size - done);
+      if (w < 0) {
+        if (errno == EINTR) continue;
+        std::string why = errno_text();
+        std::remove(tmp.c_str());
+        throw_error(path, "", "write failed: " + why);
+      }
+      done += static_cast<size_t>(w);
+    }
+  }
+  commit_temp_file(tmp, path);
+}
+
+}  // namespace pleno

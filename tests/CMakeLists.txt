@@ -1,0 +1,30 @@
+find_package(GTest REQUIRED)
+include(GoogleTest)
+
+# Unit tests of core/, one executable, each TEST registered with ctest.
+file(GLOB PLENO_CORE_TESTS CONFIGURE_DEPENDS core/*.cpp)
+add_executable(pleno_core_tests ${PLENO_CORE_TESTS})
+target_compile_options(pleno_core_tests PRIVATE ${PLENO_WARNINGS})
+target_link_libraries(pleno_core_tests PRIVATE pleno_core GTest::gtest_main)
+target_compile_definitions(pleno_core_tests PRIVATE
+  PLENO_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
+  PLENO_SHARED_DATA_DIR="${CMAKE_SOURCE_DIR}/../shared/data")
+gtest_discover_tests(pleno_core_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+
+# Tests that run the pleno binary as a user would (exit codes, files written).
+file(GLOB PLENO_APP_TESTS CONFIGURE_DEPENDS app/*.cpp)
+add_executable(pleno_cli_tests ${PLENO_APP_TESTS})
+target_compile_options(pleno_cli_tests PRIVATE ${PLENO_WARNINGS})
+target_link_libraries(pleno_cli_tests PRIVATE pleno_core GTest::gtest_main)
+target_compile_definitions(pleno_cli_tests PRIVATE PLENO_BINARY="$<TARGET_FILE:pleno>"
+  PLENO_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+add_dependencies(pleno_cli_tests pleno)
+gtest_discover_tests(pleno_cli_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+
+# core/ must never include GL, GLFW or ImGui.
+add_test(NAME core_has_no_gl_includes
+  COMMAND ${CMAKE_COMMAND} -DCORE_DIR=${CMAKE_SOURCE_DIR}/core -P ${CMAKE_CURRENT_SOURCE_DIR}/check_core_no_gl.cmake)
+
+if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/gui/CMakeLists.txt AND PLENO_BUILD_UI)
+  add_subdirectory(gui)
+endif()
