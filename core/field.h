@@ -42,10 +42,4 @@ std::unique_ptr<Field> make_field(const nlohmann::json& config);
 // The default config of a model name ("ngp").
 nlohmann::json default_field_config(const std::string& model);
 
-// Density activation: sigma = exp(x) with x clamped to 15 from above in the forward pass so sigma
-// stays finite, and the backward factor exp(clamp(x, -15, 15)) (trunc_exp as in instant-ngp),
-// which bounds the gradient for very large or very negative pre-activations.
-inline float density_activation(float x) { return __builtin_expf(x < 15.0f ? x : 15.0f); }
-inline float density_activation_grad(float x) { return __builtin_expf(x < -15.0f ? -15.0f : (x > 15.0f ? 15.0f : x)); }
-
 }  // namespace pleno

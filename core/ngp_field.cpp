@@ -9,6 +9,7 @@
 #include "core/error.h"
 #include "core/field.h"
 #include "core/thread_pool.h"
+#include "core/volume_renderer.h"
 
 namespace pleno {
 namespace {
@@ -88,8 +89,8 @@ class NgpField final : public Field {
     if (m_sh) {
       const int ns = m_sh->n_outputs();
       ctx->sh.resize(size_t(n) * ns);
-      std::vector<float> dir_in = direction_inputs(dir, n);
-      ctx->sh_ctx = m_sh->forward(dir_in.data(), n, nullptr, ctx->sh.data(), need_context);
+      // The SH encoding takes unit directions as they are (core/spherical_harmonics.h).
+      ctx->sh_ctx = m_sh->forward(dir, n, nullptr, ctx->sh.data(), need_context);
     }
     ThreadPool::global().parallel_for(n, [&](int64_t b, int64_t e, int) {
       const int ns = m_sh ? m_sh->n_outputs() : 0;
@@ -133,18 +134,8 @@ class NgpField final : public Field {
   }
 
  private:
-  // The direction encoding's input convention: unit vectors mapped to [0, 1]^3 when the encoding
-  // expects that ("input_range": "unit_cube"), else passed as they are.
-  std::vector<float> direction_inputs(const float* dir, int64_t n) const {
-    std::vector<float> out(dir, dir + size_t(n) * 3);
-    if (m_sh_maps_unit_cube)
-      for (auto& v : out) v = 0.5f * v + 0.5f;
-    return out;
-  }
-
   nlohmann::json m_config;
   bool m_view_dependent = true;
-  bool m_sh_maps_unit_cube = false;
   std::unique_ptr<Module> m_grid, m_density, m_sh, m_colour;
   int m_geo = 16;
   size_t m_off_density = 0, m_off_colour = 0, m_n_params = 0;
