@@ -1,0 +1,158 @@
+// Encoding kernels: hash grid forward / backward at the instant-ngp NeRF config (L=16, F=2,
+// T=19, base 16, finest 2048, 3D), batch 2^18; frequency and spherical harmonics for scale.
+// Arg = thread count of the global pool. Counters: points/s, corner lookups/s and the table
+// bytes those lookups touch per second (F fp32 per lookup; backward reads + writes them).
+//
+//   /tmp/build_enc/bench/bench_encoding --benchmark_min_time=2
+#include <benchmark/benchmark.h>
+
+#include <cmath>
+#include <random>
+#include <vector>
+
+#include "core/encoding.h"
+#include "core/thread_pool.h"
+
+namespace pleno {
+namespace {
+
+constexpr int64_t kBatch = 1 << 18;
+
+std::vector<float> uniform_points(int64_t n, int d, uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<float> u(0.0f, 1.0f);
+  std::vector<float> x(size_t(n) * d);
+  for (float& v : x) v = u(rng);
+  return x;
+}
+
+// Points as a NeRF batch sees them: 1024 rays through the unit cube, 256 samples each, so
+// consecutive points are neighbours (the locality a real training batch has).
+std::vector<float> ray_points(int64_t n, uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<float> u(0.0f, 1.0f);
+  std::normal_distribution<float> g(0.0f, 1.0f);
+  const int per_ray = 256;
+  std::vector<float> x(size_t(n) * 3);
+  for (int64_t r = 0; r < n / per_ray; ++r) {
+    float o[3], d[3], len = 0;
+    for (int j = 0; j < 3; ++j) o[j] = u(rng), d[j] = g(rng), len += d[j] * d[j];
+    len = std::sqrt(len);
+    for (int s = 0; s < per_ray; ++s)
+      for (int j = 0; j < 3; ++j) {
+        const float t = (s - per_ray / 2) * (std::sqrt(3.0f) / 1024) / len;
+        float v = o[j] + t * d[j];
+        x[size_t(r * per_ray + s) * 3 + j] = v - std::floor(v);
+      }
+  }
+  return x;
+}
+
+void set_counters(benchmark::State& state, const Module& m, int64_t lookups_per_point, int bytes_per_lookup,
+                  bool read_write) {
+  const double pts = double(state.iterations()) * kBatch;
+  state.counters["points/s"] = benchmark::Counter(pts, benchmark::Counter::kIsRate);
+  if (lookups_per_point > 0) {
+    state.counters["lookups/s"] = benchmark::Counter(pts * lookups_per_point, benchmark::Counter::kIsRate);
+    state.counters["table_bytes/s"] = benchmark::Counter(
+        pts * lookups_per_point * bytes_per_lookup * (read_write ? 2 : 1), benchmark::Counter::kIsRate,
+        benchmark::Counter::OneK::kIs1024);
+  }
+  state.counters["threads"] = ThreadPool::global().size();
+}
+
+struct HashSetup {
+  std::unique_ptr<Module> m = make_module(instant_ngp_hash_grid_config());
+  std::vector<float> params, grad, y, dy;
+  std::vector<float> x;
+  explicit HashSetup(bool rays) {
+    params.resize(m->n_params());
+    m->init_params(params.data(), 1);
+    grad.assign(m->n_params(), 0.0f);
+    x = rays ? ray_points(kBatch, 2) : uniform_points(kBatch, 3, 2);
+    y.resize(size_t(kBatch) * m->n_outputs());
+    dy = uniform_points(kBatch, m->n_outputs(), 3);
+  }
+  int64_t lookups() const { return int64_t(16) * 8; }
+};
+
+void BM_HashGridForward(benchmark::State& state, bool rays) {
+  ThreadPool::set_global_threads(int(state.range(0)));
+  HashSetup s(rays);
+  for (auto _ : state) {
+    s.m->forward(s.x.data(), kBatch, s.params.data(), s.y.data(), false);
+    benchmark::DoNotOptimize(s.y.data());
+  }
+  set_counters(state, *s.m, s.lookups(), 2 * 4, false);
+}
+
+void BM_HashGridBackward(benchmark::State& state, bool rays) {
+  ThreadPool::set_global_threads(int(state.range(0)));
+  HashSetup s(rays);
+  for (auto _ : state) {
+    s.m->backward(nullptr, s.x.data(), kBatch, s.params.data(), s.dy.data(), s.grad.data(), nullptr);
+    benchmark::DoNotOptimize(s.grad.data());
+  }
+  set_counters(state, *s.m, s.lookups(), 2 * 4, true);
+}
+
+void BM_HashGridForwardBackward(benchmark::State& state, bool rays) {
+  ThreadPool::set_global_threads(int(state.range(0)));
+  HashSetup s(rays);
+  for (auto _ : state) {
+    auto ctx = s.m->forward(s.x.data(), kBatch, s.params.data(), s.y.data(), true);
+    s.m->backward(ctx.get(), s.x.data(), kBatch, s.params.data(), s.dy.data(), s.grad.data(), nullptr);
+    benchmark::DoNotOptimize(s.grad.data());
+  }
+  set_counters(state, *s.m, 2 * s.lookups(), 2 * 4, false);
+}
+
+void BM_HashGridInputGradient(benchmark::State& state) {
+  ThreadPool::set_global_threads(int(state.range(0)));
+  HashSetup s(false);
+  std::vector<float> dx(size_t(kBatch) * 3);
+  for (auto _ : state) {
+    s.m->backward(nullptr, s.x.data(), kBatch, s.params.data(), s.dy.data(), nullptr, dx.data());
+    benchmark::DoNotOptimize(dx.data());
+  }
+  set_counters(state, *s.m, s.lookups(), 2 * 4, false);
+}
+
+void BM_Paramless(benchmark::State& state, nlohmann::json cfg, bool backward) {
+  ThreadPool::set_global_threads(int(state.range(0)));
+  auto m = make_module(cfg);
+  std::vector<double> xd(size_t(kBatch) * m->n_inputs());
+  m->random_inputs(xd.data(), kBatch, 5);
+  std::vector<float> x(xd.begin(), xd.end()), y(size_t(kBatch) * m->n_outputs()), dx(x.size());
+  std::vector<float> dy = uniform_points(kBatch, m->n_outputs(), 6);
+  for (auto _ : state) {
+    if (backward)
+      m->backward(nullptr, x.data(), kBatch, nullptr, dy.data(), nullptr, dx.data());
+    else
+      m->forward(x.data(), kBatch, nullptr, y.data(), false);
+    benchmark::ClobberMemory();
+  }
+  set_counters(state, *m, 0, 0, false);
+  state.counters["out_floats/s"] =
+      benchmark::Counter(double(state.iterations()) * kBatch * m->n_outputs(), benchmark::Counter::kIsRate);
+}
+
+const nlohmann::json kFreq = {{"type", "frequency"}, {"n_dims_in", 3}, {"n_frequencies", 10}, {"include_input", true}};
+const nlohmann::json kSH = {{"type", "spherical_harmonics"}, {"degree", 4}};
+
+BENCHMARK_CAPTURE(BM_HashGridForward, uniform, false)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(BM_HashGridBackward, uniform, false)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(BM_HashGridForwardBackward, uniform, false)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(BM_HashGridForward, rays, true)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(BM_HashGridBackward, rays, true)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(BM_HashGridForwardBackward, rays, true)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_HashGridInputGradient)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(BM_Paramless, frequency_L10_forward, kFreq, false)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(BM_Paramless, frequency_L10_backward, kFreq, true)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(BM_Paramless, sh_deg4_forward, kSH, false)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(BM_Paramless, sh_deg4_backward, kSH, true)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+}  // namespace
+}  // namespace pleno
+
+BENCHMARK_MAIN();
