@@ -72,21 +72,20 @@ inline void compute_corners(const float* x, int nb, const LevelView& lv, Corners
     level_corners<D, false>(x, nb, lv, out);
 }
 
-// Issues the cache misses of the next level's rows while the current level is gathered
-// (hashed levels of the instant-ngp grid live in DRAM: latency, not bandwidth, bounds them).
+// Backward only: issues the write misses of the next level's rows while the current level
+// is scattered (measured: 1.45x on the DRAM-resident instant-ngp table; the forward gains
+// nothing from it because its independent loads already saturate the miss buffers, and on
+// cache-resident tables it costs 40%). One corner per x-pair: corners k and k+1 differ only in
+// the lowest coordinate and share a 64-byte line 7 times out of 8 for F = 2.
 template <int D, int F>
-inline void prefetch_rows(const float* table, int nb, const Corners<D>& c, bool for_write) {
-  for (int k = 0; k < (1 << D); ++k)
-    for (int i = 0; i < nb; ++i) {
-      const float* p = table + size_t(c.idx[k][i]) * F;
-      if (for_write)
-        __builtin_prefetch(p, 1, 3);
-      else
-        __builtin_prefetch(p, 0, 3);
-    }
+inline void prefetch_rows_for_write(float* table, int nb, const Corners<D>& c) {
+  for (int k = 0; k < (1 << D); k += 2)
+    for (int i = 0; i < nb; ++i) __builtin_prefetch(table + size_t(c.idx[k][i]) * F, 1, 3);
 }
 
-// y[i * y_stride + f] = sum_k w[k][i] table[idx[k][i] * F + f]
+// y[i * y_stride + f] = sum_k w[k][i] table[idx[k][i] * F + f]. Plain loads: an AVX-512
+// version with 64-bit gathers (8 rows per instruction for F = 2) measured no faster here
+// (15.5 vs 15.6 M points/s on a cache-resident table, one core), so the scalar form stays.
 template <int D, int F>
 inline void gather_level(const float* table, int nb, const Corners<D>& c, float* y, int y_stride) {
   for (int i = 0; i < nb; ++i) {
@@ -114,8 +113,7 @@ inline void scatter_level(float* grad, int nb, const Corners<D>& c, const float*
   }
 }
 
-// Levels `lv[0..n_lv)` over points [begin, end): gathers (forward) with the next level's rows
-// prefetched one level ahead.
+// Levels `lv[0..n_lv)` over points [begin, end).
 template <int D, int F>
 void forward_range(const float* x, int64_t begin, int64_t end, const float* params, const LevelView* lv, int n_lv,
                    float* y, int n_out) {
@@ -125,10 +123,7 @@ void forward_range(const float* x, int64_t begin, int64_t end, const float* para
     const float* xb = x + b * D;
     compute_corners<D>(xb, nb, lv[0], buf[0]);
     for (int l = 0; l < n_lv; ++l) {
-      if (l + 1 < n_lv) {
-        compute_corners<D>(xb, nb, lv[l + 1], buf[(l + 1) & 1]);
-        if (lv[l + 1].hashed) prefetch_rows<D, F>(params + lv[l + 1].offset, nb, buf[(l + 1) & 1], false);
-      }
+      if (l + 1 < n_lv) compute_corners<D>(xb, nb, lv[l + 1], buf[(l + 1) & 1]);
       gather_level<D, F>(params + lv[l].offset, nb, buf[l & 1], y + b * n_out + l * F, n_out);
     }
   }
@@ -149,7 +144,7 @@ void backward_levels(const float* x, int64_t n, const LevelView* lv, const std::
       if (t + 1 < m) {
         const LevelView& nx = lv[mine[t + 1]];
         compute_corners<D>(xb, nb, nx, buf[(t + 1) & 1]);
-        if (nx.hashed) prefetch_rows<D, F>(d_params + nx.offset, nb, buf[(t + 1) & 1], true);
+        if (nx.hashed) prefetch_rows_for_write<D, F>(d_params + nx.offset, nb, buf[(t + 1) & 1]);
       }
       const int l = mine[t];
       scatter_level<D, F>(d_params + lv[l].offset, nb, buf[t & 1], d_y + b * n_out + l * F, n_out);
