@@ -1,0 +1,90 @@
+// `pleno make-scene`: runs the binary, checks the files it writes load back, and its usage errors.
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <array>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <string>
+
+#include "core/dataset_blender.h"
+
+namespace fs = std::filesystem;
+
+namespace {
+
+struct Result {
+  int code = -1;
+  std::string out;  // stdout + stderr
+};
+
+Result run(const std::string& args) {
+  const std::string cmd = std::string(PLENO_BINARY) + " " + args + " 2>&1";
+  Result r;
+  FILE* p = popen(cmd.c_str(), "r");
+  if (!p) return r;
+  std::array<char, 4096> buf{};
+  size_t n;
+  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) r.out.append(buf.data(), n);
+  const int status = pclose(p);
+  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  return r;
+}
+
+struct TempDir {
+  fs::path path;
+  explicit TempDir(const std::string& name) {
+    path = fs::temp_directory_path() / ("pleno_cli_" + std::to_string(::getpid()) + "_" + name);
+    fs::remove_all(path);
+  }
+  ~TempDir() { fs::remove_all(path); }
+};
+
+TEST(MakeSceneCli, WritesALoadableBlenderDataset) {
+  TempDir dir("make_scene");
+  const fs::path out = dir.path / "scene";
+  const Result r = run("make-scene " + out.string() + " --views 3 --test-views 2 --size 24");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("3 train + 2 test"), std::string::npos) << r.out;
+  for (const char* f : {"transforms_train.json", "transforms_test.json", "train/r_0.png", "train/r_2.png",
+                        "train/r_0_depth.exr", "test/r_1.png", "test/r_1_depth.exr"})
+    EXPECT_TRUE(fs::is_regular_file(out / f)) << f;
+  EXPECT_FALSE(fs::exists(out / "train" / "r_3.png"));
+  const pleno::Dataset ds = pleno::load_blender_dataset(out.string());
+  EXPECT_EQ(ds.train.size(), 3u);
+  EXPECT_EQ(ds.test.size(), 2u);
+  EXPECT_EQ(ds.train[0].width(), 24);
+  EXPECT_EQ(ds.train[0].channels(), 4);
+  EXPECT_EQ(ds.train[0].depth.size(), 24u * 24u);
+}
+
+TEST(MakeSceneCli, UsageErrorsExitTwo) {
+  TempDir dir("make_scene_usage");
+  const std::string out = (dir.path / "x").string();
+  for (const std::string args : {std::string("make-scene"), "make-scene " + out + " --views 0",
+                                 "make-scene " + out + " --size abc", "make-scene " + out + " --size 2",
+                                 "make-scene " + out + " --test-views -1", "make-scene " + out + " --bogus"}) {
+    const Result r = run(args);
+    EXPECT_EQ(r.code, 2) << args << ": " << r.out;
+  }
+  EXPECT_FALSE(fs::exists(dir.path / "x"));
+}
+
+TEST(MakeSceneCli, UnwritableOutputIsRuntimeError) {
+  TempDir dir("make_scene_file");
+  fs::create_directories(dir.path);
+  std::ofstream(dir.path / "file") << "not a folder";
+  const Result r = run("make-scene " + (dir.path / "file" / "scene").string() + " --views 1 --test-views 0 --size 8");
+  EXPECT_EQ(r.code, 1) << r.out;
+  EXPECT_NE(r.out.find("error"), std::string::npos) << r.out;
+}
+
+TEST(MakeSceneCli, HelpNamesTheOptions) {
+  const Result r = run("make-scene --help");
+  EXPECT_EQ(r.code, 0);
+  for (const char* o : {"OUT_DIR", "--views", "--test-views", "--size"}) EXPECT_NE(r.out.find(o), std::string::npos) << o;
+}
+
+}  // namespace
