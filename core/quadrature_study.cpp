@@ -1,0 +1,421 @@
+#include "core/quadrature_study.h"
+
+#include <algorithm>
+#include <array>
+#include <chrono>
+#include <cmath>
+#include <map>
+#include <memory>
+#include <sstream>
+
+#include "core/analytic_fields.h"
+#include "core/image.h"
+#include "core/image_io.h"
+#include "core/log.h"
+#include "core/rays.h"
+#include "core/sampler.h"
+#include "core/thread_pool.h"
+
+namespace pleno {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+// Study rays: origins on a sphere of radius 4 about the origin (outside every study box), aimed
+// at uniform points of the field's interest box.
+RayBatch study_rays(const AnalyticField& f, int64_t n, uint64_t seed) {
+  RayBatch rays;
+  rays.resize(n);
+  const Eigen::AlignedBox3f aim = f.interest();
+  for (int64_t i = 0; i < n; ++i) {
+    const float z = 2.0f * hash_uniform(seed, uint64_t(i), 0) - 1.0f;
+    const float phi = 2.0f * float(M_PI) * hash_uniform(seed, uint64_t(i), 1);
+    const float rxy = std::sqrt(std::max(0.0f, 1.0f - z * z));
+    const Eigen::Vector3f o = 4.0f * Eigen::Vector3f(rxy * std::cos(phi), rxy * std::sin(phi), z);
+    Eigen::Vector3f target;
+    for (int a = 0; a < 3; ++a)
+      target[a] = aim.min()[a] + hash_uniform(seed, uint64_t(i), 2 + a) * (aim.max()[a] - aim.min()[a]);
+    rays.set(i, Ray{o, (target - o).normalized()});
+  }
+  return rays;
+}
+
+// Density and colour at every sample position, in parallel.
+void evaluate_field(const AnalyticField& f, const SampleBuffer& s, const RayBatch& rays, std::vector<float>* sigma,
+                    std::vector<float>* rgb) {
+  const int64_t n = s.n_samples();
+  sigma->resize(size_t(n));
+  rgb->resize(size_t(n) * 3);
+  ThreadPool::global().parallel_for(
+      s.n_rays(),
+      [&](int64_t rb, int64_t re, int) {
+        for (int64_t r = rb; r < re; ++r) {
+          const Eigen::Vector3f o = rays.origin(r), d = rays.direction(r);
+          for (int64_t i = s.offsets[size_t(r)]; i < s.offsets[size_t(r) + 1]; ++i) {
+            const Eigen::Vector3f p = o + s.t[size_t(i)] * d;
+            (*sigma)[size_t(i)] = f.density(p);
+            const Eigen::Vector3f c = f.colour(p);
+            for (int k = 0; k < 3; ++k) (*rgb)[size_t(i) * 3 + k] = c[k];
+          }
+        }
+      },
+      16);
+}
+
+// A voxel occupancy grid over the field's bounds, built from density samples only.
+class VoxelGrid {
+ public:
+  VoxelGrid(const AnalyticField& f, int res, int per_axis, float threshold, int dilate) : m_box(f.bounds()), m_res(res) {
+    m_cells.assign(size_t(res) * res * res, 0);
+    const Eigen::Vector3f cell = m_box.sizes() / float(res);
+    ThreadPool::global().parallel_for(
+        int64_t(res) * res * res,
+        [&](int64_t b, int64_t e, int) {
+          for (int64_t c = b; c < e; ++c) {
+            const int x = int(c % res), y = int((c / res) % res), z = int(c / (int64_t(res) * res));
+            const Eigen::Vector3f lo = m_box.min() + cell.cwiseProduct(Eigen::Vector3f(float(x), float(y), float(z)));
+            bool occ = false;
+            for (int k = 0; k < per_axis * per_axis * per_axis && !occ; ++k) {
+              const Eigen::Vector3f u((k % per_axis + 0.5f) / per_axis, ((k / per_axis) % per_axis + 0.5f) / per_axis,
+                                      (k / (per_axis * per_axis) + 0.5f) / per_axis);
+              occ = f.density(lo + cell.cwiseProduct(u)) > threshold;
+            }
+            m_cells[size_t(c)] = occ;
+          }
+        },
+        64);
+    // Dilate by `dilate` cells: a sampled cell test misses features between its sample points
+    // (cube edges, thin shells, Gaussian tails below the threshold), the neighbours catch them.
+    for (int it = 0; it < dilate; ++it) {
+      std::vector<uint8_t> grown = m_cells;
+      for (int z = 0; z < res; ++z)
+        for (int y = 0; y < res; ++y)
+          for (int x = 0; x < res; ++x) {
+            if (!m_cells[(size_t(z) * res + y) * res + x]) continue;
+            for (int dz = -1; dz <= 1; ++dz)
+              for (int dy = -1; dy <= 1; ++dy)
+                for (int dx = -1; dx <= 1; ++dx) {
+                  const int X = x + dx, Y = y + dy, Z = z + dz;
+                  if (X >= 0 && Y >= 0 && Z >= 0 && X < res && Y < res && Z < res) grown[(size_t(Z) * res + Y) * res + X] = 1;
+                }
+          }
+      m_cells.swap(grown);
+    }
+  }
+  bool occupied(const Eigen::Vector3f& p) const {
+    const Eigen::Vector3f u = (p - m_box.min()).cwiseQuotient(m_box.sizes()) * float(m_res);
+    const int x = std::clamp(int(u.x()), 0, m_res - 1), y = std::clamp(int(u.y()), 0, m_res - 1),
+              z = std::clamp(int(u.z()), 0, m_res - 1);
+    return m_cells[(size_t(z) * m_res + y) * m_res + x] != 0;
+  }
+  double fraction_occupied() const {
+    return double(std::count(m_cells.begin(), m_cells.end(), 1)) / double(m_cells.size());
+  }
+
+ private:
+  Eigen::AlignedBox3f m_box;
+  int m_res;
+  std::vector<uint8_t> m_cells;
+};
+
+struct RunResult {
+  CompositeResult out;
+  double evaluations = 0;  // field evaluations, all passes
+};
+
+struct Exact {
+  std::vector<double> rgb, opacity;  // [n, 3], [n]
+};
+
+void score(const RunResult& run, const Exact& ex, QuadratureRow* row) {
+  const size_t n = ex.opacity.size();
+  double ce = 0, cm = 0, oe = 0, om = 0, comp = 0;
+  for (size_t i = 0; i < n; ++i) {
+    for (int c = 0; c < 3; ++c) {
+      const double e = std::abs(double(run.out.rgb[3 * i + c]) - ex.rgb[3 * i + c]);
+      ce += e;
+      cm = std::max(cm, e);
+    }
+    const double e = std::abs(double(run.out.opacity[i]) - ex.opacity[i]);
+    oe += e;
+    om = std::max(om, e);
+    comp += run.out.n_composited[i];
+  }
+  row->colour_mae = ce / double(3 * n);
+  row->colour_max = cm;
+  row->opacity_mae = oe / double(n);
+  row->opacity_max = om;
+  row->composited_per_ray = comp / double(n);
+  row->samples_per_ray = run.evaluations / double(n);
+}
+
+}  // namespace
+
+std::vector<QuadratureRow> run_quadrature_study(const QuadratureStudyOptions& opt) {
+  std::vector<QuadratureRow> rows;
+  CompositeOptions comp;
+  comp.t_stop = opt.t_stop;
+  comp.background = Eigen::Vector3f(0.2f, 0.3f, 0.4f);
+  const Eigen::Vector3d bg = comp.background.cast<double>();
+
+  for (const auto& field : quadrature_study_fields()) {
+    if (!opt.fields.empty() && std::find(opt.fields.begin(), opt.fields.end(), field->name()) == opt.fields.end()) continue;
+    const AnalyticField& f = *field;
+    const RayBatch rays = study_rays(f, opt.n_rays, opt.seed);
+    const std::vector<RayInterval> iv = intersect_aabb(rays, f.bounds());
+    Exact ex;
+    ex.rgb.resize(size_t(opt.n_rays) * 3);
+    ex.opacity.resize(size_t(opt.n_rays));
+    for (int64_t i = 0; i < opt.n_rays; ++i) {
+      Eigen::Vector3d c(bg);
+      double o = 0;
+      const RayInterval r = iv[size_t(i)];
+      if (!r.empty())
+        f.exact(rays.origin(i).cast<double>(), rays.direction(i).cast<double>(), r.t_near, r.t_far, bg, &c, &o);
+      for (int k = 0; k < 3; ++k) ex.rgb[size_t(i) * 3 + k] = c[k];
+      ex.opacity[size_t(i)] = o;
+    }
+
+    const auto t_grid = Clock::now();
+    const VoxelGrid grid(f, opt.grid_resolution, opt.grid_samples_per_axis, opt.grid_threshold, opt.grid_dilate);
+    const double grid_seconds = std::chrono::duration<double>(Clock::now() - t_grid).count();
+    log_info(strprintf("study quadrature: %s: voxel grid %d^3, %.3f%% occupied, built in %.3f s", f.name().c_str(),
+                       opt.grid_resolution, 100.0 * grid.fraction_occupied(), grid_seconds));
+
+    // Times `run` (repeated up to min_seconds), scores the last result, appends a row.
+    auto measure = [&](const std::string& method, int setting, double setup, auto&& run) {
+      RunResult res;
+      double total = 0;
+      int reps = 0;
+      do {
+        const auto t0 = Clock::now();
+        res = run();
+        total += std::chrono::duration<double>(Clock::now() - t0).count();
+        ++reps;
+      } while (total < opt.min_seconds && reps < 50);
+      QuadratureRow row;
+      row.field = f.name();
+      row.method = method;
+      row.setting = setting;
+      row.seconds_per_mray = total / reps / double(opt.n_rays) * 1e6;
+      row.setup_seconds = setup;
+      score(res, ex, &row);
+      rows.push_back(row);
+    };
+
+    auto render = [&](const SampleBuffer& s, bool weights) {
+      std::vector<float> sigma, rgb;
+      evaluate_field(f, s, rays, &sigma, &rgb);
+      return composite(s.view(), sigma.data(), rgb.data(), comp, weights);
+    };
+
+    for (int n = 8; n <= 4096; n *= 2)
+      measure("uniform", n, 0.0, [&] {
+        SampleBuffer s = sample_stratified(iv, StratifiedOptions{n, false, 0});
+        return RunResult{render(s, false), double(s.n_samples())};
+      });
+    for (int n = 8; n <= 512; n *= 2)
+      measure("hierarchical", n, 0.0, [&] {
+        SampleBuffer coarse = sample_stratified(iv, StratifiedOptions{n, false, 0});
+        CompositeResult c = render(coarse, true);
+        ImportanceOptions io;
+        io.n_samples = 2 * n;
+        SampleBuffer fine = sample_importance(coarse.view(), c.weights.data(), io);
+        return RunResult{render(fine, false), double(coarse.n_samples() + fine.n_samples())};
+      });
+    const float diag = f.bounds().diagonal().norm();
+    for (int n = 64; n <= 8192; n *= 4) {
+      MarchOptions mo;
+      mo.step = diag / float(n);
+      mo.max_samples = 1 << 20;
+      measure("march_exact", n, 0.0, [&] {
+        SampleBuffer s = march_rays(rays, iv, mo, [&](const Eigen::Vector3f& p) { return f.occupied(p); });
+        return RunResult{render(s, false), double(s.n_samples())};
+      });
+      measure("march_grid", n, grid_seconds, [&] {
+        SampleBuffer s = march_rays(rays, iv, mo, [&](const Eigen::Vector3f& p) { return grid.occupied(p); });
+        return RunResult{render(s, false), double(s.n_samples())};
+      });
+    }
+  }
+  return rows;
+}
+
+std::string quadrature_markdown(const std::vector<QuadratureRow>& rows) {
+  std::ostringstream o;
+  o << "| field | method | N | samples/ray | composited/ray | colour MAE | colour max | opacity MAE | opacity max | s / Mray |\n";
+  o << "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n";
+  for (const auto& r : rows)
+    o << strprintf("| %s | %s | %d | %.1f | %.1f | %.2e | %.2e | %.2e | %.2e | %.3f |\n", r.field.c_str(), r.method.c_str(),
+                   r.setting, r.samples_per_ray, r.composited_per_ray, r.colour_mae, r.colour_max, r.opacity_mae,
+                   r.opacity_max, r.seconds_per_mray);
+  return o.str();
+}
+
+std::string quadrature_csv(const std::vector<QuadratureRow>& rows) {
+  std::ostringstream o;
+  o << "field,method,n,samples_per_ray,composited_per_ray,colour_mae,colour_max,opacity_mae,opacity_max,seconds_per_mray,"
+       "setup_seconds\n";
+  for (const auto& r : rows)
+    o << strprintf("%s,%s,%d,%.6g,%.6g,%.6e,%.6e,%.6e,%.6e,%.6g,%.6g\n", r.field.c_str(), r.method.c_str(), r.setting,
+                   r.samples_per_ray, r.composited_per_ray, r.colour_mae, r.colour_max, r.opacity_mae, r.opacity_max,
+                   r.seconds_per_mray, r.setup_seconds);
+  return o.str();
+}
+
+nlohmann::json quadrature_json(const std::vector<QuadratureRow>& rows) {
+  nlohmann::json a = nlohmann::json::array();
+  for (const auto& r : rows)
+    a.push_back({{"field", r.field},
+                 {"method", r.method},
+                 {"n", r.setting},
+                 {"samples_per_ray", r.samples_per_ray},
+                 {"composited_per_ray", r.composited_per_ray},
+                 {"colour_mae", r.colour_mae},
+                 {"colour_max", r.colour_max},
+                 {"opacity_mae", r.opacity_mae},
+                 {"opacity_max", r.opacity_max},
+                 {"seconds_per_mray", r.seconds_per_mray},
+                 {"setup_seconds", r.setup_seconds}});
+  return {{"study", "quadrature"}, {"rows", a}};
+}
+
+// ---- plot: a minimal private rasteriser (switch to core/plot.h once it exists) ----
+namespace {
+
+// 5x7 glyphs, rows top to bottom, '#' set.
+const std::map<char, const char*>& font() {
+  static const std::map<char, const char*> f = {
+      {'0', ".###.#...##..###.#.###..##...#.###."}, {'1', "..#...##....#....#....#....#...###."},
+      {'2', ".###.#...#....#...#...#...#...#####"}, {'3', "#####...#...#.....#.....##...#.###."},
+      {'4', "...#...##..#.#.#..#.#####...#....#."}, {'5', "######....####.....#....##...#.###."},
+      {'6', "..##..#...#....####.#...##...#.###."}, {'7', "#####....#...#...#...#....#....#..."},
+      {'8', ".###.#...##...#.###.#...##...#.###."}, {'9', ".###.#...##...#.####....#...#..##.."},
+      {'a', "...........###.....#.#####...#.####"}, {'b', "#....#....#.##.##..##...##...#####."},
+      {'c', "...........###.#....#....#...#.###."}, {'d', "....#....#.##.##..###...##...#.####"},
+      {'e', "...........###.#...#######.....###."}, {'f', "..##..#..#.#...###...#....#....#..."},
+      {'g', "......#####...##...#.####....#.###."}, {'h', "#....#....#.##.##..##...##...##...#"},
+      {'i', "..#........##....#....#....#...###."}, {'j', "...#........##....#....#.#..#..##.."},
+      {'k', "#....#....#..#.#.#..##...#.#..#..#."}, {'l', ".##....#....#....#....#....#...###."},
+      {'m', "..........##.#.#.#.##.#.##...##...#"}, {'n', "..........#.##.##..##...##...##...#"},
+      {'o', "...........###.#...##...##...#.###."}, {'p', "..........####.#...#####.#....#...."},
+      {'q', "...........##.##..##.####....#....#"}, {'r', "..........#.##.##..##....#....#...."},
+      {'s', "...........###.#.....###.....#####."}, {'t', ".#....#...###...#....#....#..#..##."},
+      {'u', "..........#...##...##...##..##.##.#"}, {'v', "..........#...##...##...#.#.#...#.."},
+      {'w', "..........#...##...##.#.##.#.#.#.#."}, {'x', "..........#...#.#.#...#...#.#.#...#"},
+      {'y', "..........#...##...#.####....#.###."}, {'z', "..........#####...#...#...#...#####"},
+      {'.', "..........................##...##.."}, {'-', "...............#####..............."},
+      {'+', ".......#....#..#####..#....#......."}, {'_', "..............................#####"},
+      {'/', ".........#...#...#...#...#........."}, {'(', "...#...#...#....#....#.....#.....#."},
+      {')', ".#.....#.....#....#....#...#...#..."}, {'=', "..........#####.....#####.........."},
+      {'M', "#...###.###.#.##.#.##...##...##...#"}, {':', "......##...##........##...##......."},
+      {' ', "..................................."},
+  };
+  return f;
+}
+
+struct Canvas {
+  ImageU8 img;
+  explicit Canvas(int w, int h) : img(w, h, 3, 255) {}
+  void put(int x, int y, const std::array<uint8_t, 3>& c) {
+    if (x < 0 || y < 0 || x >= img.width || y >= img.height) return;
+    for (int k = 0; k < 3; ++k) img.at(x, y, k) = c[k];
+  }
+  void rect(int x0, int y0, int x1, int y1, const std::array<uint8_t, 3>& c) {
+    for (int y = y0; y <= y1; ++y)
+      for (int x = x0; x <= x1; ++x) put(x, y, c);
+  }
+  void line(double x0, double y0, double x1, double y1, const std::array<uint8_t, 3>& c, int thick = 2) {
+    const int n = int(std::max(std::abs(x1 - x0), std::abs(y1 - y0))) + 1;
+    for (int i = 0; i <= n; ++i) {
+      const double t = double(i) / n;
+      const int x = int(std::lround(x0 + t * (x1 - x0))), y = int(std::lround(y0 + t * (y1 - y0)));
+      rect(x - thick / 2, y - thick / 2, x + (thick - 1) / 2, y + (thick - 1) / 2, c);
+    }
+  }
+  // Text at scale 2 (10x14 px glyphs, 12 px advance); unknown characters are skipped.
+  void text(int x, int y, const std::string& s, const std::array<uint8_t, 3>& c) {
+    for (char ch : s) {
+      auto it = font().find(ch);
+      if (it != font().end())
+        for (int r = 0; r < 7; ++r)
+          for (int q = 0; q < 5; ++q)
+            if (it->second[r * 5 + q] == '#') rect(x + 2 * q, y + 2 * r, x + 2 * q + 1, y + 2 * r + 1, c);
+      x += 12;
+    }
+  }
+};
+
+std::string decade_label(int e) { return e == 0 ? "1" : "1e" + std::to_string(e); }
+
+}  // namespace
+
+void write_quadrature_plot(const std::string& path, const std::vector<QuadratureRow>& rows) {
+  std::vector<std::string> fields, methods;
+  for (const auto& r : rows) {
+    if (std::find(fields.begin(), fields.end(), r.field) == fields.end()) fields.push_back(r.field);
+    if (std::find(methods.begin(), methods.end(), r.method) == methods.end()) methods.push_back(r.method);
+  }
+  const std::array<std::array<uint8_t, 3>, 6> palette = {{{31, 119, 180}, {214, 39, 40}, {44, 160, 44}, {148, 103, 189}, {255, 127, 14}, {23, 190, 207}}};
+  const std::array<uint8_t, 3> black{0, 0, 0}, grey{215, 215, 215};
+  const int pw = 640, ph = 470, cols = 2;
+  const int rows_n = std::max(1, int((fields.size() + cols - 1) / cols));
+  const int top = 60;
+  Canvas cv(pw * cols, top + ph * rows_n);
+  cv.text(16, 10, "colour mae (y) vs s per Mray (x), log-log", black);
+  for (size_t m = 0; m < methods.size(); ++m) {
+    const int x = 16 + int(m) * 300;
+    cv.rect(x, 40, x + 24, 44, palette[m % palette.size()]);
+    cv.text(x + 32, 34, methods[m], black);
+  }
+  for (size_t fi = 0; fi < fields.size(); ++fi) {
+    const int ox = int(fi % cols) * pw, oy = top + int(fi / cols) * ph;
+    const int x0 = ox + 90, x1 = ox + pw - 20, y0 = oy + 40, y1 = oy + ph - 60;
+    double lx_min = 1e300, lx_max = -1e300, ly_min = 1e300, ly_max = -1e300;
+    for (const auto& r : rows)
+      if (r.field == fields[fi]) {
+        const double lx = std::log10(std::max(r.seconds_per_mray, 1e-6)), ly = std::log10(std::max(r.colour_mae, 1e-9));
+        lx_min = std::min(lx_min, lx);
+        lx_max = std::max(lx_max, lx);
+        ly_min = std::min(ly_min, ly);
+        ly_max = std::max(ly_max, ly);
+      }
+    lx_min = std::floor(lx_min);
+    lx_max = std::max(lx_min + 1, std::ceil(lx_max));
+    ly_min = std::floor(ly_min);
+    ly_max = std::max(ly_min + 1, std::ceil(ly_max));
+    auto px = [&](double lx) { return x0 + (lx - lx_min) / (lx_max - lx_min) * (x1 - x0); };
+    auto py = [&](double ly) { return y1 - (ly - ly_min) / (ly_max - ly_min) * (y1 - y0); };
+    for (int e = int(lx_min); e <= int(lx_max); ++e) {
+      cv.line(px(e), y0, px(e), y1, grey, 1);
+      const std::string l = decade_label(e);
+      cv.text(int(px(e)) - 6 * int(l.size()), y1 + 8, l, black);
+    }
+    for (int e = int(ly_min); e <= int(ly_max); ++e) {
+      cv.line(x0, py(e), x1, py(e), grey, 1);
+      const std::string l = decade_label(e);
+      cv.text(x0 - 12 * int(l.size()) - 6, int(py(e)) - 7, l, black);
+    }
+    cv.line(x0, y0, x0, y1, black, 1);
+    cv.line(x0, y1, x1, y1, black, 1);
+    cv.line(x1, y0, x1, y1, black, 1);
+    cv.line(x0, y0, x1, y0, black, 1);
+    cv.text(x0, oy + 12, fields[fi], black);
+    cv.text(x1 - 12 * 10, y1 + 30, "s per Mray", black);
+    for (size_t m = 0; m < methods.size(); ++m) {
+      std::vector<std::pair<double, double>> pts;
+      for (const auto& r : rows)
+        if (r.field == fields[fi] && r.method == methods[m])
+          pts.push_back({px(std::log10(std::max(r.seconds_per_mray, 1e-6))), py(std::log10(std::max(r.colour_mae, 1e-9)))});
+      const auto& c = palette[m % palette.size()];
+      for (size_t i = 0; i < pts.size(); ++i) {
+        cv.rect(int(pts[i].first) - 3, int(pts[i].second) - 3, int(pts[i].first) + 3, int(pts[i].second) + 3, c);
+        if (i > 0) cv.line(pts[i - 1].first, pts[i - 1].second, pts[i].first, pts[i].second, c);
+      }
+    }
+  }
+  write_png(path, cv.img);
+}
+
+}  // namespace pleno
