@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <mutex>
 
 #include "core/error.h"
 #include "core/log.h"
@@ -16,12 +17,67 @@ namespace {
 using mlp_kernels::Epilogue;
 using mlp_kernels::kTileRows;
 
+// Recycles the large activation buffers of forward contexts. A training step allocates tens to
+// hundreds of MB of activations; fresh allocations of that size are mmapped by glibc and every
+// page faults and is zeroed again on each step (measured: forward+backward of 2^16 points at
+// 32-64-64-3 took 10x the sum of its parts). Only memory is reused, never contents: a buffer is
+// fully overwritten by the forward pass that takes it.
+class BufferPool {
+ public:
+  static constexpr size_t kMaxRetainedBytes = size_t(1) << 30;
+  struct Deleter {
+    size_t capacity;
+    void operator()(float* p) const { BufferPool::instance().give(p, capacity); }
+  };
+  using Buffer = std::unique_ptr<float[], Deleter>;
+
+  static BufferPool& instance() {
+    static BufferPool pool;
+    return pool;
+  }
+  Buffer take(size_t n) {
+    {
+      std::lock_guard<std::mutex> lock(m_mutex);
+      // Smallest free buffer that fits without wasting more than half of it.
+      size_t best = m_free.size();
+      for (size_t i = 0; i < m_free.size(); ++i)
+        if (m_free[i].second >= n && m_free[i].second <= 2 * n + 4096 &&
+            (best == m_free.size() || m_free[i].second < m_free[best].second))
+          best = i;
+      if (best != m_free.size()) {
+        auto [p, cap] = m_free[best];
+        m_free.erase(m_free.begin() + best);
+        m_retained -= cap * sizeof(float);
+        return Buffer(p, Deleter{cap});
+      }
+    }
+    return Buffer(new float[std::max<size_t>(n, 1)], Deleter{std::max<size_t>(n, 1)});
+  }
+  ~BufferPool() {
+    for (auto& [p, cap] : m_free) delete[] p;
+  }
+
+ private:
+  void give(float* p, size_t cap) {
+    std::lock_guard<std::mutex> lock(m_mutex);
+    if (m_retained + cap * sizeof(float) > kMaxRetainedBytes) {
+      delete[] p;
+      return;
+    }
+    m_free.emplace_back(p, cap);
+    m_retained += cap * sizeof(float);
+  }
+  std::mutex m_mutex;
+  std::vector<std::pair<float*, size_t>> m_free;
+  size_t m_retained = 0;
+};
+
 // Activations the forward pass saved. Arrays have n_pad = ceil(n / kTileRows) * kTileRows rows
 // so every tile is full; rows >= n hold whatever the zero-padded inputs produced.
 struct MlpContext final : ModuleContext {
   int64_t n = 0, n_pad = 0;
-  std::vector<std::unique_ptr<float[]>> hidden;  // [n_hidden][n_pad, n_neurons], after ReLU
-  std::unique_ptr<float[]> z;                    // [n_pad, n_outputs], output before activation
+  std::vector<BufferPool::Buffer> hidden;  // [n_hidden][n_pad, n_neurons], after ReLU
+  BufferPool::Buffer z;                    // [n_pad, n_outputs], output before activation
 };
 
 // splitmix64: a tiny fixed generator so initial weights are identical on every platform
@@ -145,7 +201,7 @@ const float* input_tile(const float* x, int64_t p0, int n_valid, int ld, float* 
   return scratch;
 }
 
-std::unique_ptr<float[]> alloc_floats(size_t n) { return std::make_unique_for_overwrite<float[]>(n); }
+BufferPool::Buffer alloc_floats(size_t n) { return BufferPool::instance().take(n); }
 
 }  // namespace
 
