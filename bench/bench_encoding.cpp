@@ -54,9 +54,9 @@ void set_counters(benchmark::State& state, const Module& m, int64_t lookups_per_
   state.counters["points/s"] = benchmark::Counter(pts, benchmark::Counter::kIsRate);
   if (lookups_per_point > 0) {
     state.counters["lookups/s"] = benchmark::Counter(pts * lookups_per_point, benchmark::Counter::kIsRate);
-    state.counters["table_bytes/s"] = benchmark::Counter(
-        pts * lookups_per_point * bytes_per_lookup * (read_write ? 2 : 1), benchmark::Counter::kIsRate,
-        benchmark::Counter::OneK::kIs1024);
+    state.counters["table_bytes/s"] =
+        benchmark::Counter(pts * lookups_per_point * bytes_per_lookup * (read_write ? 2 : 1),
+                           benchmark::Counter::kIsRate, benchmark::Counter::OneK::kIs1024);
   }
   state.counters["threads"] = ThreadPool::global().size();
 }
@@ -147,8 +147,14 @@ BENCHMARK_CAPTURE(BM_HashGridForward, rays, true)->Arg(2)->Unit(benchmark::kMill
 BENCHMARK_CAPTURE(BM_HashGridBackward, rays, true)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_CAPTURE(BM_HashGridForwardBackward, rays, true)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_HashGridInputGradient)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
-BENCHMARK_CAPTURE(BM_Paramless, frequency_L10_forward, kFreq, false)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
-BENCHMARK_CAPTURE(BM_Paramless, frequency_L10_backward, kFreq, true)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(BM_Paramless, frequency_L10_forward, kFreq, false)
+    ->Arg(2)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
+BENCHMARK_CAPTURE(BM_Paramless, frequency_L10_backward, kFreq, true)
+    ->Arg(2)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
 BENCHMARK_CAPTURE(BM_Paramless, sh_deg4_forward, kSH, false)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_CAPTURE(BM_Paramless, sh_deg4_backward, kSH, true)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
 

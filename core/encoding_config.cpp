@@ -21,12 +21,14 @@ int64_t ConfigReader::get_int(const std::string& field, int64_t fallback, int64_
   int64_t value = 0;
   if (v.is_number_integer()) {
     value = v.get<int64_t>();
-  } else if (v.is_number_float() && std::floor(v.get<double>()) == v.get<double>() && std::abs(v.get<double>()) < 9e15) {
+  } else if (v.is_number_float() && std::floor(v.get<double>()) == v.get<double>() &&
+             std::abs(v.get<double>()) < 9e15) {
     value = static_cast<int64_t>(v.get<double>());
   } else {
     fail(field, range + ", got " + v.dump());
   }
-  if (value < lo || value > hi) fail(field, "expected " + std::to_string(lo) + ".." + std::to_string(hi) + ", got " + v.dump());
+  if (value < lo || value > hi)
+    fail(field, "expected " + std::to_string(lo) + ".." + std::to_string(hi) + ", got " + v.dump());
   return value;
 }
 

@@ -9,7 +9,7 @@
 namespace pleno {
 
 namespace {
-constexpr int kChunk = 64;       // points per inner block (temporaries stay in L1)
+constexpr int kChunk = 32;       // points per inner block (sin/cos temporaries: 2 x 64 KiB at most)
 constexpr int kMaxPhases = 512;  // n_dims * n_frequencies upper bound (16 * 32)
 constexpr double kPi = 3.14159265358979323846;
 }  // namespace
@@ -25,7 +25,9 @@ FrequencyEncoding::FrequencyEncoding(const nlohmann::json& config) {
 }
 
 nlohmann::json FrequencyEncoding::config() const {
-  return {{"type", "frequency"}, {"n_dims_in", m_n_dims}, {"n_frequencies", m_n_frequencies},
+  return {{"type", "frequency"},
+          {"n_dims_in", m_n_dims},
+          {"n_frequencies", m_n_frequencies},
           {"include_input", m_include_input}};
 }
 

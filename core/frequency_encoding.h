@@ -47,11 +47,12 @@ class FrequencyEncoding final : public Module {
 inline void sincospi(float t, float& s, float& c) {
   const float r = t - 2.0f * __builtin_rintf(0.5f * t);  // [-1, 1], exact
   const float q = __builtin_rintf(2.0f * r);             // quadrant, -2..2
-  const float f = r - 0.5f * q;                           // [-1/4, 1/4], exact
+  const float f = r - 0.5f * q;                          // [-1/4, 1/4], exact
   const float a = 3.14159265358979f * f, a2 = a * a;
   // Taylor series on |a| <= pi/4: truncation below 2e-9.
   const float sa = a * (1.0f + a2 * (-1.0f / 6 + a2 * (1.0f / 120 + a2 * (-1.0f / 5040 + a2 * (1.0f / 362880)))));
-  const float ca = 1.0f + a2 * (-0.5f + a2 * (1.0f / 24 + a2 * (-1.0f / 720 + a2 * (1.0f / 40320 - a2 * (1.0f / 3628800)))));
+  const float ca =
+      1.0f + a2 * (-0.5f + a2 * (1.0f / 24 + a2 * (-1.0f / 720 + a2 * (1.0f / 40320 - a2 * (1.0f / 3628800)))));
   const int qi = static_cast<int>(q) & 3;  // sin(pi f + q pi/2) rotates (sa, ca) by q quarter turns
   const float s0 = (qi & 1) ? ca : sa, c0 = (qi & 1) ? sa : ca;
   s = (qi & 2) ? -s0 : s0;

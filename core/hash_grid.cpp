@@ -16,12 +16,12 @@ constexpr int kBlock = 64;  // points per block: index/weight buffers of one lev
 
 // One level as the fp32 kernels see it.
 struct LevelView {
-  float scale = 0;         // N_l
-  int max_cell = 0;        // N_l - 1
+  float scale = 0;          // N_l
+  int max_cell = 0;         // N_l - 1
   uint32_t stride[3] = {};  // dense: 1, N+1, (N+1)^2; hashed: the primes
-  uint32_t mask = 0;       // hashed: n_entries - 1
+  uint32_t mask = 0;        // hashed: n_entries - 1
   bool hashed = false;
-  size_t offset = 0;       // param_offset (floats)
+  size_t offset = 0;  // param_offset (floats)
 };
 
 // Corner indices (rows within the level) and d-linear weights of a block of points, SoA:
@@ -34,7 +34,9 @@ struct Corners {
   alignas(64) float frac[D][kBlock];
 };
 
-inline float clamp01(float v) { return v > 0.0f ? (v < 1.0f ? v : 1.0f) : 0.0f; }  // NaN -> 0
+inline float clamp01(float v) {
+  return v > 0.0f ? (v < 1.0f ? v : 1.0f) : 0.0f;
+}  // NaN -> 0
 
 template <int D, bool kHashed>
 inline void level_corners(const float* x, int nb, const LevelView& lv, Corners<D>& out) {
@@ -197,34 +199,48 @@ template <template <int, int> class Fn, typename... Args>
 void dispatch(int d, int f, Args&&... args) {
   if (d == 2) {
     switch (f) {
-      case 1: return Fn<2, 1>::run(args...);
-      case 2: return Fn<2, 2>::run(args...);
-      case 4: return Fn<2, 4>::run(args...);
-      default: return Fn<2, 8>::run(args...);
+      case 1:
+        return Fn<2, 1>::run(args...);
+      case 2:
+        return Fn<2, 2>::run(args...);
+      case 4:
+        return Fn<2, 4>::run(args...);
+      default:
+        return Fn<2, 8>::run(args...);
     }
   }
   switch (f) {
-    case 1: return Fn<3, 1>::run(args...);
-    case 2: return Fn<3, 2>::run(args...);
-    case 4: return Fn<3, 4>::run(args...);
-    default: return Fn<3, 8>::run(args...);
+    case 1:
+      return Fn<3, 1>::run(args...);
+    case 2:
+      return Fn<3, 2>::run(args...);
+    case 4:
+      return Fn<3, 4>::run(args...);
+    default:
+      return Fn<3, 8>::run(args...);
   }
 }
 
 template <int D, int F>
 struct ForwardFn {
   template <typename... A>
-  static void run(A... a) { forward_range<D, F>(a...); }
+  static void run(A... a) {
+    forward_range<D, F>(a...);
+  }
 };
 template <int D, int F>
 struct BackwardFn {
   template <typename... A>
-  static void run(A... a) { backward_levels<D, F>(a...); }
+  static void run(A... a) {
+    backward_levels<D, F>(a...);
+  }
 };
 template <int D, int F>
 struct InputGradFn {
   template <typename... A>
-  static void run(A... a) { input_gradient_range<D, F>(a...); }
+  static void run(A... a) {
+    input_gradient_range<D, F>(a...);
+  }
 };
 
 std::vector<LevelView> level_views(const std::vector<HashGridLevel>& levels, int d) {
@@ -270,8 +286,8 @@ HashGridEncoding::HashGridEncoding(const nlohmann::json& config) {
     m_per_level_scale = r.get_double("per_level_scale", 2.0, 1.0, 16.0);
     m_finest_resolution = m_base_resolution * std::pow(m_per_level_scale, m_n_levels - 1);
     if (m_finest_resolution > kMaxResolution)
-      r.fail("per_level_scale", "finest level would have resolution " + std::to_string(m_finest_resolution) +
-                                    " > " + std::to_string(kMaxResolution));
+      r.fail("per_level_scale", "finest level would have resolution " + std::to_string(m_finest_resolution) + " > " +
+                                    std::to_string(kMaxResolution));
   } else {
     m_finest_resolution = r.get_double("finest_resolution", 2048, m_base_resolution, kMaxResolution);
     m_per_level_scale =
@@ -356,8 +372,8 @@ std::unique_ptr<ModuleContext> HashGridEncoding::forward(const float* x, int64_t
   return need_context ? std::make_unique<ModuleContext>() : nullptr;
 }
 
-void HashGridEncoding::backward(const ModuleContext*, const float* x, int64_t n, const float* params,
-                                const float* d_y, float* d_params, float* d_x) const {
+void HashGridEncoding::backward(const ModuleContext*, const float* x, int64_t n, const float* params, const float* d_y,
+                                float* d_params, float* d_x) const {
   const std::vector<LevelView> lv = level_views(m_levels, m_n_dims);
   const int n_out = n_outputs();
   ThreadPool& pool = ThreadPool::global();
@@ -373,8 +389,7 @@ void HashGridEncoding::backward(const ModuleContext*, const float* x, int64_t n,
     pool.parallel_for(
         n,
         [&](int64_t begin, int64_t end, int) {
-          dispatch<InputGradFn>(m_n_dims, m_n_features, x, begin, end, params, lv.data(), m_n_levels, d_y, n_out,
-                                d_x);
+          dispatch<InputGradFn>(m_n_dims, m_n_features, x, begin, end, params, lv.data(), m_n_levels, d_y, n_out, d_x);
         },
         kBlock);
   }

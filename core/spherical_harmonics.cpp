@@ -128,7 +128,8 @@ void SphericalHarmonicsEncoding::backward(const ModuleContext*, const float* x, 
 }
 
 void SphericalHarmonicsEncoding::forward_reference(const double* x, int64_t n, const double*, double* y) const {
-  for (int64_t i = 0; i < n; ++i) sh_values<double>(x[3 * i], x[3 * i + 1], x[3 * i + 2], m_degree, y + i * n_outputs());
+  for (int64_t i = 0; i < n; ++i)
+    sh_values<double>(x[3 * i], x[3 * i + 1], x[3 * i + 2], m_degree, y + i * n_outputs());
 }
 
 void SphericalHarmonicsEncoding::random_inputs(double* x, int64_t n, uint64_t seed) const {

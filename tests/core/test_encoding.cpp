@@ -44,10 +44,10 @@ TEST(FrequencyEncoding, WithoutInputHasOnlySinCos) {
   const float x = 1.0f / 6;
   float y[4];
   m->forward(&x, 1, nullptr, y, false);
-  EXPECT_NEAR(y[0], 0.5, 1e-6);                    // sin(pi/6)
-  EXPECT_NEAR(y[1], std::sqrt(3.0) / 2, 1e-6);     // cos(pi/6)
-  EXPECT_NEAR(y[2], std::sqrt(3.0) / 2, 1e-6);     // sin(pi/3)
-  EXPECT_NEAR(y[3], 0.5, 1e-6);                    // cos(pi/3)
+  EXPECT_NEAR(y[0], 0.5, 1e-6);                 // sin(pi/6)
+  EXPECT_NEAR(y[1], std::sqrt(3.0) / 2, 1e-6);  // cos(pi/6)
+  EXPECT_NEAR(y[2], std::sqrt(3.0) / 2, 1e-6);  // sin(pi/3)
+  EXPECT_NEAR(y[3], 0.5, 1e-6);                 // cos(pi/3)
 }
 
 TEST(FrequencyEncoding, HighOctavesStayAccurateInFp32) {
@@ -219,8 +219,13 @@ TEST(HashGrid, InstantNgpConfigForwardMatchesReference) {
 TEST(HashGrid, VertexInputsReturnVertexFeatures) {
   for (int d : {2, 3}) {
     // One dense level (9^d rows fit into 2^10) and one hashed level (33^d do not).
-    auto m = make_module({{"type", "hash_grid"}, {"n_dims_in", d}, {"n_levels", 2}, {"n_features_per_level", 2},
-                          {"log2_hashmap_size", 10}, {"base_resolution", 8}, {"finest_resolution", 32}});
+    auto m = make_module({{"type", "hash_grid"},
+                          {"n_dims_in", d},
+                          {"n_levels", 2},
+                          {"n_features_per_level", 2},
+                          {"log2_hashmap_size", 10},
+                          {"base_resolution", 8},
+                          {"finest_resolution", 32}});
     const HashGridEncoding& g = as_grid(m);
     ASSERT_FALSE(g.levels()[0].hashed);
     ASSERT_TRUE(g.levels()[1].hashed);
@@ -248,8 +253,13 @@ TEST(HashGrid, VertexInputsReturnVertexFeatures) {
 }
 
 TEST(HashGrid, DenseLevelIsExactTrilinearInterpolation) {
-  auto m = make_module({{"type", "hash_grid"}, {"n_dims_in", 3}, {"n_levels", 1}, {"n_features_per_level", 1},
-                        {"log2_hashmap_size", 12}, {"base_resolution", 5}, {"finest_resolution", 5}});
+  auto m = make_module({{"type", "hash_grid"},
+                        {"n_dims_in", 3},
+                        {"n_levels", 1},
+                        {"n_features_per_level", 1},
+                        {"log2_hashmap_size", 12},
+                        {"base_resolution", 5},
+                        {"finest_resolution", 5}});
   const HashGridEncoding& g = as_grid(m);
   ASSERT_FALSE(g.levels()[0].hashed);
   std::vector<float> p(m->n_params());
@@ -272,9 +282,9 @@ TEST(HashGrid, DenseLevelIsExactTrilinearInterpolation) {
       return double(p[v[0] + 6 * v[1] + 36 * v[2]]);  // dense row-major vertex index
     };
     auto lerp = [](double a, double b, double s) { return a + (b - a) * s; };
-    const double want = lerp(lerp(lerp(val(0, 0, 0), val(1, 0, 0), f[0]), lerp(val(0, 1, 0), val(1, 1, 0), f[0]), f[1]),
-                             lerp(lerp(val(0, 0, 1), val(1, 0, 1), f[0]), lerp(val(0, 1, 1), val(1, 1, 1), f[0]), f[1]),
-                             f[2]);
+    const double want =
+        lerp(lerp(lerp(val(0, 0, 0), val(1, 0, 0), f[0]), lerp(val(0, 1, 0), val(1, 1, 0), f[0]), f[1]),
+             lerp(lerp(val(0, 0, 1), val(1, 0, 1), f[0]), lerp(val(0, 1, 1), val(1, 1, 1), f[0]), f[1]), f[2]);
     float y;
     m->forward(x, 1, p.data(), &y, false);
     EXPECT_NEAR(y, want, 2e-6);
@@ -293,8 +303,13 @@ TEST(HashGrid, DenseLevelIsExactTrilinearInterpolation) {
 }
 
 TEST(HashGrid, IndexSelectionDenseAndHashed) {
-  auto m = make_module({{"type", "hash_grid"}, {"n_dims_in", 3}, {"n_levels", 3}, {"n_features_per_level", 2},
-                        {"log2_hashmap_size", 12}, {"base_resolution", 7}, {"per_level_scale", 2.0}});
+  auto m = make_module({{"type", "hash_grid"},
+                        {"n_dims_in", 3},
+                        {"n_levels", 3},
+                        {"n_features_per_level", 2},
+                        {"log2_hashmap_size", 12},
+                        {"base_resolution", 7},
+                        {"per_level_scale", 2.0}});
   const HashGridEncoding& g = as_grid(m);
   ASSERT_EQ(g.levels()[0].resolution, 7);   // 8^3 = 512 rows: dense
   ASSERT_EQ(g.levels()[1].resolution, 14);  // 15^3 = 3375 <= 4096: dense
@@ -308,8 +323,13 @@ TEST(HashGrid, IndexSelectionDenseAndHashed) {
   const int c[3] = {3, 5, 11};
   EXPECT_EQ(g.vertex_index(1, c), 3u + 5u * 15u + 11u * 225u);
   EXPECT_EQ(g.vertex_index(2, c), (3u ^ (5u * 2654435761u) ^ (11u * 805459861u)) & 4095u);
-  auto m2 = make_module({{"type", "hash_grid"}, {"n_dims_in", 2}, {"n_levels", 2}, {"n_features_per_level", 1},
-                         {"log2_hashmap_size", 6}, {"base_resolution", 7}, {"finest_resolution", 8}});
+  auto m2 = make_module({{"type", "hash_grid"},
+                         {"n_dims_in", 2},
+                         {"n_levels", 2},
+                         {"n_features_per_level", 1},
+                         {"log2_hashmap_size", 6},
+                         {"base_resolution", 7},
+                         {"finest_resolution", 8}});
   const HashGridEncoding& g2 = as_grid(m2);
   EXPECT_FALSE(g2.levels()[0].hashed);  // 8^2 = 64 = 2^6 fits exactly
   EXPECT_TRUE(g2.levels()[1].hashed);   // 9^2 = 81 does not
@@ -318,8 +338,12 @@ TEST(HashGrid, IndexSelectionDenseAndHashed) {
 }
 
 TEST(HashGrid, OutOfRangeInputsAreClamped) {
-  auto m = make_module({{"type", "hash_grid"}, {"n_dims_in", 3}, {"n_levels", 3}, {"log2_hashmap_size", 10},
-                        {"base_resolution", 4}, {"finest_resolution", 32}});
+  auto m = make_module({{"type", "hash_grid"},
+                        {"n_dims_in", 3},
+                        {"n_levels", 3},
+                        {"log2_hashmap_size", 10},
+                        {"base_resolution", 4},
+                        {"finest_resolution", 32}});
   std::vector<float> p(m->n_params());
   m->init_params(p.data(), 3);
   const float x[6] = {-0.5f, 2.0f, std::nanf(""), 0.0f, 1.0f, 0.0f};
