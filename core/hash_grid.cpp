@@ -34,9 +34,10 @@ struct Corners {
   alignas(64) float frac[D][kBlock];
 };
 
+// Clamp to [0, 1]; NaN -> 0, so a bad input can never index outside the table.
 inline float clamp01(float v) {
   return v > 0.0f ? (v < 1.0f ? v : 1.0f) : 0.0f;
-}  // NaN -> 0
+}
 
 template <int D, bool kHashed>
 inline void level_corners(const float* x, int nb, const LevelView& lv, Corners<D>& out) {
@@ -119,14 +120,12 @@ inline void scatter_level(float* grad, int nb, const Corners<D>& c, const float*
 template <int D, int F>
 void forward_range(const float* x, int64_t begin, int64_t end, const float* params, const LevelView* lv, int n_lv,
                    float* y, int n_out) {
-  Corners<D> buf[2];
+  Corners<D> c;
   for (int64_t b = begin; b < end; b += kBlock) {
     const int nb = static_cast<int>(std::min<int64_t>(kBlock, end - b));
-    const float* xb = x + b * D;
-    compute_corners<D>(xb, nb, lv[0], buf[0]);
     for (int l = 0; l < n_lv; ++l) {
-      if (l + 1 < n_lv) compute_corners<D>(xb, nb, lv[l + 1], buf[(l + 1) & 1]);
-      gather_level<D, F>(params + lv[l].offset, nb, buf[l & 1], y + b * n_out + l * F, n_out);
+      compute_corners<D>(x + b * D, nb, lv[l], c);
+      gather_level<D, F>(params + lv[l].offset, nb, c, y + b * n_out + l * F, n_out);
     }
   }
 }
