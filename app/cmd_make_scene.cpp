@@ -19,10 +19,9 @@ struct MakeSceneArgs {
 }  // namespace
 
 Action add_make_scene_command(CLI::App& root) {
-  CLI::App* sub = root.add_subcommand(
-      "make-scene",
-      "Render the built-in scene and write it as a Blender/NeRF-synthetic dataset "
-      "(transforms_train/test.json, RGBA PNGs, depth EXRs)");
+  CLI::App* sub = root.add_subcommand("make-scene",
+                                      "Render the built-in scene and write it as a Blender/NeRF-synthetic dataset "
+                                      "(transforms_train/test.json, RGBA PNGs, depth EXRs)");
   auto args = std::make_shared<MakeSceneArgs>();
   sub->add_option("OUT_DIR", args->out_dir, "Folder to write (created if missing; existing files are overwritten)")
       ->required();

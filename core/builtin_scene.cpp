@@ -458,7 +458,8 @@ float linear_to_srgb(double x) {
 
 void check_pinhole(const Intrinsics& k) {
   if (k.model != CameraModel::kPinhole || !k.distortion.is_zero())
-    throw_error("builtin:default", "intrinsics", "the built-in renderer supports pinhole cameras without distortion only");
+    throw_error("builtin:default", "intrinsics",
+                "the built-in renderer supports pinhole cameras without distortion only");
   if (k.width <= 0 || k.height <= 0 || !(k.fx > 0) || !(k.fy > 0))
     throw_error("builtin:default", "intrinsics", "expected a positive image size and focal lengths");
 }
@@ -498,14 +499,16 @@ void render_rows(const Intrinsics& k, const Pose& c2w, int supersample, int y0, 
       } else {
         px[0] = px[1] = px[2] = px[3] = 0.0f;
       }
-      if (depth) (*depth)[size_t(y) * k.width + x] = hits > 0 ? float(t_sum / hits) : std::numeric_limits<float>::infinity();
+      if (depth)
+        (*depth)[size_t(y) * k.width + x] = hits > 0 ? float(t_sum / hits) : std::numeric_limits<float>::infinity();
     }
   }
 }
 
 void check_supersample(int supersample) {
   if (supersample < 1 || supersample > 16)
-    throw_error("builtin:default", "supersample", "expected 1 to 16 subsamples per pixel axis, got " + std::to_string(supersample));
+    throw_error("builtin:default", "supersample",
+                "expected 1 to 16 subsamples per pixel axis, got " + std::to_string(supersample));
 }
 
 void prepare_outputs(const Intrinsics& k, ImageF* rgba, std::vector<float>* depth) {
@@ -537,9 +540,13 @@ Pose builtin_look_at(const Eigen::Vector3d& eye, const Eigen::Vector3d& target) 
   return c2w;
 }
 
-BuiltinSphere builtin_glossy_sphere() { return {kSphereCentre, kSphereRadius}; }
+BuiltinSphere builtin_glossy_sphere() {
+  return {kSphereCentre, kSphereRadius};
+}
 
-Eigen::Vector3d builtin_key_light_direction() { return kLights[0].dir; }
+Eigen::Vector3d builtin_key_light_direction() {
+  return kLights[0].dir;
+}
 
 BuiltinHit trace_builtin_ray(const Eigen::Vector3d& origin, const Eigen::Vector3d& direction) {
   BuiltinHit out;
@@ -567,9 +574,13 @@ void render_builtin_view(const Intrinsics& intrinsics, const Pose& c2w, ImageF* 
 
 Dataset make_builtin_scene(const BuiltinSceneOptions& opt) {
   if (opt.size < 1 || opt.size > 8192)
-    throw_error("builtin:default", "size", "expected an image size of 1 to 8192 pixels, got " + std::to_string(opt.size));
-  if (opt.train_views < 1) throw_error("builtin:default", "views", "expected at least one train view, got " + std::to_string(opt.train_views));
-  if (opt.test_views < 0) throw_error("builtin:default", "test_views", "expected zero or more test views, got " + std::to_string(opt.test_views));
+    throw_error("builtin:default", "size",
+                "expected an image size of 1 to 8192 pixels, got " + std::to_string(opt.size));
+  if (opt.train_views < 1)
+    throw_error("builtin:default", "views", "expected at least one train view, got " + std::to_string(opt.train_views));
+  if (opt.test_views < 0)
+    throw_error("builtin:default", "test_views",
+                "expected zero or more test views, got " + std::to_string(opt.test_views));
   check_supersample(opt.supersample);
 
   Dataset ds;
@@ -592,12 +603,14 @@ Dataset make_builtin_scene(const BuiltinSceneOptions& opt) {
   // beside the train spiral's, in the order a turntable video would show them.
   for (int i = 0; i < opt.test_views; ++i) {
     const double az = 2 * std::numbers::pi * (i + 0.5) / opt.test_views + 0.3;
-    const double el = (25.0 + 10.0 * std::sin(4 * std::numbers::pi * i / std::max(1, opt.test_views))) * std::numbers::pi / 180;
+    const double el =
+        (25.0 + 10.0 * std::sin(4 * std::numbers::pi * i / std::max(1, opt.test_views))) * std::numbers::pi / 180;
     View v;
     v.name = "test/r_" + std::to_string(i);
     v.intrinsics = k;
     v.c2w = builtin_look_at(
-        kBuiltinCameraRadius * Vec3(std::cos(el) * std::cos(az), std::cos(el) * std::sin(az), std::sin(el)), Vec3::Zero());
+        kBuiltinCameraRadius * Vec3(std::cos(el) * std::cos(az), std::cos(el) * std::sin(az), std::sin(el)),
+        Vec3::Zero());
     ds.test.push_back(std::move(v));
   }
 

@@ -36,7 +36,7 @@ constexpr double kBuiltinCameraAngleX = 0.6911112070083618;
 
 // Train views "train/r_<i>", test views "test/r_<i>", no val views. Images are RGBA 8-bit (sRGB,
 // straight alpha) in View::image_u8 with exact depth. aabb = [-1.5, 1.5]^3 (the objects fill
-// [-0.9, 0.9] x [-0.9, 0.9] x [-0.8, 0.75]; the margin matches the usual NeRF-synthetic box so a
+// [-0.9, 0.9] x [-0.9, 0.9] x [-0.8, 0.7]; the margin matches the usual NeRF-synthetic box so a
 // written-and-reloaded copy keeps the same bounds). source = "builtin:default".
 // Throws pleno::Error on invalid options (size outside [1, 8192], negative counts, no train views).
 Dataset make_builtin_scene(const BuiltinSceneOptions& options = {});
@@ -53,10 +53,10 @@ void render_builtin_view(const Intrinsics& intrinsics, const Pose& c2w, ImageF* 
 // One ray through the scene (origin world space, direction need not be unit length).
 struct BuiltinHit {
   bool hit = false;
-  double t = 0;           // distance along the normalised direction, world units
-  Eigen::Vector3d point;  // world space
-  Eigen::Vector3d normal; // world space, unit, facing the ray
-  Eigen::Vector3f rgb;    // shaded sRGB colour in [0, 1]
+  double t = 0;            // distance along the normalised direction, world units
+  Eigen::Vector3d point;   // world space
+  Eigen::Vector3d normal;  // world space, unit, facing the ray
+  Eigen::Vector3f rgb;     // shaded sRGB colour in [0, 1]
 };
 BuiltinHit trace_builtin_ray(const Eigen::Vector3d& origin, const Eigen::Vector3d& direction);
 

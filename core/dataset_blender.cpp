@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <limits>
 #include <nlohmann/json.hpp>
+#include <numbers>
 #include <optional>
 
 #include "core/error.h"
@@ -44,7 +45,8 @@ json pose_to_json(const Pose& c2w) {
   return m;
 }
 
-void write_split(const std::vector<View>& views, const std::string& split, const std::string& dir, const Intrinsics& ref) {
+void write_split(const std::vector<View>& views, const std::string& split, const std::string& dir,
+                 const Intrinsics& ref) {
   json frames = json::array();
   for (size_t i = 0; i < views.size(); ++i) {
     const View& v = views[i];
@@ -143,7 +145,8 @@ std::optional<double> number_key(const JsonFile& file, const json& frame, const 
 }
 
 // A path from the JSON, relative to the dataset folder and not leaving it.
-fs::path checked_relative_path(const JsonFile& file, const std::string& field, const json& value, const std::string& dir) {
+fs::path checked_relative_path(const JsonFile& file, const std::string& field, const json& value,
+                               const std::string& dir) {
   if (!value.is_string()) throw_error(file.path, field, "expected a string path, got " + value.dump());
   const std::string s = value.get<std::string>();
   if (s.empty()) throw_error(file.path, field, "expected a non-empty path");
@@ -181,13 +184,17 @@ Pose parse_transform(const JsonFile& file, const std::string& field, const json&
   Eigen::Matrix4d mat;
   for (int r = 0; r < 4; ++r) {
     if (!m[r].is_array() || m[r].size() != 4)
-      throw_error(file.path, field, "expected a 4x4 matrix; row " + std::to_string(r) + " is not an array of 4 numbers");
+      throw_error(file.path, field,
+                  "expected a 4x4 matrix; row " + std::to_string(r) + " is not an array of 4 numbers");
     for (int c = 0; c < 4; ++c) {
       if (!m[r][c].is_number())
-        throw_error(file.path, field, "expected numbers; entry [" + std::to_string(r) + "][" + std::to_string(c) + "] is " + m[r][c].dump());
+        throw_error(
+            file.path, field,
+            "expected numbers; entry [" + std::to_string(r) + "][" + std::to_string(c) + "] is " + m[r][c].dump());
       mat(r, c) = m[r][c].get<double>();
       if (!std::isfinite(mat(r, c)))
-        throw_error(file.path, field, "expected finite numbers; entry [" + std::to_string(r) + "][" + std::to_string(c) + "] is not");
+        throw_error(file.path, field,
+                    "expected finite numbers; entry [" + std::to_string(r) + "][" + std::to_string(c) + "] is not");
     }
   }
   const Eigen::Vector4d last = mat.row(3);
@@ -195,7 +202,8 @@ Pose parse_transform(const JsonFile& file, const std::string& field, const json&
     throw_error(file.path, field, "expected the last row to be [0, 0, 0, 1]");
   const Eigen::Matrix3d rot = mat.topLeftCorner<3, 3>();
   if ((rot.transpose() * rot - Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff() > 1e-3 || rot.determinant() < 0)
-    throw_error(file.path, field, "expected a rigid camera-to-world transform (orthonormal rotation, no scale or mirror)");
+    throw_error(file.path, field,
+                "expected a rigid camera-to-world transform (orthonormal rotation, no scale or mirror)");
   return mat.topRows<3>();
 }
 
@@ -245,16 +253,18 @@ void load_pixels(const JsonFile& file, const FrameSpec& spec, bool load_depth, V
   const int z = exr.find("Z");
   if (z < 0) throw_error(spec.depth_path, "channels", "expected a depth channel named Z");
   if (exr.width != w || exr.height != h)
-    throw_error(spec.depth_path, "size",
-                strprintf("depth is %dx%d but the image %s is %dx%d", exr.width, exr.height, spec.image_path.c_str(), w, h));
+    throw_error(
+        spec.depth_path, "size",
+        strprintf("depth is %dx%d but the image %s is %dx%d", exr.width, exr.height, spec.image_path.c_str(), w, h));
   for (float d : exr.planes[z])
-    if (std::isnan(d) || d < 0) throw_error(spec.depth_path, "Z", "expected depths >= 0 or +inf (no hit); found NaN or a negative value");
+    if (std::isnan(d) || d < 0)
+      throw_error(spec.depth_path, "Z", "expected depths >= 0 or +inf (no hit); found NaN or a negative value");
   v->depth = exr.planes[z];
 }
 
 // Intrinsics from the image size and the JSON keys (frame keys override top-level ones).
-Intrinsics frame_intrinsics(const JsonFile& file, const json& frame, const std::string& field, const std::string& image_path,
-                            int w, int h) {
+Intrinsics frame_intrinsics(const JsonFile& file, const json& frame, const std::string& field,
+                            const std::string& image_path, int w, int h) {
   for (const char* key : {"w", "h"}) {
     std::optional<double> s = number_key(file, frame, field, key);
     const int actual = key[0] == 'w' ? w : h;
@@ -267,20 +277,24 @@ Intrinsics frame_intrinsics(const JsonFile& file, const json& frame, const std::
   k.height = h;
   std::optional<double> fl_x = number_key(file, frame, field, "fl_x");
   std::optional<double> angle_x = number_key(file, frame, field, "camera_angle_x");
-  if (angle_x && !(*angle_x > 0 && *angle_x < M_PI))
-    throw_error(file.path, "camera_angle_x", strprintf("expected a field of view in (0, pi) radians, got %g", *angle_x));
+  if (angle_x && !(*angle_x > 0 && *angle_x < std::numbers::pi))
+    throw_error(file.path, "camera_angle_x",
+                strprintf("expected a field of view in (0, pi) radians, got %g", *angle_x));
   if (fl_x)
     k.fx = *fl_x;
   else if (angle_x)
     k.fx = focal_from_fov(*angle_x, w);
   else
-    throw_error(file.path, "camera_angle_x", "missing; expected the horizontal field of view in radians (or fl_x in pixels)");
+    throw_error(file.path, "camera_angle_x",
+                "missing; expected the horizontal field of view in radians (or fl_x in pixels)");
   std::optional<double> fl_y = number_key(file, frame, field, "fl_y");
   std::optional<double> angle_y = number_key(file, frame, field, "camera_angle_y");
-  if (angle_y && !(*angle_y > 0 && *angle_y < M_PI))
-    throw_error(file.path, "camera_angle_y", strprintf("expected a field of view in (0, pi) radians, got %g", *angle_y));
+  if (angle_y && !(*angle_y > 0 && *angle_y < std::numbers::pi))
+    throw_error(file.path, "camera_angle_y",
+                strprintf("expected a field of view in (0, pi) radians, got %g", *angle_y));
   k.fy = fl_y ? *fl_y : angle_y ? focal_from_fov(*angle_y, h) : k.fx;
-  if (!(k.fx > 0) || !(k.fy > 0)) throw_error(file.path, fl_x ? "fl_x" : "fl_y", "expected a positive focal length in pixels");
+  if (!(k.fx > 0) || !(k.fy > 0))
+    throw_error(file.path, fl_x ? "fl_x" : "fl_y", "expected a positive focal length in pixels");
   k.cx = number_key(file, frame, field, "cx").value_or(0.5 * w);
   k.cy = number_key(file, frame, field, "cy").value_or(0.5 * h);
   return k;
@@ -303,7 +317,8 @@ std::vector<View> load_split(const std::string& dir, const std::string& split, c
     auto fp = f.find("file_path");
     if (fp == f.end()) throw_error(file.path, s.field + ".file_path", "missing; expected the image path");
     auto tm = f.find("transform_matrix");
-    if (tm == f.end()) throw_error(file.path, s.field + ".transform_matrix", "missing; expected a 4x4 camera-to-world matrix");
+    if (tm == f.end())
+      throw_error(file.path, s.field + ".transform_matrix", "missing; expected a 4x4 camera-to-world matrix");
     s.c2w = parse_transform(file, s.field + ".transform_matrix", *tm);
     const fs::path p = checked_relative_path(file, s.field + ".file_path", *fp, dir);
     s.image_path = find_image(file, s.field + ".file_path", p);
@@ -312,7 +327,8 @@ std::vector<View> load_split(const std::string& dir, const std::string& split, c
     if (dp != f.end() && options.load_depth) {
       const fs::path d = checked_relative_path(file, s.field + ".depth_file_path", *dp, dir);
       std::error_code ec;
-      if (!fs::is_regular_file(d, ec)) throw_error(file.path, s.field + ".depth_file_path", "depth file not found: " + d.string());
+      if (!fs::is_regular_file(d, ec))
+        throw_error(file.path, s.field + ".depth_file_path", "depth file not found: " + d.string());
       s.depth_path = d.string();
     }
   }
@@ -381,8 +397,10 @@ void write_blender_dataset(const Dataset& dataset, const std::string& dir) {
 Dataset load_blender_dataset(const std::string& dir, const DatasetOptions& options) {
   std::error_code ec;
   if (!fs::is_directory(dir, ec)) throw_error(dir, "", "not a directory; expected a Blender dataset folder");
-  if (!is_blender_dataset(dir)) throw_error(dir, "", "no transforms_train.json; expected a Blender / NeRF-synthetic dataset folder");
-  if (options.downscale < 1) throw_error(dir, "downscale", "expected an integer factor >= 1, got " + std::to_string(options.downscale));
+  if (!is_blender_dataset(dir))
+    throw_error(dir, "", "no transforms_train.json; expected a Blender / NeRF-synthetic dataset folder");
+  if (options.downscale < 1)
+    throw_error(dir, "downscale", "expected an integer factor >= 1, got " + std::to_string(options.downscale));
   Dataset ds;
   ds.source = dir;
   ds.aabb = Eigen::AlignedBox3d(Eigen::Vector3d::Constant(-1.5), Eigen::Vector3d::Constant(1.5));

@@ -31,7 +31,8 @@ int parse_int(const std::string& spec, const std::string& key, const std::string
 Dataset load_builtin(const std::string& spec, const DatasetOptions& options) {
   const size_t q = spec.find('?');
   const std::string name = spec.substr(0, q);
-  if (name != "builtin:default") throw_error(spec, "", "unknown built-in scene \"" + name + "\"; the built-in scenes are: builtin:default");
+  if (name != "builtin:default")
+    throw_error(spec, "", "unknown built-in scene \"" + name + "\"; the built-in scenes are: builtin:default");
   BuiltinSceneOptions o;
   if (q != std::string::npos) {
     std::string query = spec.substr(q + 1);
@@ -57,7 +58,8 @@ Dataset load_builtin(const std::string& spec, const DatasetOptions& options) {
         throw_error(spec, key, "unknown option; expected size, views, test_views or supersample");
     }
   }
-  if (options.downscale < 1) throw_error(spec, "downscale", "expected an integer factor >= 1, got " + std::to_string(options.downscale));
+  if (options.downscale < 1)
+    throw_error(spec, "downscale", "expected an integer factor >= 1, got " + std::to_string(options.downscale));
   o.size = std::max(1, o.size / options.downscale);
   Dataset ds = make_builtin_scene(o);
   ds.source = spec;
@@ -115,7 +117,10 @@ void downscale_view(View& view, int f) {
   if (f == 1) return;
   if (f < 1) throw_error(view.name, "downscale", "expected an integer factor >= 1, got " + std::to_string(f));
   const int w = view.width(), h = view.height(), nw = w / f, nh = h / f;
-  if (nw < 1 || nh < 1) throw_error(view.name, "downscale", "factor " + std::to_string(f) + " leaves no pixels of a " + std::to_string(w) + "x" + std::to_string(h) + " image");
+  if (nw < 1 || nh < 1)
+    throw_error(view.name, "downscale",
+                "factor " + std::to_string(f) + " leaves no pixels of a " + std::to_string(w) + "x" +
+                    std::to_string(h) + " image");
   if (!view.image_u8.empty()) downscale_image(view.image_u8, f);
   if (!view.image_f.empty()) downscale_image(view.image_f, f);
   if (!view.depth.empty()) {

@@ -63,9 +63,9 @@ TEST(MakeSceneCli, WritesALoadableBlenderDataset) {
 TEST(MakeSceneCli, UsageErrorsExitTwo) {
   TempDir dir("make_scene_usage");
   const std::string out = (dir.path / "x").string();
-  for (const std::string args : {std::string("make-scene"), "make-scene " + out + " --views 0",
-                                 "make-scene " + out + " --size abc", "make-scene " + out + " --size 2",
-                                 "make-scene " + out + " --test-views -1", "make-scene " + out + " --bogus"}) {
+  for (const std::string& args : {std::string("make-scene"), "make-scene " + out + " --views 0",
+                                  "make-scene " + out + " --size abc", "make-scene " + out + " --size 2",
+                                  "make-scene " + out + " --test-views -1", "make-scene " + out + " --bogus"}) {
     const Result r = run(args);
     EXPECT_EQ(r.code, 2) << args << ": " << r.out;
   }
@@ -84,7 +84,8 @@ TEST(MakeSceneCli, UnwritableOutputIsRuntimeError) {
 TEST(MakeSceneCli, HelpNamesTheOptions) {
   const Result r = run("make-scene --help");
   EXPECT_EQ(r.code, 0);
-  for (const char* o : {"OUT_DIR", "--views", "--test-views", "--size"}) EXPECT_NE(r.out.find(o), std::string::npos) << o;
+  for (const char* o : {"OUT_DIR", "--views", "--test-views", "--size"})
+    EXPECT_NE(r.out.find(o), std::string::npos) << o;
 }
 
 }  // namespace

@@ -1,12 +1,11 @@
 // The built-in scene: determinism, depth consistent with the images, exact depth on a known
 // object, view-dependent gloss, and the camera layout.
-#include "core/builtin_scene.h"
-
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <cstring>
 
+#include "core/builtin_scene.h"
 #include "core/error.h"
 
 namespace pleno {
@@ -114,7 +113,8 @@ TEST(BuiltinSceneRender, DeterministicBitForBit) {
   for (size_t i = 0; i < a.train.size(); ++i) {
     EXPECT_EQ(a.train[i].image_u8.data, b.train[i].image_u8.data);
     ASSERT_EQ(a.train[i].depth.size(), b.train[i].depth.size());
-    EXPECT_EQ(std::memcmp(a.train[i].depth.data(), b.train[i].depth.data(), a.train[i].depth.size() * sizeof(float)), 0);
+    EXPECT_EQ(std::memcmp(a.train[i].depth.data(), b.train[i].depth.data(), a.train[i].depth.size() * sizeof(float)),
+              0);
     EXPECT_EQ(a.train[i].c2w, b.train[i].c2w);
   }
   for (size_t i = 0; i < a.test.size(); ++i) EXPECT_EQ(a.test[i].image_u8.data, b.test[i].image_u8.data);
@@ -208,7 +208,8 @@ TEST(BuiltinSceneRender, InvalidOptionsAndCamerasThrow) {
   Intrinsics k = square_camera(8);
   k.model = CameraModel::kFisheye;
   ImageF img;
-  EXPECT_THROW(render_builtin_view(k, builtin_look_at(Eigen::Vector3d(4, 0, 1), Eigen::Vector3d::Zero()), &img, nullptr), Error);
+  EXPECT_THROW(
+      render_builtin_view(k, builtin_look_at(Eigen::Vector3d(4, 0, 1), Eigen::Vector3d::Zero()), &img, nullptr), Error);
 }
 
 }  // namespace

@@ -1,6 +1,4 @@
 // The Blender / NeRF-synthetic writer and loader, and load_dataset's dispatch.
-#include "core/dataset_blender.h"
-
 #include <gtest/gtest.h>
 #include <unistd.h>
 
@@ -11,6 +9,7 @@
 #include <nlohmann/json.hpp>
 
 #include "core/builtin_scene.h"
+#include "core/dataset_blender.h"
 #include "core/dataset_io.h"
 #include "core/error.h"
 #include "core/image_io.h"
@@ -119,7 +118,8 @@ TEST(BlenderDataset, FloatImagesAndExplicitIntrinsicsRoundTrip) {
     const View& b = back.train[i];
     ASSERT_TRUE(b.image_u8.empty()) << "16-bit PNGs load as float";
     ASSERT_EQ(b.image_f.data.size(), a.image_f.data.size());
-    for (size_t j = 0; j < a.image_f.data.size(); ++j) ASSERT_NEAR(a.image_f.data[j], b.image_f.data[j], 0.5 / 65535 + 1e-7);
+    for (size_t j = 0; j < a.image_f.data.size(); ++j)
+      ASSERT_NEAR(a.image_f.data[j], b.image_f.data[j], 0.5 / 65535 + 1e-7);
     EXPECT_NEAR(a.intrinsics.fy, b.intrinsics.fy, 1e-9 * a.intrinsics.fy);
     EXPECT_NEAR(a.intrinsics.cx, b.intrinsics.cx, 1e-12);
   }
@@ -140,7 +140,8 @@ TEST(DatasetIo, LoadDatasetDispatch) {
   EXPECT_EQ(load_dataset(dir.str()).train.size(), 2u);
   EXPECT_EQ(load_dataset((dir.path / "transforms_train.json").string()).test.size(), 1u);
 
-  for (const std::string bad : {"builtin:nope", "builtin:default?foo=1", "builtin:default?size=x", "/no/such/folder", ""}) {
+  for (const std::string bad :
+       {"builtin:nope", "builtin:default?foo=1", "builtin:default?size=x", "/no/such/folder", ""}) {
     try {
       load_dataset(bad);
       ADD_FAILURE() << "accepted " << bad;
@@ -187,7 +188,9 @@ class BlenderDatasetBadInput : public ::testing::Test {
     write_png((m_dir->path / "train" / "b.png").string(), img);
     const json m = {{1, 0, 0, 0}, {0, 1, 0, 0}, {0, 0, 1, 4}, {0, 0, 0, 1}};
     m_doc = {{"camera_angle_x", 0.7},
-             {"frames", {{{"file_path", "./train/a"}, {"transform_matrix", m}}, {{"file_path", "train/b.png"}, {"transform_matrix", m}}}}};
+             {"frames",
+              {{{"file_path", "./train/a"}, {"transform_matrix", m}},
+               {{"file_path", "train/b.png"}, {"transform_matrix", m}}}}};
   }
   std::string json_path() const { return (m_dir->path / "transforms_train.json").string(); }
   void write_doc() const { write_text(json_path(), m_doc.dump()); }
