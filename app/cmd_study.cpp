@@ -19,6 +19,7 @@ struct StudyArgs {
   bool json = false;
   float t_stop = kDefaultTransmittanceStop;
   std::vector<std::string> fields;
+  int grid = 64;
 };
 
 int run_quadrature(const StudyArgs& a) {
@@ -28,15 +29,18 @@ int run_quadrature(const StudyArgs& a) {
   opt.seed = a.seed;
   opt.t_stop = a.t_stop;
   opt.fields = a.fields;
+  opt.grid_resolution = a.grid;
   const std::vector<QuadratureRow> rows = run_quadrature_study(opt);
   const std::string md = quadrature_markdown(rows);
   std::filesystem::create_directories(a.out);
   const std::string dir = a.out + "/";
   const std::string header = "# Quadrature study: error against cost\n\n"
-                             "Rays: " + std::to_string(a.rays) + " per field; background (0.2, 0.3, 0.4); early termination at T < " +
+                             "Command: pleno study quadrature --rays " + std::to_string(a.rays) + "\n\nRays: " + std::to_string(a.rays) + " per field; background (0.2, 0.3, 0.4); early termination at T < " +
                              std::to_string(a.t_stop) + ".\n"
                              "N: uniform = samples/ray; hierarchical = coarse samples (+2N fine); march_* = steps per box diagonal.\n"
-                             "march_exact uses the field's exact analytic occupancy (an oracle grid); march_grid a sampled voxel grid.\n\n";
+                             "march_exact uses the field's exact analytic occupancy (an oracle grid); march_grid a sampled voxel grid (" +
+                             std::to_string(a.grid) + "^3, dilated by one cell).\n"
+                             "Times are wall clock on this machine, including sampling, field evaluation and compositing.\n\n";
   write_file_atomic(dir + "quadrature.md", header + md);
   write_file_atomic(dir + "quadrature.csv", quadrature_csv(rows));
   write_quadrature_plot(dir + "quadrature.png", rows);
@@ -60,7 +64,9 @@ Action add_study_command(CLI::App& root) {
   quad->add_option("--rays", args->rays, "Rays per field")->capture_default_str()->check(CLI::PositiveNumber);
   quad->add_option("--seed", args->seed, "Seed of the ray set")->capture_default_str();
   quad->add_option("--t-stop", args->t_stop, "Early-termination transmittance")->capture_default_str()->check(CLI::Range(0.0, 1.0));
-  quad->add_option("--field", args->fields, "Only these fields (slab, gaussian, shell, small_object)");
+  quad->add_option("--field", args->fields, "Only these fields")
+      ->check(CLI::IsMember({"slab", "gaussian", "shell", "small_object"}));
+  quad->add_option("--grid", args->grid, "Voxel occupancy grid resolution of march_grid")->capture_default_str()->check(CLI::Range(2, 512));
   quad->add_flag("--json", args->json, "Print the rows as one JSON object on the last line");
   return [args, quad] {
     if (quad->parsed()) return run_quadrature(*args);
