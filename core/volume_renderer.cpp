@@ -149,9 +149,9 @@ void composite_backward(const PackedSamples& samples, const float* sigma, const 
 
           // Pass 2: suffix sums sum_{k>i} as total - prefix, in double.
           double S = 0, pc[3] = {0, 0, 0}, pd = 0;
+          double T = 1.0;  // exp(-S), carried over from the previous sample's T_next (same value)
           for (int64_t i = b; i < tot.stop; ++i) {
             const Segment s = segment(sigma[i], t0[i], t1[i]);
-            const double T = std::exp(-S);
             const double w = T * -std::expm1(-s.tau);
             const float* c = rgb + 3 * i;
             if (w > 0.0) {
@@ -173,6 +173,7 @@ void composite_backward(const PackedSamples& samples, const float* sigma, const 
             const bool pass = s.sigma_grad && std::isfinite(s.delta) && s.delta > 0.0;
             d_sigma[i] = pass ? float(d_tau * s.delta) : 0.0f;
             for (int ch = 0; ch < 3; ++ch) d_rgb[3 * i + ch] = float(w * g[ch]);
+            T = T_next;
           }
           for (int64_t i = tot.stop; i < e; ++i) {
             d_sigma[i] = 0.0f;
