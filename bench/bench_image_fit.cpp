@@ -1,0 +1,67 @@
+// Full image-fit training iterations (encoding + MLP forward/backward + loss + Adam) at the
+// exercise configuration: a 128x103 image (starry_night.jpg at width 128; a generated image of
+// that size unless PLENO_IMAGE names a file), L = 6, MLP 128 wide, full batch. Also 2 hidden
+// layers, no encoding, and the hash grid on a 1280x1028 image with 2^18-pixel batches.
+// Counters: iters/s, s_per_10k (projected seconds for 10,000 iterations), MLP GFLOP/s.
+#include <benchmark/benchmark.h>
+
+#include <cmath>
+#include <cstdlib>
+
+#include "core/image_fit.h"
+#include "core/image_io.h"
+#include "core/thread_pool.h"
+
+namespace {
+
+using namespace pleno;
+
+ImageF make_target(int w, int h) {
+  if (const char* path = std::getenv("PLENO_IMAGE")) {
+    float s = 1;
+    ImageF img = rgb_target_for_fit(read_image(path), &s);
+    ImageF r = resize(img, w, h);
+    for (float& v : r.data) v = std::min(1.0f, std::max(0.0f, v));
+    return r;
+  }
+  ImageF img(w, h, 3);
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x)
+      for (int c = 0; c < 3; ++c)
+        img.at(x, y, c) = 0.5f + 0.4f * std::sin(0.37f * x * (c + 1) + 0.23f * y + std::sin(0.05f * x * y));
+  return img;
+}
+
+void bm_fit(benchmark::State& state, FitEncoding enc, int layers, int width, int height) {
+  ImageFitConfig c;
+  c.encoding = enc;
+  c.layers = layers;
+  ImageFitter fit(make_target(width, height), c);
+  fit.step();  // first step allocates and faults in the buffers
+  const double t0 = fit.train_seconds();
+  const int64_t it0 = fit.iteration();
+  for (auto _ : state) fit.step();
+  const double s = fit.train_seconds() - t0;
+  const double iters = double(fit.iteration() - it0);
+  const int64_t pixels = fit.config().batch > 0 ? fit.config().batch : int64_t(width) * height;
+  state.counters["iters/s"] = iters / s;
+  state.counters["s_per_10k"] = 1e4 * s / iters;
+  state.counters["MLP_GFLOP/s"] = iters * pixels * fit.flops_per_pixel_step() * 1e-9 / s;
+  state.SetLabel(std::string(fit_encoding_name(enc)) + " " + std::to_string(width) + "x" + std::to_string(height) +
+                 " MLP " + std::to_string(fit.config().layers) + "x" + std::to_string(fit.config().hidden));
+}
+
+}  // namespace
+
+BENCHMARK_CAPTURE(bm_fit, exercise_pe_3x128, FitEncoding::kFrequency, 3, 128, 103)->Unit(benchmark::kMillisecond)->MinTime(3);
+BENCHMARK_CAPTURE(bm_fit, pe_2x128, FitEncoding::kFrequency, 2, 128, 103)->Unit(benchmark::kMillisecond)->MinTime(3);
+BENCHMARK_CAPTURE(bm_fit, none_3x128, FitEncoding::kNone, 3, 128, 103)->Unit(benchmark::kMillisecond)->MinTime(3);
+BENCHMARK_CAPTURE(bm_fit, hash_2x64_full_image, FitEncoding::kHashGrid, -1, 1280, 1028)->Unit(benchmark::kMillisecond)->MinTime(5);
+
+int main(int argc, char** argv) {
+  if (const char* t = std::getenv("PLENO_THREADS")) ThreadPool::set_global_threads(std::atoi(t));
+  benchmark::Initialize(&argc, argv);
+  benchmark::RunSpecifiedBenchmarks();
+  benchmark::Shutdown();
+  return 0;
+}
