@@ -1,11 +1,165 @@
+// pleno bench DATA: trains once and evaluates the whole test split at each wall-clock budget
+// (evaluation time excluded from the training clock), beside the published reference rows.
+#include <sys/resource.h>
+
+#include <algorithm>
+#include <cstdio>
+#include <memory>
+#include <sstream>
+
 #include "app/commands.h"
+#include "core/dataset_io.h"
+#include "core/error.h"
+#include "core/evaluate.h"
+#include "core/file_util.h"
+#include "core/image_io.h"
+#include "core/log.h"
+#include "core/plot.h"
+#include "core/thread_pool.h"
+#include "core/trainer.h"
 
 namespace pleno::app {
 
+namespace {
+
+struct BenchArgs {
+  std::string data, model = "ngp", out = "runs/bench", budgets = "15,60,300";
+  int64_t batch = 1 << 16;
+  int max_views = 0, downscale = 1, threads = 0;
+  uint64_t seed = 0;
+  bool json = false;
+};
+
+struct BenchRow {
+  double seconds, psnr, ssim, samples_per_second, samples_per_ray, peak_memory_mb, render_seconds;
+  int64_t steps;
+};
+
+double peak_memory_mb() {
+  rusage ru{};
+  getrusage(RUSAGE_SELF, &ru);
+  return ru.ru_maxrss / 1024.0;
+}
+
+std::vector<double> parse_budgets(const std::string& s) {
+  std::vector<double> out;
+  std::stringstream ss(s);
+  std::string item;
+  while (std::getline(ss, item, ',')) {
+    try {
+      double v = std::stod(item);
+      if (!(v > 0)) throw std::invalid_argument("");
+      out.push_back(v);
+    } catch (const std::exception&) {
+      throw UsageError("--budgets: expected positive seconds separated by commas, got \"" + s + "\"");
+    }
+  }
+  if (out.empty()) throw UsageError("--budgets: expected at least one budget");
+  std::sort(out.begin(), out.end());
+  return out;
+}
+
+void write_psnr_plot(const std::string& path, const std::vector<BenchRow>& rows, const std::string& model) {
+  PlotSeries ours;
+  ours.name = "Pleno " + model + ", 2 CPU cores";
+  ours.markers = true;
+  for (const auto& r : rows) {
+    ours.x.push_back(r.seconds);
+    ours.y.push_back(r.psnr);
+  }
+  // Published, full-resolution lego on an RTX 3090 (DESIGN.md section 6): for orientation only.
+  PlotSeries ngp;
+  ngp.name = "Instant-NGP, RTX 3090 (published)";
+  ngp.x = {1, 5, 15, 60, 300};
+  ngp.y = {18.8, 30.1, 33.7, 35.6, 36.4};
+  ngp.markers = true;
+  PlotOptions o;
+  o.title = "Test PSNR against training time";
+  o.x_label = "training seconds";
+  o.y_label = "PSNR (dB)";
+  o.log_x = true;
+  write_png(path, plot_lines({ours, ngp}, o));
+}
+
+int run_bench(const BenchArgs& a) {
+  const std::vector<double> budgets = parse_budgets(a.budgets);
+  if (a.threads > 0) ThreadPool::set_global_threads(a.threads);
+  DatasetOptions dopts;
+  dopts.downscale = a.downscale;
+  auto data = std::make_shared<const Dataset>(load_dataset(a.data, dopts));
+  const std::vector<View>& views = data->test.empty() ? data->val : data->test;
+  if (views.empty()) throw Error(error_text(a.data, "test", "the dataset has no test or val views to evaluate"));
+  TrainerOptions o;
+  o.model = a.model;
+  o.target_samples = a.batch;
+  o.seed = a.seed;
+  Trainer trainer(data, o);
+  std::vector<BenchRow> rows;
+  double train_seconds = 0;
+  int64_t samples = 0;
+  for (double budget : budgets) {
+    while (train_seconds < budget) {
+      StepStats s = trainer.step();
+      train_seconds += s.seconds;
+      samples += s.samples;
+    }
+    EvalOptions eo;
+    eo.max_views = a.max_views;
+    EvalResult er = evaluate(trainer.model(), *data, views, eo);
+    rows.push_back({train_seconds, er.mean_psnr, er.mean_ssim, samples / train_seconds, er.mean_samples_per_ray,
+                    peak_memory_mb(), er.mean_render_seconds, trainer.steps()});
+    std::fprintf(stderr, "%.0f s: %lld steps, test PSNR %.2f dB, SSIM %.4f\n", budget, (long long)trainer.steps(),
+                 er.mean_psnr, er.mean_ssim);
+  }
+
+  std::string md = "| system | budget (s) | steps | PSNR (dB) | SSIM | samples/s | samples/ray | peak memory (MB) | render s/view |\n"
+                   "| --- | --- | --- | --- | --- | --- | --- | --- | --- |\n";
+  for (const auto& r : rows)
+    md += strprintf("| Pleno %s (2 CPU cores) | %.0f | %lld | %.2f | %.4f | %.2fM | %.1f | %.0f | %.2f |\n", a.model.c_str(),
+                    r.seconds, (long long)r.steps, r.psnr, r.ssim, r.samples_per_second / 1e6, r.samples_per_ray,
+                    r.peak_memory_mb, r.render_seconds);
+  md += "| NeRF (Mildenhall 2020), 800x800 lego | 1-2 days, V100 | | 32.54 | | | | | |\n"
+        "| Instant-NGP, 800x800 lego | 1 / 5 / 15 / 60 / 300, RTX 3090 | | 18.8 / 30.1 / 33.7 / 35.6 / 36.4 | | | | | |\n"
+        "| Plenoxels, 800x800 lego | ~660, GPU | | 34.1 | | | | | |\n"
+        "| TensoRF, 800x800 lego | ~1020, GPU | | 36.46 | | | | | |\n"
+        "| 3D Gaussian Splatting, 800x800 lego | A6000 | | 35.78 | | | | | |\n";
+  std::printf("%s", md.c_str());
+
+  std::string csv = "seconds,steps,psnr,ssim,samples_per_second,samples_per_ray,peak_memory_mb,render_seconds_per_view\n";
+  nlohmann::json results = nlohmann::json::array();
+  for (const auto& r : rows) {
+    csv += strprintf("%.2f,%lld,%.4f,%.5f,%.0f,%.2f,%.1f,%.3f\n", r.seconds, (long long)r.steps, r.psnr, r.ssim,
+                     r.samples_per_second, r.samples_per_ray, r.peak_memory_mb, r.render_seconds);
+    results.push_back({{"seconds", r.seconds}, {"steps", r.steps}, {"psnr", r.psnr}, {"ssim", r.ssim},
+                       {"samples_per_second", r.samples_per_second}, {"samples_per_ray", r.samples_per_ray},
+                       {"peak_memory_mb", r.peak_memory_mb}, {"render_seconds_per_view", r.render_seconds}});
+  }
+  nlohmann::json summary = {{"model", a.model}, {"dataset", a.data}, {"test_views", views.size()}, {"results", results}};
+  write_file_atomic(a.out + "/bench.md", md);
+  write_file_atomic(a.out + "/bench.csv", csv);
+  write_file_atomic(a.out + "/bench.json", summary.dump(2) + "\n");
+  write_psnr_plot(a.out + "/bench_psnr.png", rows, a.model);
+  std::printf("wrote %s/bench.md, bench.csv, bench.json and bench_psnr.png\n", a.out.c_str());
+  if (a.json) std::printf("%s\n", nlohmann::json({{"model", a.model}, {"results", results}}).dump().c_str());
+  return 0;
+}
+
+}  // namespace
+
 Action add_bench_command(CLI::App& root) {
-  CLI::App* sub = root.add_subcommand("bench", "The training benchmark (issue 5) [not built yet]");
-  sub->allow_extras();
-  return [] { return not_built_yet("bench", "the training benchmark (issue 5)"); };
+  auto a = std::make_shared<BenchArgs>();
+  CLI::App* sub = root.add_subcommand("bench", "Train once and evaluate the full test split at wall-clock budgets");
+  sub->add_option("DATA", a->data, "Dataset folder or builtin:default")->required();
+  sub->add_option("--budgets", a->budgets, "Training seconds at which to evaluate, comma separated")->capture_default_str();
+  sub->add_option("--model", a->model, "Model: ngp")->check(CLI::IsMember({"ngp"}))->capture_default_str();
+  sub->add_option("--out", a->out, "Output folder")->capture_default_str();
+  sub->add_option("--batch", a->batch, "Target samples per step")->capture_default_str();
+  sub->add_option("--max-views", a->max_views, "Evaluate at most this many test views (0: all)");
+  sub->add_option("--downscale", a->downscale, "Downscale images by this factor")->check(CLI::Range(1, 64));
+  sub->add_option("--threads", a->threads, "Worker threads (0: all cores)");
+  sub->add_option("--seed", a->seed, "Random seed");
+  sub->add_flag("--json", a->json, "Last stdout line: a JSON object with the results");
+  return [a] { return run_bench(*a); };
 }
 
 }  // namespace pleno::app

@@ -1,11 +1,58 @@
+#include <cstdio>
+#include <memory>
+
 #include "app/commands.h"
+#include "core/dataset_io.h"
+#include "core/error.h"
+#include "core/evaluate.h"
+#include "core/snapshot.h"
+#include "core/trainer.h"
 
 namespace pleno::app {
 
+namespace {
+struct EvalArgs {
+  std::string snapshot, data, split = "test", out;
+  int max_views = 0;
+  int downscale = 1;
+  bool json = false;
+};
+
+int run_eval(const EvalArgs& a) {
+  Snapshot snap = load_snapshot(a.snapshot);
+  std::unique_ptr<NerfModel> model = model_from_snapshot(snap);
+  DatasetOptions dopts;
+  dopts.downscale = a.downscale;
+  Dataset data = load_dataset(a.data, dopts);
+  const std::vector<View>& views = a.split == "train" ? data.train : a.split == "val" ? data.val : data.test;
+  if (views.empty()) throw Error(error_text(a.data, a.split, "the dataset has no views in this split"));
+  EvalOptions eo;
+  eo.max_views = a.max_views;
+  eo.image_dir = a.out;
+  EvalResult r = evaluate(*model, data, views, eo);
+  for (const auto& v : r.views) std::printf("%-28s PSNR %6.2f dB  SSIM %.4f  %.2f s\n", v.name.c_str(), v.psnr, v.ssim, v.render_seconds);
+  std::printf("mean over %zu %s views: PSNR %.2f dB, SSIM %.4f, %.2f s per view, %.1f samples per ray\n", r.views.size(),
+              a.split.c_str(), r.mean_psnr, r.mean_ssim, r.mean_render_seconds, r.mean_samples_per_ray);
+  if (!a.out.empty()) std::printf("wrote renders and error images to %s\n", a.out.c_str());
+  if (a.json) {
+    nlohmann::json j = {{"psnr", r.mean_psnr}, {"ssim", r.mean_ssim}, {"views", r.views.size()}};
+    std::printf("%s\n", j.dump().c_str());
+  }
+  return 0;
+}
+}  // namespace
+
 Action add_eval_command(CLI::App& root) {
-  CLI::App* sub = root.add_subcommand("eval", "Evaluation (issue 5) [not built yet]");
-  sub->allow_extras();
-  return [] { return not_built_yet("eval", "evaluation (issue 5)"); };
+  auto a = std::make_shared<EvalArgs>();
+  CLI::App* sub = root.add_subcommand("eval", "Evaluate a snapshot: PSNR/SSIM per view and mean, renders and error images");
+  sub->add_option("SNAPSHOT", a->snapshot, "Snapshot file (.pleno)")->required();
+  sub->add_option("DATA", a->data, "Dataset folder or builtin:default")->required();
+  sub->add_option("--split", a->split, "Split to evaluate")->check(CLI::IsMember({"test", "val", "train"}))->capture_default_str();
+  sub->add_option("--out", a->out, "Folder for renders and error images");
+  sub->add_option("--max-views", a->max_views, "Evaluate at most this many views (0: all)");
+  sub->add_option("--downscale", a->downscale, "Downscale images by this factor")->check(CLI::Range(1, 64));
+  sub->add_flag("--json", a->json, "Last stdout line: {\"psnr\", \"ssim\", \"views\"}");
+  return [a] { return run_eval(*a); };
 }
 
 }  // namespace pleno::app

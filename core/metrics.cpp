@@ -28,11 +28,6 @@ double image_mse(const ImageF& a, const ImageF& b) {
   return sum / (3.0 * double(n));
 }
 
-double psnr_from_mse(double mse) {
-  if (!(mse > 0)) return std::numeric_limits<double>::infinity();
-  return -10.0 * std::log10(mse);
-}
-
 double image_ssim(const ImageF& a, const ImageF& b) {
   check_same(a, b);
   const int w = a.width, h = a.height;

@@ -2,13 +2,12 @@
 // Image-quality metrics as the NeRF papers report them. Images are float RGB(A) in [0, 1];
 // only the first three channels are compared.
 #include "core/image.h"
+#include "core/loss.h"  // psnr_from_mse
 
 namespace pleno {
 
 // Mean squared error over the RGB channels of two same-sized images.
 double image_mse(const ImageF& a, const ImageF& b);
-// 10 log10(1 / mse); +inf when the images are identical (callers that tabulate cap it).
-double psnr_from_mse(double mse);
 // PSNR of a against b.
 inline double image_psnr(const ImageF& a, const ImageF& b) { return psnr_from_mse(image_mse(a, b)); }
 

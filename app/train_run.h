@@ -1,0 +1,27 @@
+#pragma once
+// The headless training job shared by `pleno train` and the default job without a display.
+#include <cstdint>
+#include <string>
+
+namespace pleno::app {
+
+struct TrainArgs {
+  std::string data = "builtin:default";
+  std::string model = "ngp";
+  double seconds = 0;      // training wall-clock budget (0 = use steps)
+  int64_t steps = 0;       // step budget (0 = use seconds)
+  std::string out = "runs/train";
+  double eval_every = 0;   // seconds of training between test evaluations (0 = only at the end)
+  int eval_views = 8;      // views per intermediate evaluation (the final one uses all)
+  int64_t batch = 1 << 16; // target samples per step
+  float lr = 1e-2f;
+  uint64_t seed = 0;
+  int threads = 0;
+  int downscale = 1;
+  bool json = false;
+  std::string resume;      // snapshot to resume from
+};
+
+int run_training(const TrainArgs& args);
+
+}  // namespace pleno::app

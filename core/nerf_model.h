@@ -1,0 +1,69 @@
+#pragma once
+// A trained (or training) radiance field with everything needed to render it: the field
+// network and its parameters, the occupancy grid that says where to sample, and the scene box
+// that maps world space onto the field's [0, 1]^3.
+#include <Eigen/Geometry>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <vector>
+
+#include "core/camera.h"
+#include "core/field.h"
+#include "core/image.h"
+#include "core/occupancy_grid.h"
+
+namespace pleno {
+
+struct RenderOptions {
+  Eigen::Vector3f background{1.0f, 1.0f, 1.0f};
+  float transmittance_stop = 1e-4f;  // early ray termination
+  int max_samples_per_ray = 1024;
+  int rays_per_batch = 1 << 14;      // rays marched and evaluated together
+};
+
+struct RenderedImage {
+  ImageF rgb;                  // [h, w, 3], composited on the background
+  std::vector<float> opacity;  // [h * w]
+  std::vector<float> depth;    // [h * w], mean hit distance (composited depth / opacity); +inf where opacity is 0
+  std::vector<float> samples;  // [h * w], field evaluations spent on each pixel
+};
+
+class NerfModel {
+ public:
+  NerfModel(const nlohmann::json& field_config, const Eigen::AlignedBox3d& aabb, int occupancy_resolution = 128);
+  NerfModel(const NerfModel& other);
+
+  const Field& field() const { return *m_field; }
+  const Eigen::AlignedBox3d& aabb() const { return m_aabb; }
+  std::vector<float>& params() { return m_params; }
+  const std::vector<float>& params() const { return m_params; }
+  OccupancyGrid& grid() { return m_grid; }
+  const OccupancyGrid& grid() const { return m_grid; }
+
+  // Marching step in world units: sqrt(3) / 1024 of the box's largest side (instant-ngp).
+  float step_size() const { return m_step; }
+  // World point -> field box [0, 1]^3.
+  Eigen::Vector3f to_unit(const Eigen::Vector3f& p) const;
+
+  // Marches one ray through the occupancy grid: writes (t0, t1) pairs and returns their count.
+  int march(const Eigen::Vector3f& origin, const Eigen::Vector3f& dir, float near, float jitter, int max_samples,
+            float* t_out) const;
+
+  RenderedImage render(const Intrinsics& intr, const Pose& c2w, const RenderOptions& opts = {}) const;
+
+  // Density at world points (for slices, meshing, the grid update).
+  void density_world(const float* pos_world, int64_t n, float* sigma) const;
+  // Refreshes the occupancy grid from the field.
+  void update_grid(uint64_t seed, float decay, float fraction);
+
+ private:
+  std::unique_ptr<Field> m_field;
+  Eigen::AlignedBox3d m_aabb;
+  Eigen::AlignedBox3f m_box;
+  Eigen::Vector3f m_min, m_inv_size;
+  float m_step;
+  std::vector<float> m_params;
+  OccupancyGrid m_grid;
+};
+
+}  // namespace pleno

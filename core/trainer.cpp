@@ -1,0 +1,307 @@
+#include "core/trainer.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cstring>
+#include <cmath>
+#include <random>
+
+#include "core/error.h"
+#include "core/log.h"
+#include "core/metrics.h"
+#include "core/rays.h"
+#include "core/thread_pool.h"
+#include "core/volume_renderer.h"
+
+namespace pleno {
+
+nlohmann::json TrainerOptions::to_json() const {
+  return {{"model", model},
+          {"field_overrides", field_overrides},
+          {"target_samples", target_samples},
+          {"max_rays", max_rays},
+          {"max_samples_per_ray", max_samples_per_ray},
+          {"occupancy_resolution", occupancy_resolution},
+          {"occupancy_every", occupancy_every},
+          {"occupancy_warmup", occupancy_warmup},
+          {"occupancy_decay", occupancy_decay},
+          {"lr", lr},
+          {"beta1", beta1},
+          {"beta2", beta2},
+          {"eps", eps},
+          {"weight_decay", weight_decay},
+          {"random_background", random_background},
+          {"transmittance_stop", transmittance_stop},
+          {"seed", seed}};
+}
+
+TrainerOptions TrainerOptions::from_json(const nlohmann::json& j) {
+  TrainerOptions o;
+  o.model = j.value("model", o.model);
+  o.field_overrides = j.value("field_overrides", o.field_overrides);
+  o.target_samples = j.value("target_samples", o.target_samples);
+  o.max_rays = j.value("max_rays", o.max_rays);
+  o.max_samples_per_ray = j.value("max_samples_per_ray", o.max_samples_per_ray);
+  o.occupancy_resolution = j.value("occupancy_resolution", o.occupancy_resolution);
+  o.occupancy_every = j.value("occupancy_every", o.occupancy_every);
+  o.occupancy_warmup = j.value("occupancy_warmup", o.occupancy_warmup);
+  o.occupancy_decay = j.value("occupancy_decay", o.occupancy_decay);
+  o.lr = j.value("lr", o.lr);
+  o.beta1 = j.value("beta1", o.beta1);
+  o.beta2 = j.value("beta2", o.beta2);
+  o.eps = j.value("eps", o.eps);
+  o.weight_decay = j.value("weight_decay", o.weight_decay);
+  o.random_background = j.value("random_background", o.random_background);
+  o.transmittance_stop = j.value("transmittance_stop", o.transmittance_stop);
+  o.seed = j.value("seed", o.seed);
+  return o;
+}
+
+namespace {
+
+nlohmann::json field_config_for(const TrainerOptions& o) {
+  nlohmann::json cfg = default_field_config(o.model);
+  cfg.merge_patch(o.field_overrides);
+  return cfg;
+}
+
+AdamConfig adam_options(const TrainerOptions& o) {
+  AdamConfig a;
+  a.lr = o.lr;
+  a.beta1 = o.beta1;
+  a.beta2 = o.beta2;
+  a.eps = o.eps;
+  a.weight_decay = o.weight_decay;
+  return a;
+}
+
+// Per-ray random stream independent of thread scheduling: (seed, step, ray).
+uint64_t mix(uint64_t a, uint64_t b) {
+  uint64_t x = a * 0x9E3779B97F4A7C15ull ^ (b + 0x632BE59BD9B4E019ull + (a << 6) + (a >> 2));
+  x ^= x >> 31;
+  x *= 0xBF58476D1CE4E5B9ull;
+  x ^= x >> 27;
+  return x;
+}
+
+// The optimiser state as the snapshot's float section: [4 header words][m][v][sparse entry
+// steps]; integers are stored bit for bit (memcpy), not converted.
+std::vector<float> pack_adam_state(const Adam& adam) {
+  std::vector<float> out;
+  auto put_u32 = [&](uint32_t v) {
+    float f;
+    std::memcpy(&f, &v, 4);
+    out.push_back(f);
+  };
+  put_u32(uint32_t(adam.steps()));
+  put_u32(uint32_t(adam.steps() >> 32));
+  put_u32(uint32_t(adam.skipped_steps()));
+  put_u32(uint32_t(adam.skipped_steps() >> 32));
+  out.insert(out.end(), adam.first_moment().begin(), adam.first_moment().end());
+  out.insert(out.end(), adam.second_moment().begin(), adam.second_moment().end());
+  for (uint32_t e : adam.sparse_entry_steps()) put_u32(e);
+  return out;
+}
+
+void unpack_adam_state(const std::vector<float>& in, Adam* adam) {
+  const size_t n = adam->n_params(), ne = adam->sparse_entry_steps().size();
+  if (in.size() != 4 + 2 * n + ne)
+    throw Error(error_text("snapshot", "optimizer_state", "size " + std::to_string(in.size()) + " does not match the model (expected " +
+                                                               std::to_string(4 + 2 * n + ne) + ")"));
+  auto get_u32 = [&](size_t i) {
+    uint32_t v;
+    std::memcpy(&v, &in[i], 4);
+    return v;
+  };
+  const int64_t steps = int64_t(get_u32(0)) | (int64_t(get_u32(1)) << 32);
+  const int64_t skipped = int64_t(get_u32(2)) | (int64_t(get_u32(3)) << 32);
+  std::vector<float> m(in.begin() + 4, in.begin() + 4 + long(n)), v(in.begin() + 4 + long(n), in.begin() + 4 + 2 * long(n));
+  std::vector<uint32_t> e(ne);
+  for (size_t i = 0; i < ne; ++i) e[i] = get_u32(4 + 2 * n + i);
+  adam->set_state(steps, skipped, std::move(m), std::move(v), std::move(e));
+}
+
+}  // namespace
+
+Trainer::Trainer(std::shared_ptr<const Dataset> dataset, const TrainerOptions& options)
+    : m_dataset(std::move(dataset)), m_options(options) {
+  if (!m_dataset || m_dataset->train.empty()) throw Error("trainer: the dataset has no training views");
+  m_model = std::make_unique<NerfModel>(field_config_for(m_options), m_dataset->aabb, m_options.occupancy_resolution);
+  m_model->field().init_params(m_model->params().data(), m_options.seed + 1);
+  init();
+}
+
+Trainer::Trainer(std::shared_ptr<const Dataset> dataset, const Snapshot& snap) : m_dataset(std::move(dataset)) {
+  if (!m_dataset || m_dataset->train.empty()) throw Error("trainer: the dataset has no training views");
+  m_options = TrainerOptions::from_json(snap.config.value("trainer", nlohmann::json::object()));
+  m_model = model_from_snapshot(snap);
+  m_step = snap.config.value("step", int64_t(0));
+  m_samples_per_ray = snap.config.value("samples_per_ray", 16.0);
+  init();
+  if (!snap.optimizer_state.empty()) unpack_adam_state(snap.optimizer_state, m_adam.get());
+}
+
+void Trainer::init() {
+  m_adam = std::make_unique<Adam>(m_model->params().size(), m_model->field().param_groups(), adam_options(m_options));
+  m_grads.assign(m_model->params().size(), 0.0f);
+}
+
+Snapshot Trainer::snapshot() const {
+  Snapshot s;
+  s.config = {{"field", m_model->field().config()},
+              {"trainer", m_options.to_json()},
+              {"aabb", {m_model->aabb().min().x(), m_model->aabb().min().y(), m_model->aabb().min().z(),
+                        m_model->aabb().max().x(), m_model->aabb().max().y(), m_model->aabb().max().z()}},
+              {"step", m_step},
+              {"samples_per_ray", m_samples_per_ray},
+              {"dataset", m_dataset->source}};
+  s.params = m_model->params();
+  s.optimizer_state = pack_adam_state(*m_adam);
+  s.occupancy_resolution = m_model->grid().resolution();
+  s.occupancy_updates = m_model->grid().updates();
+  s.occupancy = m_model->grid().values();
+  return s;
+}
+
+std::unique_ptr<NerfModel> model_from_snapshot(const Snapshot& snap) {
+  const nlohmann::json& c = snap.config;
+  if (!c.contains("field") || !c.contains("aabb") || !c["aabb"].is_array() || c["aabb"].size() != 6)
+    throw Error(error_text("snapshot", "config", "missing \"field\" or a 6-number \"aabb\""));
+  Eigen::AlignedBox3d box(Eigen::Vector3d(c["aabb"][0], c["aabb"][1], c["aabb"][2]),
+                          Eigen::Vector3d(c["aabb"][3], c["aabb"][4], c["aabb"][5]));
+  auto model = std::make_unique<NerfModel>(c["field"], box, std::max(1, snap.occupancy_resolution));
+  if (snap.params.size() != model->params().size())
+    throw Error(error_text("snapshot", "params",
+                           "holds " + std::to_string(snap.params.size()) + " parameters but its field config needs " +
+                               std::to_string(model->params().size())));
+  model->params() = snap.params;
+  if (snap.occupancy_resolution > 0) model->grid().set_state(snap.occupancy, snap.occupancy_updates);
+  return model;
+}
+
+StepStats Trainer::step() {
+  const auto t_start = std::chrono::steady_clock::now();
+  StepStats stats;
+  NerfModel& model = *m_model;
+  const Dataset& data = *m_dataset;
+  const int max_s = m_options.max_samples_per_ray;
+  const int n_rays_marched = int(std::clamp<double>(
+      double(m_options.target_samples) / std::max(1.0, m_samples_per_ray), 64.0, double(m_options.max_rays)));
+  const uint64_t step_seed = mix(m_options.seed, uint64_t(m_step));
+
+  // 1. Rays: random pixels of random training views, jittered within the pixel; targets.
+  std::vector<Eigen::Vector3f> origins(n_rays_marched), dirs(n_rays_marched), target(n_rays_marched),
+      background(n_rays_marched);
+  std::vector<float> t_buf(static_cast<size_t>(n_rays_marched) * max_s * 2);
+  std::vector<int> counts(n_rays_marched);
+  ThreadPool::global().parallel_for(n_rays_marched, [&](int64_t b, int64_t e, int) {
+    for (int64_t r = b; r < e; ++r) {
+      std::mt19937_64 rng(mix(step_seed, uint64_t(r)));
+      std::uniform_real_distribution<float> u(0.0f, 1.0f);
+      const View& v = data.train[size_t(rng() % data.train.size())];
+      const int x = int(rng() % uint64_t(v.width())), y = int(rng() % uint64_t(v.height()));
+      const Ray ray = pixel_ray(v.intrinsics, v.c2w, x + u(rng), y + u(rng));
+      origins[r] = ray.origin;
+      dirs[r] = ray.direction;
+      Eigen::Vector3f bg = data.background;
+      if (m_options.random_background && v.channels() == 4) bg = Eigen::Vector3f(u(rng), u(rng), u(rng));
+      const float alpha = v.channels() == 4 ? v.value(x, y, 3) : 1.0f;
+      for (int c = 0; c < 3; ++c) target[r][c] = v.value(x, y, c) * alpha + bg[c] * (1.0f - alpha);
+      background[r] = bg;
+      counts[r] = model.march(origins[r], dirs[r], float(data.near), u(rng), max_s, &t_buf[size_t(r) * max_s * 2]);
+    }
+  }, 64);
+
+  // 2. Pack samples, keeping only as many rays as fit the sample budget (the running estimate of
+  //    samples per ray is off while the grid changes; early on every cell is occupied).
+  std::vector<int64_t> offsets(static_cast<size_t>(n_rays_marched) + 1, 0);
+  int n_rays = 0;
+  while (n_rays < n_rays_marched && (n_rays == 0 || offsets[n_rays] + counts[n_rays] <= m_options.target_samples)) {
+    offsets[n_rays + 1] = offsets[n_rays] + counts[n_rays];
+    ++n_rays;
+  }
+  offsets.resize(static_cast<size_t>(n_rays) + 1);
+  const int64_t ns = offsets[n_rays];
+  std::vector<float> pos(static_cast<size_t>(ns) * 3), sdir(static_cast<size_t>(ns) * 3), t01(static_cast<size_t>(ns) * 2);
+  ThreadPool::global().parallel_for(n_rays, [&](int64_t b, int64_t e, int) {
+    for (int64_t r = b; r < e; ++r)
+      for (int k = 0; k < counts[r]; ++k) {
+        const float* t = &t_buf[(size_t(r) * max_s + k) * 2];
+        const int64_t s = offsets[r] + k;
+        const Eigen::Vector3f p = model.to_unit(origins[r] + dirs[r] * (0.5f * (t[0] + t[1])));
+        for (int a = 0; a < 3; ++a) {
+          pos[s * 3 + a] = std::clamp(p[a], 0.0f, 1.0f);
+          sdir[s * 3 + a] = dirs[r][a];
+        }
+        t01[s * 2] = t[0];
+        t01[s * 2 + 1] = t[1];
+      }
+  }, 64);
+
+  // 3. Field forward, composite, loss and its gradient per ray, composite backward.
+  std::vector<float> sigma(static_cast<size_t>(ns)), rgb(static_cast<size_t>(ns) * 3), d_sigma(static_cast<size_t>(ns), 0.0f), d_rgb(static_cast<size_t>(ns) * 3, 0.0f);
+  std::unique_ptr<FieldContext> ctx;
+  if (ns > 0) ctx = model.field().forward(pos.data(), sdir.data(), ns, model.params().data(), sigma.data(), rgb.data(), true);
+  std::vector<float> t0s(static_cast<size_t>(ns)), t1s(static_cast<size_t>(ns)), bg_flat(static_cast<size_t>(n_rays) * 3);
+  for (int64_t s = 0; s < ns; ++s) {
+    t0s[s] = t01[s * 2];
+    t1s[s] = t01[s * 2 + 1];
+  }
+  for (int r = 0; r < n_rays; ++r)
+    for (int c = 0; c < 3; ++c) bg_flat[size_t(r) * 3 + c] = background[r][c];
+  const PackedSamples packed{n_rays, offsets.data(), t0s.data(), t1s.data()};
+  CompositeOptions copts;
+  copts.t_stop = m_options.transmittance_stop;
+  copts.background_per_ray = bg_flat.data();
+  std::vector<float> pred(static_cast<size_t>(n_rays) * 3), d_pred(static_cast<size_t>(n_rays) * 3);
+  CompositeOutputs couts;
+  couts.rgb = pred.data();
+  composite_forward(packed, sigma.data(), rgb.data(), copts, couts);
+  // Loss: mean squared error over rays and channels; its gradient wrt the composited colour.
+  double loss = 0;
+  const float loss_scale = 2.0f / (3.0f * float(n_rays));
+  for (int r = 0; r < n_rays; ++r)
+    for (int c = 0; c < 3; ++c) {
+      const float diff = pred[size_t(r) * 3 + c] - target[r][c];
+      loss += double(diff) * diff;
+      d_pred[size_t(r) * 3 + c] = loss_scale * diff;
+    }
+  loss /= 3.0 * n_rays;
+  if (ns > 0)
+    composite_backward(packed, sigma.data(), rgb.data(), copts, d_pred.data(), nullptr, nullptr, d_sigma.data(),
+                       d_rgb.data());
+
+  stats.rays = n_rays;
+  stats.samples = ns;
+  stats.loss = loss;
+  stats.psnr = psnr_from_mse(loss);
+
+  // 4. Backward through the field and one optimiser step (skipped when anything is non-finite
+  //    or when no ray hit the scene box).
+  bool applied = false;
+  if (ns > 0 && std::isfinite(loss)) {
+    std::fill(m_grads.begin(), m_grads.end(), 0.0f);
+    model.field().backward(ctx.get(), pos.data(), sdir.data(), ns, model.params().data(), d_sigma.data(), d_rgb.data(),
+                           m_grads.data());
+    applied = m_adam->step(model.params().data(), m_grads.data());
+  }
+  if (!applied) {
+    ++m_skipped;
+    stats.skipped = true;
+  }
+  ++m_step;
+
+  // 5. Batch sizing and the occupancy grid.
+  int64_t marched = 0;
+  for (int c : counts) marched += c;
+  m_samples_per_ray = 0.8 * m_samples_per_ray + 0.2 * std::max(1.0, double(marched) / n_rays_marched);
+  if (m_step % m_options.occupancy_every == 0) {
+    const float fraction = m_step < m_options.occupancy_warmup ? 1.0f : 0.25f;
+    model.update_grid(mix(step_seed, 0xC0FFEE), m_options.occupancy_decay, fraction);
+  }
+  stats.step = m_step;
+  stats.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
+  return stats;
+}
+
+}  // namespace pleno
