@@ -40,13 +40,16 @@ void BM_CompositeForward(benchmark::State& st) {
   Data d = make_data(n_rays, int(st.range(0)), float(st.range(1)));
   CompositeOptions o;
   o.t_stop = float(st.range(2)) * 1e-6f;
-  std::vector<float> rgb(static_cast<size_t>(n_rays) * 3), op(static_cast<size_t>(n_rays)), depth(static_cast<size_t>(n_rays));
+  std::vector<float> rgb(static_cast<size_t>(n_rays) * 3), op(static_cast<size_t>(n_rays)),
+      depth(static_cast<size_t>(n_rays));
   for (auto _ : st) {
-    composite_forward(d.samples.view(), d.sigma.data(), d.rgb.data(), o, CompositeOutputs{rgb.data(), op.data(), depth.data()});
+    composite_forward(d.samples.view(), d.sigma.data(), d.rgb.data(), o,
+                      CompositeOutputs{rgb.data(), op.data(), depth.data()});
     benchmark::DoNotOptimize(rgb.data());
   }
   st.SetItemsProcessed(st.iterations() * d.samples.n_samples());
-  st.counters["samples/s"] = benchmark::Counter(double(st.iterations() * d.samples.n_samples()), benchmark::Counter::kIsRate);
+  st.counters["samples/s"] =
+      benchmark::Counter(double(st.iterations() * d.samples.n_samples()), benchmark::Counter::kIsRate);
 }
 
 void BM_CompositeBackward(benchmark::State& st) {
@@ -56,11 +59,12 @@ void BM_CompositeBackward(benchmark::State& st) {
   o.t_stop = float(st.range(2)) * 1e-6f;
   std::vector<float> d_sigma(d.sigma.size()), d_rgb(d.rgb.size());
   for (auto _ : st) {
-    composite_backward(d.samples.view(), d.sigma.data(), d.rgb.data(), o, d.g_rgb.data(), d.g_o.data(), nullptr, d_sigma.data(),
-                       d_rgb.data());
+    composite_backward(d.samples.view(), d.sigma.data(), d.rgb.data(), o, d.g_rgb.data(), d.g_o.data(), nullptr,
+                       d_sigma.data(), d_rgb.data());
     benchmark::DoNotOptimize(d_sigma.data());
   }
-  st.counters["samples/s"] = benchmark::Counter(double(st.iterations() * d.samples.n_samples()), benchmark::Counter::kIsRate);
+  st.counters["samples/s"] =
+      benchmark::Counter(double(st.iterations() * d.samples.n_samples()), benchmark::Counter::kIsRate);
 }
 
 void BM_SampleStratified(benchmark::State& st) {
@@ -78,8 +82,18 @@ void BM_SampleStratified(benchmark::State& st) {
 
 // Transparent rays (optical depth 0.5: no termination possible) measure the raw per-sample cost;
 // opaque rays (depth 20) show what early termination at 1e-4 saves.
-BENCHMARK(BM_CompositeForward)->Args({64, 1, 0})->Args({256, 1, 0})->Args({256, 20, 0})->Args({256, 20, 100})->UseRealTime();
-BENCHMARK(BM_CompositeBackward)->Args({64, 1, 0})->Args({256, 1, 0})->Args({256, 20, 0})->Args({256, 20, 100})->UseRealTime();
+BENCHMARK(BM_CompositeForward)
+    ->Args({64, 1, 0})
+    ->Args({256, 1, 0})
+    ->Args({256, 20, 0})
+    ->Args({256, 20, 100})
+    ->UseRealTime();
+BENCHMARK(BM_CompositeBackward)
+    ->Args({64, 1, 0})
+    ->Args({256, 1, 0})
+    ->Args({256, 20, 0})
+    ->Args({256, 20, 100})
+    ->UseRealTime();
 BENCHMARK(BM_SampleStratified)->Arg(64)->Arg(256)->UseRealTime();
 
 BENCHMARK_MAIN();

@@ -13,7 +13,8 @@ struct Interval {
 };
 
 // Slab test in double over a closed box; returns false when the intersection is empty.
-bool clip_box(const Eigen::Vector3d& o, const Eigen::Vector3d& d, const Eigen::AlignedBox3d& box, double* tn, double* tf) {
+bool clip_box(const Eigen::Vector3d& o, const Eigen::Vector3d& d, const Eigen::AlignedBox3d& box, double* tn,
+              double* tf) {
   double a = *tn, b = *tf;
   for (int k = 0; k < 3; ++k) {
     if (d[k] == 0.0) {
@@ -62,7 +63,12 @@ class BoxField final : public AnalyticField {
  public:
   BoxField(std::string name, const Eigen::AlignedBox3d& scene, const Eigen::AlignedBox3d& object, double sigma,
            const AffineColour& colour, const Eigen::AlignedBox3d& interest)
-      : m_name(std::move(name)), m_scene(scene), m_object(object), m_sigma(sigma), m_colour(colour), m_interest(interest) {}
+      : m_name(std::move(name)),
+        m_scene(scene),
+        m_object(object),
+        m_sigma(sigma),
+        m_colour(colour),
+        m_interest(interest) {}
   std::string name() const override { return m_name; }
   Eigen::AlignedBox3f bounds() const override { return m_scene.cast<float>(); }
   Eigen::AlignedBox3f interest() const override { return m_interest.cast<float>(); }
@@ -160,8 +166,8 @@ double erf_diff(double x0, double x1) {
 
 class GaussianField final : public AnalyticField {
  public:
-  GaussianField(std::string name, const Eigen::AlignedBox3d& scene, const Eigen::Vector3d& centre, double s, double amplitude,
-                const Eigen::Vector3d& colour)
+  GaussianField(std::string name, const Eigen::AlignedBox3d& scene, const Eigen::Vector3d& centre, double s,
+                double amplitude, const Eigen::Vector3d& colour)
       : m_name(std::move(name)), m_scene(scene), m_centre(centre), m_s(s), m_amp(amplitude), m_colour(colour) {}
   std::string name() const override { return m_name; }
   Eigen::AlignedBox3f bounds() const override { return m_scene.cast<float>(); }
@@ -179,8 +185,8 @@ class GaussianField final : public AnalyticField {
   void exact(const Eigen::Vector3d& o, const Eigen::Vector3d& d, double tn, double tf, const Eigen::Vector3d& bg,
              Eigen::Vector3d* rgb, double* opacity) const override {
     const Eigen::Vector3d oc = o - m_centre;
-    const double tc = -oc.dot(d);                     // closest approach
-    const double b2 = (oc + tc * d).squaredNorm();    // squared miss distance
+    const double tc = -oc.dot(d);                   // closest approach
+    const double b2 = (oc + tc * d).squaredNorm();  // squared miss distance
     const double peak = m_amp * std::exp(-b2 / (2 * m_s * m_s));
     const double k = 1.0 / (std::sqrt(2.0) * m_s);
     const double tau = tf > tn ? peak * m_s * std::sqrt(M_PI / 2) * erf_diff((tn - tc) * k, (tf - tc) * k) : 0.0;
@@ -199,13 +205,14 @@ class GaussianField final : public AnalyticField {
 }  // namespace
 
 std::unique_ptr<AnalyticField> make_box_field(const std::string& name, const Eigen::AlignedBox3d& scene,
-                                              const Eigen::AlignedBox3d& object, double sigma, const AffineColour& colour,
-                                              const Eigen::AlignedBox3d& interest) {
+                                              const Eigen::AlignedBox3d& object, double sigma,
+                                              const AffineColour& colour, const Eigen::AlignedBox3d& interest) {
   return std::make_unique<BoxField>(name, scene, object, sigma, colour, interest);
 }
 
-std::unique_ptr<AnalyticField> make_shell_field(const std::string& name, const Eigen::AlignedBox3d& scene, double r_inner,
-                                                double r_outer, double sigma, const AffineColour& colour) {
+std::unique_ptr<AnalyticField> make_shell_field(const std::string& name, const Eigen::AlignedBox3d& scene,
+                                                double r_inner, double r_outer, double sigma,
+                                                const AffineColour& colour) {
   return std::make_unique<ShellField>(name, scene, r_inner, r_outer, sigma, colour);
 }
 
@@ -222,19 +229,21 @@ std::vector<std::unique_ptr<AnalyticField>> quadrature_study_fields() {
   varying.G = 0.4 * Eigen::Matrix3d::Identity();
   std::vector<std::unique_ptr<AnalyticField>> f;
   // Slab |z| < 0.5 across the whole box, tau = 2 at normal incidence.
-  f.push_back(make_box_field("slab", unit, Eigen::AlignedBox3d(Eigen::Vector3d(-2, -2, -0.5), Eigen::Vector3d(2, 2, 0.5)),
-                             2.0, varying,
-                             Eigen::AlignedBox3d(Eigen::Vector3d::Constant(-0.8), Eigen::Vector3d::Constant(0.8))));
+  f.push_back(
+      make_box_field("slab", unit, Eigen::AlignedBox3d(Eigen::Vector3d(-2, -2, -0.5), Eigen::Vector3d(2, 2, 0.5)), 2.0,
+                     varying, Eigen::AlignedBox3d(Eigen::Vector3d::Constant(-0.8), Eigen::Vector3d::Constant(0.8))));
   // Gaussian blob: peak optical depth through the centre A s sqrt(2 pi) ~ 10.
-  f.push_back(make_gaussian_field("gaussian", unit, Eigen::Vector3d::Zero(), 0.2, 20.0, Eigen::Vector3d(0.9, 0.4, 0.1)));
+  f.push_back(
+      make_gaussian_field("gaussian", unit, Eigen::Vector3d::Zero(), 0.2, 20.0, Eigen::Vector3d(0.9, 0.4, 0.1)));
   // Thin stiff shell: 1 cm thick at sigma = 1e4, tau = 100 at normal incidence.
   f.push_back(make_shell_field("shell", unit, 0.6, 0.61, 1e4, varying));
   // A 8 cm cube (tau = 4.8 across) in a 4 m box.
   const Eigen::AlignedBox3d big(Eigen::Vector3d::Constant(-2), Eigen::Vector3d::Constant(2));
   const Eigen::Vector3d c(0.3, -0.2, 0.1);
-  f.push_back(make_box_field("small_object", big,
-                             Eigen::AlignedBox3d(c - Eigen::Vector3d::Constant(0.04), c + Eigen::Vector3d::Constant(0.04)), 60.0,
-                             varying, Eigen::AlignedBox3d(c - Eigen::Vector3d::Constant(0.12), c + Eigen::Vector3d::Constant(0.12))));
+  f.push_back(make_box_field(
+      "small_object", big,
+      Eigen::AlignedBox3d(c - Eigen::Vector3d::Constant(0.04), c + Eigen::Vector3d::Constant(0.04)), 60.0, varying,
+      Eigen::AlignedBox3d(c - Eigen::Vector3d::Constant(0.12), c + Eigen::Vector3d::Constant(0.12))));
   return f;
 }
 

@@ -25,8 +25,8 @@ class AnalyticField {
   // "perfect grid" the occupancy-guided marcher is studied with.
   virtual bool occupied(const Eigen::Vector3f& p) const = 0;
   // Closed form over [tn, tf] of the ray o + t d (d unit length), on background bg.
-  virtual void exact(const Eigen::Vector3d& o, const Eigen::Vector3d& d, double tn, double tf, const Eigen::Vector3d& bg,
-                     Eigen::Vector3d* rgb, double* opacity) const = 0;
+  virtual void exact(const Eigen::Vector3d& o, const Eigen::Vector3d& d, double tn, double tf,
+                     const Eigen::Vector3d& bg, Eigen::Vector3d* rgb, double* opacity) const = 0;
 };
 
 // Colour c(p) = c0 + G p (affine, so its integral against a constant density has a closed form).
@@ -38,11 +38,12 @@ struct AffineColour {
 // Constant density `sigma` inside `object` (an axis-aligned box: a slab when it spans the scene
 // box in two axes, a cube, a small object), zero elsewhere in `scene`.
 std::unique_ptr<AnalyticField> make_box_field(const std::string& name, const Eigen::AlignedBox3d& scene,
-                                              const Eigen::AlignedBox3d& object, double sigma, const AffineColour& colour,
-                                              const Eigen::AlignedBox3d& interest);
+                                              const Eigen::AlignedBox3d& object, double sigma,
+                                              const AffineColour& colour, const Eigen::AlignedBox3d& interest);
 // Spherical shell radius in [r_inner, r_outer] about the origin with constant density.
-std::unique_ptr<AnalyticField> make_shell_field(const std::string& name, const Eigen::AlignedBox3d& scene, double r_inner,
-                                                double r_outer, double sigma, const AffineColour& colour);
+std::unique_ptr<AnalyticField> make_shell_field(const std::string& name, const Eigen::AlignedBox3d& scene,
+                                                double r_inner, double r_outer, double sigma,
+                                                const AffineColour& colour);
 // sigma(p) = amplitude exp(-|p - centre|^2 / (2 s^2)), constant colour.
 std::unique_ptr<AnalyticField> make_gaussian_field(const std::string& name, const Eigen::AlignedBox3d& scene,
                                                    const Eigen::Vector3d& centre, double s, double amplitude,

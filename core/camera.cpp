@@ -8,7 +8,9 @@ namespace pleno {
 namespace {
 
 // radial(r^2) = 1 + k1 r^2 + k2 r^4 + k3 r^6 + k4 r^8 and its derivative with respect to r^2.
-inline double radial(const Distortion& k, double r2) { return 1.0 + r2 * (k.k1 + r2 * (k.k2 + r2 * (k.k3 + r2 * k.k4))); }
+inline double radial(const Distortion& k, double r2) {
+  return 1.0 + r2 * (k.k1 + r2 * (k.k2 + r2 * (k.k3 + r2 * k.k4)));
+}
 inline double radial_d_r2(const Distortion& k, double r2) {
   return k.k1 + r2 * (2.0 * k.k2 + r2 * (3.0 * k.k3 + r2 * 4.0 * k.k4));
 }
@@ -108,7 +110,8 @@ UndistortResult undistort_fisheye_angle(const Distortion& k, double theta_d) {
   return res;
 }
 
-Eigen::Vector3d pixel_to_camera_direction_opencv(const Intrinsics& intr, const Eigen::Vector2d& pixel, bool* converged) {
+Eigen::Vector3d pixel_to_camera_direction_opencv(const Intrinsics& intr, const Eigen::Vector2d& pixel,
+                                                 bool* converged) {
   const Eigen::Vector2d xd((pixel.x() - intr.cx) / intr.fx, (pixel.y() - intr.cy) / intr.fy);
   bool ok = true;
   Eigen::Vector3d dir;

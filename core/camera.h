@@ -108,6 +108,8 @@ inline Eigen::Vector3d pixel_to_camera_direction(const Intrinsics& intr, const E
 bool camera_to_pixel_opencv(const Intrinsics& intr, const Eigen::Vector3d& p_cam, Eigen::Vector2d* pixel);
 
 // Focal length in pixels from a horizontal field of view (radians), as camera_angle_x.
-inline double focal_from_fov(double fov_radians, int pixels) { return 0.5 * pixels / std::tan(0.5 * fov_radians); }
+inline double focal_from_fov(double fov_radians, int pixels) {
+  return 0.5 * pixels / std::tan(0.5 * fov_radians);
+}
 
 }  // namespace pleno

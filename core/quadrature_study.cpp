@@ -66,7 +66,8 @@ void evaluate_field(const AnalyticField& f, const SampleBuffer& s, const RayBatc
 // A voxel occupancy grid over the field's bounds, built from density samples only.
 class VoxelGrid {
  public:
-  VoxelGrid(const AnalyticField& f, int res, int per_axis, float threshold, int dilate) : m_box(f.bounds()), m_res(res) {
+  VoxelGrid(const AnalyticField& f, int res, int per_axis, float threshold, int dilate)
+      : m_box(f.bounds()), m_res(res) {
     m_cells.assign(size_t(res) * res * res, 0);
     const Eigen::Vector3f cell = m_box.sizes() / float(res);
     ThreadPool::global().parallel_for(
@@ -97,7 +98,8 @@ class VoxelGrid {
               for (int dy = -1; dy <= 1; ++dy)
                 for (int dx = -1; dx <= 1; ++dx) {
                   const int X = x + dx, Y = y + dy, Z = z + dz;
-                  if (X >= 0 && Y >= 0 && Z >= 0 && X < res && Y < res && Z < res) grown[(size_t(Z) * res + Y) * res + X] = 1;
+                  if (X >= 0 && Y >= 0 && Z >= 0 && X < res && Y < res && Z < res)
+                    grown[(size_t(Z) * res + Y) * res + X] = 1;
                 }
           }
       m_cells.swap(grown);
@@ -160,7 +162,8 @@ std::vector<QuadratureRow> run_quadrature_study(const QuadratureStudyOptions& op
   const Eigen::Vector3d bg = comp.background.cast<double>();
 
   for (const auto& field : quadrature_study_fields()) {
-    if (!opt.fields.empty() && std::find(opt.fields.begin(), opt.fields.end(), field->name()) == opt.fields.end()) continue;
+    if (!opt.fields.empty() && std::find(opt.fields.begin(), opt.fields.end(), field->name()) == opt.fields.end())
+      continue;
     const AnalyticField& f = *field;
     const RayBatch rays = study_rays(f, opt.n_rays, opt.seed);
     const std::vector<RayInterval> iv = intersect_aabb(rays, f.bounds());
@@ -244,18 +247,20 @@ std::vector<QuadratureRow> run_quadrature_study(const QuadratureStudyOptions& op
 
 std::string quadrature_markdown(const std::vector<QuadratureRow>& rows) {
   std::ostringstream o;
-  o << "| field | method | N | samples/ray | composited/ray | colour MAE | colour max | opacity MAE | opacity max | s / Mray |\n";
+  o << "| field | method | N | samples/ray | composited/ray | colour MAE | colour max | opacity MAE | opacity max | s "
+       "/ Mray |\n";
   o << "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n";
   for (const auto& r : rows)
-    o << strprintf("| %s | %s | %d | %.1f | %.1f | %.2e | %.2e | %.2e | %.2e | %.3f |\n", r.field.c_str(), r.method.c_str(),
-                   r.setting, r.samples_per_ray, r.composited_per_ray, r.colour_mae, r.colour_max, r.opacity_mae,
-                   r.opacity_max, r.seconds_per_mray);
+    o << strprintf("| %s | %s | %d | %.1f | %.1f | %.2e | %.2e | %.2e | %.2e | %.3f |\n", r.field.c_str(),
+                   r.method.c_str(), r.setting, r.samples_per_ray, r.composited_per_ray, r.colour_mae, r.colour_max,
+                   r.opacity_mae, r.opacity_max, r.seconds_per_mray);
   return o.str();
 }
 
 std::string quadrature_csv(const std::vector<QuadratureRow>& rows) {
   std::ostringstream o;
-  o << "field,method,n,samples_per_ray,composited_per_ray,colour_mae,colour_max,opacity_mae,opacity_max,seconds_per_mray,"
+  o << "field,method,n,samples_per_ray,composited_per_ray,colour_mae,colour_max,opacity_mae,opacity_max,seconds_per_"
+       "mray,"
        "setup_seconds\n";
   for (const auto& r : rows)
     o << strprintf("%s,%s,%d,%.6g,%.6g,%.6e,%.6e,%.6e,%.6e,%.6g,%.6g\n", r.field.c_str(), r.method.c_str(), r.setting,
@@ -347,7 +352,9 @@ struct Canvas {
   }
 };
 
-std::string decade_label(int e) { return e == 0 ? "1" : "1e" + std::to_string(e); }
+std::string decade_label(int e) {
+  return e == 0 ? "1" : "1e" + std::to_string(e);
+}
 
 }  // namespace
 
@@ -357,7 +364,8 @@ void write_quadrature_plot(const std::string& path, const std::vector<Quadrature
     if (std::find(fields.begin(), fields.end(), r.field) == fields.end()) fields.push_back(r.field);
     if (std::find(methods.begin(), methods.end(), r.method) == methods.end()) methods.push_back(r.method);
   }
-  const std::array<std::array<uint8_t, 3>, 6> palette = {{{31, 119, 180}, {214, 39, 40}, {44, 160, 44}, {148, 103, 189}, {255, 127, 14}, {23, 190, 207}}};
+  const std::array<std::array<uint8_t, 3>, 6> palette = {
+      {{31, 119, 180}, {214, 39, 40}, {44, 160, 44}, {148, 103, 189}, {255, 127, 14}, {23, 190, 207}}};
   const std::array<uint8_t, 3> black{0, 0, 0}, grey{215, 215, 215};
   const int pw = 640, ph = 470, cols = 2;
   const int rows_n = std::max(1, int((fields.size() + cols - 1) / cols));
@@ -407,7 +415,8 @@ void write_quadrature_plot(const std::string& path, const std::vector<Quadrature
       std::vector<std::pair<double, double>> pts;
       for (const auto& r : rows)
         if (r.field == fields[fi] && r.method == methods[m])
-          pts.push_back({px(std::log10(std::max(r.seconds_per_mray, 1e-6))), py(std::log10(std::max(r.colour_mae, 1e-9)))});
+          pts.push_back(
+              {px(std::log10(std::max(r.seconds_per_mray, 1e-6))), py(std::log10(std::max(r.colour_mae, 1e-9)))});
       const auto& c = palette[m % palette.size()];
       for (size_t i = 0; i < pts.size(); ++i) {
         cv.rect(int(pts[i].first) - 3, int(pts[i].second) - 3, int(pts[i].first) + 3, int(pts[i].second) + 3, c);

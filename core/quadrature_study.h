@@ -30,21 +30,21 @@ struct QuadratureStudyOptions {
   float t_stop = kDefaultTransmittanceStop;
   int grid_resolution = 64;
   int grid_samples_per_axis = 4;
-  float grid_threshold = 0.01f;  // 1 / world unit
-  int grid_dilate = 1;           // cells of dilation after sampling (conservative occupancy)
-  double min_seconds = 0.05;     // repeat each configuration until its runs total this (>= 1 run)
+  float grid_threshold = 0.01f;     // 1 / world unit
+  int grid_dilate = 1;              // cells of dilation after sampling (conservative occupancy)
+  double min_seconds = 0.05;        // repeat each configuration until its runs total this (>= 1 run)
   std::vector<std::string> fields;  // names to run (empty: all of quadrature_study_fields())
 };
 
 struct QuadratureRow {
   std::string field, method;
-  int setting = 0;                 // N of the method (see the header comment)
-  double samples_per_ray = 0;      // field evaluations per ray (all passes)
-  double composited_per_ray = 0;   // samples composited before early termination (final pass)
+  int setting = 0;                          // N of the method (see the header comment)
+  double samples_per_ray = 0;               // field evaluations per ray (all passes)
+  double composited_per_ray = 0;            // samples composited before early termination (final pass)
   double colour_mae = 0, colour_max = 0;    // |C - C_exact| over rays and channels
   double opacity_mae = 0, opacity_max = 0;  // |O - O_exact| over rays
-  double seconds_per_mray = 0;     // wall seconds per million rays
-  double setup_seconds = 0;        // one-off cost (occupancy grid build), not per ray
+  double seconds_per_mray = 0;              // wall seconds per million rays
+  double setup_seconds = 0;                 // one-off cost (occupancy grid build), not per ray
 };
 
 std::vector<QuadratureRow> run_quadrature_study(const QuadratureStudyOptions& options);

@@ -42,8 +42,8 @@ bool world_to_pixel(const Intrinsics& intr, const Pose& c2w, const Eigen::Vector
   return camera_to_pixel_opencv(intr, p_cv, pixel);
 }
 
-RayInterval intersect_aabb(const Eigen::Vector3f& o, const Eigen::Vector3f& d, const Eigen::AlignedBox3f& box, float near,
-                           float far) {
+RayInterval intersect_aabb(const Eigen::Vector3f& o, const Eigen::Vector3f& d, const Eigen::AlignedBox3f& box,
+                           float near, float far) {
   assert(o.allFinite() && d.allFinite());
   constexpr float kInf = std::numeric_limits<float>::infinity();
   float t_near = near, t_far = far;
@@ -69,7 +69,8 @@ std::vector<RayInterval> intersect_aabb(const RayBatch& rays, const Eigen::Align
   ThreadPool::global().parallel_for(
       rays.size(),
       [&](int64_t b, int64_t e, int) {
-        for (int64_t i = b; i < e; ++i) out[size_t(i)] = intersect_aabb(rays.origin(i), rays.direction(i), box, near, far);
+        for (int64_t i = b; i < e; ++i)
+          out[size_t(i)] = intersect_aabb(rays.origin(i), rays.direction(i), box, near, far);
       },
       1024);
   return out;

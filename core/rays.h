@@ -14,7 +14,7 @@
 namespace pleno {
 
 struct Ray {
-  Eigen::Vector3f origin{0, 0, 0};     // world space
+  Eigen::Vector3f origin{0, 0, 0};      // world space
   Eigen::Vector3f direction{0, 0, -1};  // world space, unit length
 };
 
@@ -28,7 +28,9 @@ struct RayBatch {
     origins.resize(size_t(n) * 3);
     directions.resize(size_t(n) * 3);
   }
-  Eigen::Map<const Eigen::Vector3f> origin(int64_t i) const { return Eigen::Map<const Eigen::Vector3f>(&origins[size_t(i) * 3]); }
+  Eigen::Map<const Eigen::Vector3f> origin(int64_t i) const {
+    return Eigen::Map<const Eigen::Vector3f>(&origins[size_t(i) * 3]);
+  }
   Eigen::Map<const Eigen::Vector3f> direction(int64_t i) const {
     return Eigen::Map<const Eigen::Vector3f>(&directions[size_t(i) * 3]);
   }
@@ -75,8 +77,9 @@ struct RayInterval {
 //   corner gets a zero-length (empty) interval, so no density is ever integrated outside the
 //   box's interior.
 // Inputs must be finite (asserted in debug builds). A camera inside the box gets t_near = near.
-RayInterval intersect_aabb(const Eigen::Vector3f& origin, const Eigen::Vector3f& direction, const Eigen::AlignedBox3f& box,
-                           float near = 0.0f, float far = std::numeric_limits<float>::infinity());
+RayInterval intersect_aabb(const Eigen::Vector3f& origin, const Eigen::Vector3f& direction,
+                           const Eigen::AlignedBox3f& box, float near = 0.0f,
+                           float far = std::numeric_limits<float>::infinity());
 
 // intersect_aabb for every ray of a batch, in parallel. out: [n].
 std::vector<RayInterval> intersect_aabb(const RayBatch& rays, const Eigen::AlignedBox3f& box, float near = 0.0f,

@@ -144,7 +144,8 @@ SampleBuffer sample_importance(const PackedSamples& coarse, const float* w, cons
       float prev = a;
       if (m > 0.0) {
         for (; j < n_fine; ++j) {
-          const double uj = (j + (opt.jitter ? double(hash_uniform(opt.seed, uint64_t(r), uint64_t(j))) : 0.5)) / n_fine;
+          const double uj =
+              (j + (opt.jitter ? double(hash_uniform(opt.seed, uint64_t(r), uint64_t(j))) : 0.5)) / n_fine;
           if (uj >= cdf_next && i + 1 < e) break;
           const double frac = std::clamp((uj - cdf) / m, 0.0, 1.0);
           const float p = float(double(a) + frac * (double(z) - double(a)));

@@ -47,7 +47,8 @@ struct ImportanceOptions {
 // boundaries (as NeRF merges coarse and fine samples): at most n_coarse + n_samples segments per
 // ray, evaluated at their midpoints; gaps between coarse segments stay gaps. Unbounded coarse
 // segments are copied unchanged and never receive fine samples.
-SampleBuffer sample_importance(const PackedSamples& coarse, const float* coarse_weights, const ImportanceOptions& options);
+SampleBuffer sample_importance(const PackedSamples& coarse, const float* coarse_weights,
+                               const ImportanceOptions& options);
 
 struct MarchOptions {
   float step = 1.7320508f / 1024.0f;  // world units (instant-ngp: sqrt(3) / 1024 in the unit cube)
@@ -69,7 +70,7 @@ using OccupancyBatchFn = std::function<void(const float* points, int64_t n, uint
 // Segments are clipped to the interval, so a ray's kept segments cover exactly its occupied steps.
 SampleBuffer march_rays(const RayBatch& rays, const std::vector<RayInterval>& intervals, const MarchOptions& options,
                         const OccupancyFn& occupied);
-SampleBuffer march_rays_batch(const RayBatch& rays, const std::vector<RayInterval>& intervals, const MarchOptions& options,
-                              const OccupancyBatchFn& occupied);
+SampleBuffer march_rays_batch(const RayBatch& rays, const std::vector<RayInterval>& intervals,
+                              const MarchOptions& options, const OccupancyBatchFn& occupied);
 
 }  // namespace pleno

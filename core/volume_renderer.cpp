@@ -13,10 +13,10 @@ constexpr int64_t kRayGrain = 64;
 
 // One segment's optical depth with every 0 * inf case defined (see the header).
 struct Segment {
-  double tau = 0;         // optical depth, >= 0, may be +inf
-  double delta = 0;       // t1 - t0, may be +inf
-  double mid = 0;         // depth position m_i
-  bool sigma_grad = true; // d sigma_clamped / d sigma = 1 (sigma inside [0, FLT_MAX])
+  double tau = 0;          // optical depth, >= 0, may be +inf
+  double delta = 0;        // t1 - t0, may be +inf
+  double mid = 0;          // depth position m_i
+  bool sigma_grad = true;  // d sigma_clamped / d sigma = 1 (sigma inside [0, FLT_MAX])
 };
 
 inline Segment segment(float sigma, float t0, float t1) {
@@ -34,18 +34,20 @@ inline Segment segment(float sigma, float t0, float t1) {
   return s;
 }
 
-inline bool stop_here(double T, double t_stop) { return T < t_stop || T == 0.0; }
+inline bool stop_here(double T, double t_stop) {
+  return T < t_stop || T == 0.0;
+}
 
 // Totals of one ray (the forward function, also pass 1 of the backward).
 struct RayTotals {
   double rgb[3] = {0, 0, 0};
   double depth = 0;
-  double S = 0;       // optical depth composited before termination
-  int64_t stop = 0;   // first sample not composited
+  double S = 0;      // optical depth composited before termination
+  int64_t stop = 0;  // first sample not composited
 };
 
-inline RayTotals ray_totals(int64_t b, int64_t e, const float* t0, const float* t1, const float* sigma, const float* rgb,
-                            double t_stop, float* weights) {
+inline RayTotals ray_totals(int64_t b, int64_t e, const float* t0, const float* t1, const float* sigma,
+                            const float* rgb, double t_stop, float* weights) {
   RayTotals r;
   int64_t i = b;
   for (; i < e; ++i) {
@@ -102,8 +104,8 @@ std::vector<int64_t> offsets_from_ray_indices(const int32_t* ray_index, int64_t 
   return off;
 }
 
-void composite_forward(const PackedSamples& samples, const float* sigma, const float* rgb, const CompositeOptions& options,
-                       const CompositeOutputs& out) {
+void composite_forward(const PackedSamples& samples, const float* sigma, const float* rgb,
+                       const CompositeOptions& options, const CompositeOutputs& out) {
   const double t_stop = std::max(0.0f, options.t_stop);
   ThreadPool::global().parallel_for(
       samples.n_rays,
@@ -124,9 +126,9 @@ void composite_forward(const PackedSamples& samples, const float* sigma, const f
       kRayGrain);
 }
 
-void composite_backward(const PackedSamples& samples, const float* sigma, const float* rgb, const CompositeOptions& options,
-                        const float* d_ray_rgb, const float* d_ray_opacity, const float* d_ray_depth, float* d_sigma,
-                        float* d_rgb) {
+void composite_backward(const PackedSamples& samples, const float* sigma, const float* rgb,
+                        const CompositeOptions& options, const float* d_ray_rgb, const float* d_ray_opacity,
+                        const float* d_ray_depth, float* d_sigma, float* d_rgb) {
   const double t_stop = std::max(0.0f, options.t_stop);
   const float* t0 = samples.t0;
   const float* t1 = samples.t1;
@@ -184,8 +186,8 @@ void composite_backward(const PackedSamples& samples, const float* sigma, const 
       kRayGrain);
 }
 
-CompositeResult composite(const PackedSamples& samples, const float* sigma, const float* rgb, const CompositeOptions& options,
-                          bool want_weights) {
+CompositeResult composite(const PackedSamples& samples, const float* sigma, const float* rgb,
+                          const CompositeOptions& options, bool want_weights) {
   CompositeResult res;
   res.rgb.resize(size_t(samples.n_rays) * 3);
   res.opacity.resize(size_t(samples.n_rays));

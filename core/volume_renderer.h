@@ -48,8 +48,12 @@ inline constexpr float kNoDepth = std::numeric_limits<float>::infinity();
 // clamped to FLT_MAX so a huge pre-activation gives a finite (and, in the renderer, fully
 // opaque) density; backward factor d sigma / d x = exp(clamp(x, -15, 15)), so one pre-activation
 // of 1e4 cannot produce an inf gradient (the factor is at most exp(15) ~ 3.3e6).
-inline float density_activation(float x) { return std::min(std::exp(x), std::numeric_limits<float>::max()); }
-inline float density_activation_grad(float x) { return std::exp(std::clamp(x, -15.0f, 15.0f)); }
+inline float density_activation(float x) {
+  return std::min(std::exp(x), std::numeric_limits<float>::max());
+}
+inline float density_activation_grad(float x) {
+  return std::exp(std::clamp(x, -15.0f, 15.0f));
+}
 
 // Non-owning view of packed samples.
 struct PackedSamples {
@@ -80,23 +84,23 @@ struct SampleBuffer {
 std::vector<int64_t> offsets_from_ray_indices(const int32_t* ray_index, int64_t n_samples, int64_t n_rays);
 
 struct CompositeOptions {
-  float t_stop = kDefaultTransmittanceStop;  // early termination threshold; 0 disables (T = 0 still stops)
-  Eigen::Vector3f background{0, 0, 0};       // linear RGB, used when background_per_ray is null
+  float t_stop = kDefaultTransmittanceStop;   // early termination threshold; 0 disables (T = 0 still stops)
+  Eigen::Vector3f background{0, 0, 0};        // linear RGB, used when background_per_ray is null
   const float* background_per_ray = nullptr;  // [n_rays, 3] or null
 };
 
 // Caller-owned outputs; any pointer but rgb may be null.
 struct CompositeOutputs {
-  float* rgb = nullptr;          // [n_rays, 3]
-  float* opacity = nullptr;      // [n_rays], in [0, 1]
-  float* depth = nullptr;        // [n_rays], sum w_i m_i, or kNoDepth when opacity == 0
-  float* weights = nullptr;      // [n_samples], w_i (0 after termination)
+  float* rgb = nullptr;             // [n_rays, 3]
+  float* opacity = nullptr;         // [n_rays], in [0, 1]
+  float* depth = nullptr;           // [n_rays], sum w_i m_i, or kNoDepth when opacity == 0
+  float* weights = nullptr;         // [n_samples], w_i (0 after termination)
   int32_t* n_composited = nullptr;  // [n_rays], samples before termination (statistics)
 };
 
 // Forward compositing. sigma: [n_samples]; rgb: [n_samples, 3].
-void composite_forward(const PackedSamples& samples, const float* sigma, const float* rgb, const CompositeOptions& options,
-                       const CompositeOutputs& out);
+void composite_forward(const PackedSamples& samples, const float* sigma, const float* rgb,
+                       const CompositeOptions& options, const CompositeOutputs& out);
 
 // Backward compositing. Given dL/d(ray colour) [n_rays, 3] and optionally dL/d(opacity) [n_rays]
 // and dL/d(depth) [n_rays] (null = 0), WRITES dL/dsigma [n_samples] and dL/dc [n_samples, 3] for
@@ -105,25 +109,28 @@ void composite_forward(const PackedSamples& samples, const float* sigma, const f
 // forward and backward; pass the same inputs and options as the forward.
 //   dL/dtau_i = sum_ch g_ch (T_{i+1} c_i - sum_{k>i} w_k c_k - T_end bg) + g_O T_end
 //             + g_D (T_{i+1} m_i - sum_{k>i} w_k m_k)
-//   dL/dsigma_i = dL/dtau_i * delta_i, and 0 where the clamp is inactive-derivative: sigma
-//   outside [0, FLT_MAX], or an unbounded segment (alpha is a step function of sigma there).
-void composite_backward(const PackedSamples& samples, const float* sigma, const float* rgb, const CompositeOptions& options,
-                        const float* d_ray_rgb, const float* d_ray_opacity, const float* d_ray_depth, float* d_sigma,
-                        float* d_rgb);
+//   dL/dsigma_i = dL/dtau_i * delta_i; 0 where sigma was clamped (NaN, negative, or above
+//   FLT_MAX: the clamp's derivative) and on an unbounded segment (alpha is a step function of
+//   sigma there, 0 at sigma = 0 and 1 above, so no finite derivative exists).
+void composite_backward(const PackedSamples& samples, const float* sigma, const float* rgb,
+                        const CompositeOptions& options, const float* d_ray_rgb, const float* d_ray_opacity,
+                        const float* d_ray_depth, float* d_sigma, float* d_rgb);
 
 // Convenience owning form of composite_forward.
 struct CompositeResult {
-  std::vector<float> rgb;      // [n_rays, 3]
-  std::vector<float> opacity;  // [n_rays]
-  std::vector<float> depth;    // [n_rays]
-  std::vector<float> weights;  // [n_samples] when requested, else empty
+  std::vector<float> rgb;             // [n_rays, 3]
+  std::vector<float> opacity;         // [n_rays]
+  std::vector<float> depth;           // [n_rays]
+  std::vector<float> weights;         // [n_samples] when requested, else empty
   std::vector<int32_t> n_composited;  // [n_rays]
 };
-CompositeResult composite(const PackedSamples& samples, const float* sigma, const float* rgb, const CompositeOptions& options,
-                          bool want_weights = false);
+CompositeResult composite(const PackedSamples& samples, const float* sigma, const float* rgb,
+                          const CompositeOptions& options, bool want_weights = false);
 
 // An optimiser step is meaningful only when some sample can receive a gradient: a batch where
 // every ray missed the scene has a finite loss (rays are pure background) but no step.
-inline bool batch_has_samples(const PackedSamples& samples) { return samples.n_samples() > 0; }
+inline bool batch_has_samples(const PackedSamples& samples) {
+  return samples.n_samples() > 0;
+}
 
 }  // namespace pleno

@@ -1,13 +1,13 @@
 // pleno study quadrature as a user runs it: exit codes, the files it writes, the JSON last line.
 #include <gtest/gtest.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
 #include <array>
 #include <cstdio>
 #include <filesystem>
 #include <nlohmann/json.hpp>
 #include <string>
-#include <sys/wait.h>
-#include <unistd.h>
 
 namespace {
 
@@ -33,7 +33,8 @@ TEST(StudyCommand, QuadratureWritesTableCsvPlotAndJson) {
   const std::filesystem::path dir =
       std::filesystem::temp_directory_path() / ("pleno-study-" + std::to_string(::getpid()));
   std::filesystem::remove_all(dir);
-  Result r = run("study quadrature --rays 24 --field slab --field small_object --grid 16 --json --out " + dir.string(), false);
+  Result r =
+      run("study quadrature --rays 24 --field slab --field small_object --grid 16 --json --out " + dir.string(), false);
   ASSERT_EQ(r.code, 0) << r.out;
   for (const char* f : {"quadrature.md", "quadrature.csv", "quadrature.png"})
     EXPECT_TRUE(std::filesystem::exists(dir / f)) << f;

@@ -1,8 +1,8 @@
 // Camera models: pixel centres, conventions, and distortion round trips in both directions.
 #include <gtest/gtest.h>
 
-#include <cmath>
 #include <Eigen/Geometry>
+#include <cmath>
 #include <random>
 
 #include "core/camera.h"

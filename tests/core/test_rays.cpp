@@ -27,7 +27,9 @@ Pose look_pose(const Eigen::Vector3d& eye) {
   return p;
 }
 
-bool finite_interval(const RayInterval& r) { return !std::isnan(r.t_near) && !std::isnan(r.t_far); }
+bool finite_interval(const RayInterval& r) {
+  return !std::isnan(r.t_near) && !std::isnan(r.t_far);
+}
 
 TEST(Rays, PixelRaysAreUnitLengthAndRoundTripThroughProjection) {
   Intrinsics in;
@@ -116,12 +118,15 @@ TEST(Rays, Stiff12GrazingEdgeIsZeroLength) {
   RayInterval c = intersect_aabb(o, Eigen::Vector3f(1, 0, -1).normalized(), kUnitBox);  // in plane y = -2: misses
   EXPECT_TRUE(finite_interval(c));
   EXPECT_TRUE(c.empty());
-  RayInterval corner = intersect_aabb({-2, -2, 2}, Eigen::Vector3f(1, 1, -1).normalized(), kUnitBox);  // through (-1,-1,1) then inside
+  RayInterval corner =
+      intersect_aabb({-2, -2, 2}, Eigen::Vector3f(1, 1, -1).normalized(), kUnitBox);  // through (-1,-1,1) then inside
   EXPECT_TRUE(finite_interval(corner));
   EXPECT_FALSE(corner.empty());  // the body diagonal enters the interior
-  RayInterval touch = intersect_aabb({-2, -2, 0}, Eigen::Vector3f(1, 1, 0).normalized() , kUnitBox);  // diagonal in z = 0 enters too
+  RayInterval touch =
+      intersect_aabb({-2, -2, 0}, Eigen::Vector3f(1, 1, 0).normalized(), kUnitBox);  // diagonal in z = 0 enters too
   EXPECT_FALSE(touch.empty());
-  RayInterval graze_corner = intersect_aabb({-2, 0, 2}, Eigen::Vector3f(1, -1, -1).normalized(), kUnitBox);  // touches (-1,-1,1) only
+  RayInterval graze_corner =
+      intersect_aabb({-2, 0, 2}, Eigen::Vector3f(1, -1, -1).normalized(), kUnitBox);  // touches (-1,-1,1) only
   EXPECT_TRUE(finite_interval(graze_corner));
   EXPECT_TRUE(graze_corner.empty());
 }

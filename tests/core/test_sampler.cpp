@@ -45,7 +45,8 @@ TEST(Sampler, HashUniformIsInUnitIntervalAndDeterministic) {
 }
 
 TEST(Sampler, StratifiedPartitionsTheInterval) {
-  std::vector<RayInterval> iv = {{0.5f, 2.5f}, {1.0f, 1.0f}, {3.0f, 2.0f}, {0.0f, std::numeric_limits<float>::infinity()}, {0.0f, 1.0f}};
+  std::vector<RayInterval> iv = {
+      {0.5f, 2.5f}, {1.0f, 1.0f}, {3.0f, 2.0f}, {0.0f, std::numeric_limits<float>::infinity()}, {0.0f, 1.0f}};
   for (bool jitter : {false, true}) {
     SampleBuffer s = sample_stratified(iv, StratifiedOptions{8, jitter, 42});
     expect_well_formed(s, iv);
@@ -141,7 +142,9 @@ TEST(Sampler, MarchKeepsExactlyTheOccupiedSteps) {
   rays.set(2, Ray{{0, 0, 0}, {0, 0, 1}});
   std::vector<RayInterval> iv = {{1.0f, 3.0f}, {1.0f, 3.0f}, {0.0f, 1.0f}};
   // Occupied: the slab 0.25 <= x <= 0.5 (ray 0) and z <= 0.1 (ray 2).
-  OccupancyFn occ = [](const Eigen::Vector3f& p) { return (p.x() >= 0.25f && p.x() <= 0.5f && std::abs(p.y()) < 1) || (p.z() <= 0.1f && p.x() == 0); };
+  OccupancyFn occ = [](const Eigen::Vector3f& p) {
+    return (p.x() >= 0.25f && p.x() <= 0.5f && std::abs(p.y()) < 1) || (p.z() <= 0.1f && p.x() == 0);
+  };
   MarchOptions o;
   o.step = 0.01f;
   SampleBuffer s = march_rays(rays, iv, o, occ);
@@ -180,10 +183,10 @@ TEST(Sampler, MarchExponentialStepsGrowAndJitterIsDeterministic) {
   SampleBuffer s = march_rays(rays, iv, o, [](const Eigen::Vector3f&) { return true; });
   expect_well_formed(s, iv);
   EXPECT_EQ(s.t1.back(), 100.0f);
-  EXPECT_NEAR(s.t1[0] - s.t0[0], 0.01f, 1e-6f);                      // near: the minimum step
+  EXPECT_NEAR(s.t1[0] - s.t0[0], 0.01f, 1e-6f);  // near: the minimum step
   const size_t k = size_t(s.n_samples()) - 2;
-  EXPECT_NEAR(s.t1[k] - s.t0[k], 1.0f, 1e-4f);                       // far: the maximum step
-  EXPECT_LT(s.n_samples(), 400);                                     // vs 9990 fixed steps
+  EXPECT_NEAR(s.t1[k] - s.t0[k], 1.0f, 1e-4f);  // far: the maximum step
+  EXPECT_LT(s.n_samples(), 400);                // vs 9990 fixed steps
   o.jitter = true;
   o.seed = 5;
   SampleBuffer j1 = march_rays(rays, iv, o, [](const Eigen::Vector3f&) { return true; });

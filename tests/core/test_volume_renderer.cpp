@@ -32,7 +32,9 @@ struct Batch {
     rgb.insert(rgb.end(), {r, g, bl});
   }
   void end_ray() { offsets.push_back(int64_t(t0.size())); }
-  PackedSamples view() const { return PackedSamples{int64_t(offsets.size()) - 1, offsets.data(), t0.data(), t1.data()}; }
+  PackedSamples view() const {
+    return PackedSamples{int64_t(offsets.size()) - 1, offsets.data(), t0.data(), t1.data()};
+  }
   int64_t n_rays() const { return int64_t(offsets.size()) - 1; }
 };
 
@@ -40,8 +42,8 @@ struct Grads {
   std::vector<float> d_sigma, d_rgb;
 };
 
-Grads backward(const Batch& b, const CompositeOptions& opt, const std::vector<float>& g_rgb, const std::vector<float>* g_o = nullptr,
-               const std::vector<float>* g_d = nullptr) {
+Grads backward(const Batch& b, const CompositeOptions& opt, const std::vector<float>& g_rgb,
+               const std::vector<float>* g_o = nullptr, const std::vector<float>* g_d = nullptr) {
   Grads g;
   g.d_sigma.assign(b.t0.size(), -7.0f);  // poison: every entry must be written
   g.d_rgb.assign(b.rgb.size(), -7.0f);
@@ -195,7 +197,8 @@ TEST(VolumeRenderer, MultiRayBackwardEqualsPerRayAndIsDeterministic) {
   for (uint64_t s = 0; s < 300; ++s) {
     Batch b = random_ray(100 + s, int(s % 17), 5.0);  // includes rays with 0 samples
     singles.push_back(b);
-    for (size_t i = 0; i < b.t0.size(); ++i) all.add(b.t0[i], b.t1[i], b.sigma[i], b.rgb[3 * i], b.rgb[3 * i + 1], b.rgb[3 * i + 2]);
+    for (size_t i = 0; i < b.t0.size(); ++i)
+      all.add(b.t0[i], b.t1[i], b.sigma[i], b.rgb[3 * i], b.rgb[3 * i + 1], b.rgb[3 * i + 2]);
     all.end_ray();
   }
   ASSERT_EQ(all.n_rays(), 300);
@@ -413,7 +416,8 @@ TEST(StiffSuite, Case10EarlyTerminationErrorIsBounded) {
 // Case 11: an opaque sample mid-ray; gradients of the earlier samples match the double reference.
 TEST(StiffSuite, Case11OpaqueSampleMidRay) {
   Batch b;
-  for (int i = 0; i < 12; ++i) b.add(0.1f * i, 0.1f * (i + 1), i == 5 ? 300.0f : 0.7f, 0.05f * i, 1.0f - 0.05f * i, 0.5f);
+  for (int i = 0; i < 12; ++i)
+    b.add(0.1f * i, 0.1f * (i + 1), i == 5 ? 300.0f : 0.7f, 0.05f * i, 1.0f - 0.05f * i, 0.5f);
   b.end_ray();
   check_fd(b, opts(1e-4f), 2e-5);
   check_fd(b, opts(0.0f), 2e-5);
@@ -447,11 +451,11 @@ TEST(StiffSuite, Case12DegenerateRaysGiveBackground) {
   const Eigen::AlignedBox3f box(Eigen::Vector3f(-1, -1, -1), Eigen::Vector3f(1, 1, 1));
   RayBatch rays;
   rays.resize(6);
-  rays.set(0, Ray{{-3, -1, 0}, {1, 0, 0}});                                       // in the face plane y = -1
-  rays.set(1, Ray{{-3, 1, 0}, {1, -0.0f, 0}});                                    // in y = 1, signed zero
-  rays.set(2, Ray{{-2, 0, 0}, Eigen::Vector3f(1, -1, 0).normalized()});           // grazes the edge x = y = -1
-  rays.set(3, Ray{{-2, 0, 2}, Eigen::Vector3f(1, -1, -1).normalized()});          // touches a corner only
-  rays.set(4, Ray{{-3, -1, 0}, Eigen::Vector3f(1, -1e-6f, 0).normalized()});      // leaves the face plane outwards
+  rays.set(0, Ray{{-3, -1, 0}, {1, 0, 0}});                                   // in the face plane y = -1
+  rays.set(1, Ray{{-3, 1, 0}, {1, -0.0f, 0}});                                // in y = 1, signed zero
+  rays.set(2, Ray{{-2, 0, 0}, Eigen::Vector3f(1, -1, 0).normalized()});       // grazes the edge x = y = -1
+  rays.set(3, Ray{{-2, 0, 2}, Eigen::Vector3f(1, -1, -1).normalized()});      // touches a corner only
+  rays.set(4, Ray{{-3, -1, 0}, Eigen::Vector3f(1, -1e-6f, 0).normalized()});  // leaves the face plane outwards
   rays.set(5, Ray{{-3, -1, 0.5f}, Eigen::Vector3f(1, -1e-6f, 1e-7f).normalized()});
   const Eigen::Vector3f bg(0.3f, 0.2f, 0.1f);
   Pipeline p = render_constant(rays, box, 50.0f, 0.0f, 32, opts(kDefaultTransmittanceStop, bg));
@@ -469,8 +473,8 @@ TEST(StiffSuite, Case13CameraInsideTheBox) {
   const Eigen::AlignedBox3f box(Eigen::Vector3f(-1, -1, -1), Eigen::Vector3f(1, 1, 1));
   RayBatch rays;
   rays.resize(2);
-  rays.set(0, Ray{{0.25f, 0, 0}, {1, 0, 0}});                                // L = 0.75 - near
-  rays.set(1, Ray{{0, 0, 0}, Eigen::Vector3f(1, 1, 1).normalized()});        // L = sqrt(3) - near
+  rays.set(0, Ray{{0.25f, 0, 0}, {1, 0, 0}});                          // L = 0.75 - near
+  rays.set(1, Ray{{0, 0, 0}, Eigen::Vector3f(1, 1, 1).normalized()});  // L = sqrt(3) - near
   for (float near : {0.0f, 0.1f}) {
     Pipeline p = render_constant(rays, box, 1.5f, near, 64, opts(0.0f));
     EXPECT_FLOAT_EQ(p.samples.t0[0], near);
@@ -501,8 +505,9 @@ TEST(StiffSuite, Case14AllRaysMissFiniteLossNoStep) {
   EXPECT_TRUE(std::isfinite(loss));
   EXPECT_NEAR(loss, 0.25, 1e-12);
   std::vector<float> d_sigma, d_rgb;
-  composite_backward(p.samples.view(), p.sigma.data(), p.rgb.data(), opts(kDefaultTransmittanceStop, bg), g.data(), nullptr,
-                     nullptr, d_sigma.data(), d_rgb.data());  // zero samples: must not touch the (null) outputs
+  composite_backward(p.samples.view(), p.sigma.data(), p.rgb.data(), opts(kDefaultTransmittanceStop, bg), g.data(),
+                     nullptr, nullptr, d_sigma.data(),
+                     d_rgb.data());  // zero samples: must not touch the (null) outputs
   // An empty batch (zero rays) is equally defined.
   SampleBuffer empty = sample_stratified({}, StratifiedOptions{});
   EXPECT_EQ(empty.n_rays(), 0);
@@ -548,8 +553,9 @@ TEST(StiffSuite, Case16OnePixelImage) {
   RayBatch rays = image_rays(in, c2w);
   ASSERT_EQ(rays.size(), 1);
   EXPECT_EQ(rays.direction(0), Eigen::Vector3f(0, 0, -1));  // exactly the principal ray
-  auto field = make_gaussian_field("g", Eigen::AlignedBox3d(Eigen::Vector3d::Constant(-1), Eigen::Vector3d::Constant(1)),
-                                   Eigen::Vector3d::Zero(), 0.2, 5.0, Eigen::Vector3d(1, 0, 0));
+  auto field =
+      make_gaussian_field("g", Eigen::AlignedBox3d(Eigen::Vector3d::Constant(-1), Eigen::Vector3d::Constant(1)),
+                          Eigen::Vector3d::Zero(), 0.2, 5.0, Eigen::Vector3d(1, 0, 0));
   std::vector<RayInterval> iv = intersect_aabb(rays, field->bounds());
   SampleBuffer s = sample_stratified(iv, StratifiedOptions{256, false, 0});
   std::vector<float> pos = s.positions(rays.origins.data(), rays.directions.data());
@@ -577,9 +583,11 @@ TEST(StiffSuite, Case17ClosedForms) {
   AffineColour grey;
   grey.c0 = Eigen::Vector3d(0.8, 0.3, 0.1);
   std::vector<std::unique_ptr<AnalyticField>> fields;
-  fields.push_back(make_box_field("cube", scene, Eigen::AlignedBox3d(Eigen::Vector3d::Constant(-0.5), Eigen::Vector3d::Constant(0.5)),
+  fields.push_back(make_box_field("cube", scene,
+                                  Eigen::AlignedBox3d(Eigen::Vector3d::Constant(-0.5), Eigen::Vector3d::Constant(0.5)),
                                   3.0, grey, scene));
-  fields.push_back(make_gaussian_field("blob", scene, Eigen::Vector3d(0.1, 0, -0.1), 0.25, 8.0, Eigen::Vector3d(0.8, 0.3, 0.1)));
+  fields.push_back(
+      make_gaussian_field("blob", scene, Eigen::Vector3d(0.1, 0, -0.1), 0.25, 8.0, Eigen::Vector3d(0.8, 0.3, 0.1)));
   std::mt19937_64 rng(17);
   std::uniform_real_distribution<float> u(-0.6f, 0.6f);
   for (const auto& f : fields) {
@@ -590,8 +598,9 @@ TEST(StiffSuite, Case17ClosedForms) {
       Eigen::Vector3f o(u(rng), u(rng), 4.0f), target(u(rng), u(rng), u(rng));
       rays.set(i, Ray{o, (target - o).normalized()});
     }
-    const Eigen::AlignedBox3f inner = f->name() == "cube" ? Eigen::AlignedBox3f(Eigen::Vector3f::Constant(-0.5f), Eigen::Vector3f::Constant(0.5f))
-                                                          : f->bounds();
+    const Eigen::AlignedBox3f inner =
+        f->name() == "cube" ? Eigen::AlignedBox3f(Eigen::Vector3f::Constant(-0.5f), Eigen::Vector3f::Constant(0.5f))
+                            : f->bounds();
     // The cube is integrated over exactly its own extent (one constant segment per sample is
     // exact); the blob needs enough midpoint samples (error ~ h^2).
     std::vector<RayInterval> iv = intersect_aabb(rays, inner);
