@@ -1,10 +1,8 @@
 #include "core/quadrature_study.h"
 
 #include <algorithm>
-#include <array>
 #include <chrono>
 #include <cmath>
-#include <map>
 #include <memory>
 #include <sstream>
 
@@ -12,6 +10,7 @@
 #include "core/image.h"
 #include "core/image_io.h"
 #include "core/log.h"
+#include "core/plot.h"
 #include "core/rays.h"
 #include "core/sampler.h"
 #include "core/thread_pool.h"
@@ -286,145 +285,43 @@ nlohmann::json quadrature_json(const std::vector<QuadratureRow>& rows) {
   return {{"study", "quadrature"}, {"rows", a}};
 }
 
-// ---- plot: a minimal private rasteriser (switch to core/plot.h once it exists) ----
-namespace {
-
-// 5x7 glyphs, rows top to bottom, '#' set.
-const std::map<char, const char*>& font() {
-  static const std::map<char, const char*> f = {
-      {'0', ".###.#...##..###.#.###..##...#.###."}, {'1', "..#...##....#....#....#....#...###."},
-      {'2', ".###.#...#....#...#...#...#...#####"}, {'3', "#####...#...#.....#.....##...#.###."},
-      {'4', "...#...##..#.#.#..#.#####...#....#."}, {'5', "######....####.....#....##...#.###."},
-      {'6', "..##..#...#....####.#...##...#.###."}, {'7', "#####....#...#...#...#....#....#..."},
-      {'8', ".###.#...##...#.###.#...##...#.###."}, {'9', ".###.#...##...#.####....#...#..##.."},
-      {'a', "...........###.....#.#####...#.####"}, {'b', "#....#....#.##.##..##...##...#####."},
-      {'c', "...........###.#....#....#...#.###."}, {'d', "....#....#.##.##..###...##...#.####"},
-      {'e', "...........###.#...#######.....###."}, {'f', "..##..#..#.#...###...#....#....#..."},
-      {'g', "......#####...##...#.####....#.###."}, {'h', "#....#....#.##.##..##...##...##...#"},
-      {'i', "..#........##....#....#....#...###."}, {'j', "...#........##....#....#.#..#..##.."},
-      {'k', "#....#....#..#.#.#..##...#.#..#..#."}, {'l', ".##....#....#....#....#....#...###."},
-      {'m', "..........##.#.#.#.##.#.##...##...#"}, {'n', "..........#.##.##..##...##...##...#"},
-      {'o', "...........###.#...##...##...#.###."}, {'p', "..........####.#...#####.#....#...."},
-      {'q', "...........##.##..##.####....#....#"}, {'r', "..........#.##.##..##....#....#...."},
-      {'s', "...........###.#.....###.....#####."}, {'t', ".#....#...###...#....#....#..#..##."},
-      {'u', "..........#...##...##...##..##.##.#"}, {'v', "..........#...##...##...#.#.#...#.."},
-      {'w', "..........#...##...##.#.##.#.#.#.#."}, {'x', "..........#...#.#.#...#...#.#.#...#"},
-      {'y', "..........#...##...#.####....#.###."}, {'z', "..........#####...#...#...#...#####"},
-      {'.', "..........................##...##.."}, {'-', "...............#####..............."},
-      {'+', ".......#....#..#####..#....#......."}, {'_', "..............................#####"},
-      {'/', ".........#...#...#...#...#........."}, {'(', "...#...#...#....#....#.....#.....#."},
-      {')', ".#.....#.....#....#....#...#...#..."}, {'=', "..........#####.....#####.........."},
-      {'M', "#...###.###.#.##.#.##...##...##...#"}, {':', "......##...##........##...##......."},
-      {' ', "..................................."},
-  };
-  return f;
-}
-
-struct Canvas {
-  ImageU8 img;
-  explicit Canvas(int w, int h) : img(w, h, 3, 255) {}
-  void put(int x, int y, const std::array<uint8_t, 3>& c) {
-    if (x < 0 || y < 0 || x >= img.width || y >= img.height) return;
-    for (int k = 0; k < 3; ++k) img.at(x, y, k) = c[k];
-  }
-  void rect(int x0, int y0, int x1, int y1, const std::array<uint8_t, 3>& c) {
-    for (int y = y0; y <= y1; ++y)
-      for (int x = x0; x <= x1; ++x) put(x, y, c);
-  }
-  void line(double x0, double y0, double x1, double y1, const std::array<uint8_t, 3>& c, int thick = 2) {
-    const int n = int(std::max(std::abs(x1 - x0), std::abs(y1 - y0))) + 1;
-    for (int i = 0; i <= n; ++i) {
-      const double t = double(i) / n;
-      const int x = int(std::lround(x0 + t * (x1 - x0))), y = int(std::lround(y0 + t * (y1 - y0)));
-      rect(x - thick / 2, y - thick / 2, x + (thick - 1) / 2, y + (thick - 1) / 2, c);
-    }
-  }
-  // Text at scale 2 (10x14 px glyphs, 12 px advance); unknown characters are skipped.
-  void text(int x, int y, const std::string& s, const std::array<uint8_t, 3>& c) {
-    for (char ch : s) {
-      auto it = font().find(ch);
-      if (it != font().end())
-        for (int r = 0; r < 7; ++r)
-          for (int q = 0; q < 5; ++q)
-            if (it->second[r * 5 + q] == '#') rect(x + 2 * q, y + 2 * r, x + 2 * q + 1, y + 2 * r + 1, c);
-      x += 12;
-    }
-  }
-};
-
-std::string decade_label(int e) {
-  return e == 0 ? "1" : "1e" + std::to_string(e);
-}
-
-}  // namespace
-
+// ---- plot: one core/plot.h log-log chart per field, tiled 2 x 2 ----
 void write_quadrature_plot(const std::string& path, const std::vector<QuadratureRow>& rows) {
   std::vector<std::string> fields, methods;
   for (const auto& r : rows) {
     if (std::find(fields.begin(), fields.end(), r.field) == fields.end()) fields.push_back(r.field);
     if (std::find(methods.begin(), methods.end(), r.method) == methods.end()) methods.push_back(r.method);
   }
-  const std::array<std::array<uint8_t, 3>, 6> palette = {
-      {{31, 119, 180}, {214, 39, 40}, {44, 160, 44}, {148, 103, 189}, {255, 127, 14}, {23, 190, 207}}};
-  const std::array<uint8_t, 3> black{0, 0, 0}, grey{215, 215, 215};
-  const int pw = 640, ph = 470, cols = 2;
-  const int rows_n = std::max(1, int((fields.size() + cols - 1) / cols));
-  const int top = 60;
-  Canvas cv(pw * cols, top + ph * rows_n);
-  cv.text(16, 10, "colour mae (y) vs s per Mray (x), log-log", black);
-  for (size_t m = 0; m < methods.size(); ++m) {
-    const int x = 16 + int(m) * 300;
-    cv.rect(x, 40, x + 24, 44, palette[m % palette.size()]);
-    cv.text(x + 32, 34, methods[m], black);
-  }
+  const int pw = 640, ph = 460, cols = 2;
+  const int n_rows = std::max(1, int((fields.size() + cols - 1) / cols));
+  ImageU8 out(pw * cols, ph * n_rows, 3, 255);
   for (size_t fi = 0; fi < fields.size(); ++fi) {
-    const int ox = int(fi % cols) * pw, oy = top + int(fi / cols) * ph;
-    const int x0 = ox + 90, x1 = ox + pw - 20, y0 = oy + 40, y1 = oy + ph - 60;
-    double lx_min = 1e300, lx_max = -1e300, ly_min = 1e300, ly_max = -1e300;
-    for (const auto& r : rows)
-      if (r.field == fields[fi]) {
-        const double lx = std::log10(std::max(r.seconds_per_mray, 1e-6)), ly = std::log10(std::max(r.colour_mae, 1e-9));
-        lx_min = std::min(lx_min, lx);
-        lx_max = std::max(lx_max, lx);
-        ly_min = std::min(ly_min, ly);
-        ly_max = std::max(ly_max, ly);
-      }
-    lx_min = std::floor(lx_min);
-    lx_max = std::max(lx_min + 1, std::ceil(lx_max));
-    ly_min = std::floor(ly_min);
-    ly_max = std::max(ly_min + 1, std::ceil(ly_max));
-    auto px = [&](double lx) { return x0 + (lx - lx_min) / (lx_max - lx_min) * (x1 - x0); };
-    auto py = [&](double ly) { return y1 - (ly - ly_min) / (ly_max - ly_min) * (y1 - y0); };
-    for (int e = int(lx_min); e <= int(lx_max); ++e) {
-      cv.line(px(e), y0, px(e), y1, grey, 1);
-      const std::string l = decade_label(e);
-      cv.text(int(px(e)) - 6 * int(l.size()), y1 + 8, l, black);
-    }
-    for (int e = int(ly_min); e <= int(ly_max); ++e) {
-      cv.line(x0, py(e), x1, py(e), grey, 1);
-      const std::string l = decade_label(e);
-      cv.text(x0 - 12 * int(l.size()) - 6, int(py(e)) - 7, l, black);
-    }
-    cv.line(x0, y0, x0, y1, black, 1);
-    cv.line(x0, y1, x1, y1, black, 1);
-    cv.line(x1, y0, x1, y1, black, 1);
-    cv.line(x0, y0, x1, y0, black, 1);
-    cv.text(x0, oy + 12, fields[fi], black);
-    cv.text(x1 - 12 * 10, y1 + 30, "s per Mray", black);
-    for (size_t m = 0; m < methods.size(); ++m) {
-      std::vector<std::pair<double, double>> pts;
+    std::vector<PlotSeries> series;
+    for (const auto& m : methods) {
+      PlotSeries s;
+      s.name = m;
+      s.markers = true;
       for (const auto& r : rows)
-        if (r.field == fields[fi] && r.method == methods[m])
-          pts.push_back(
-              {px(std::log10(std::max(r.seconds_per_mray, 1e-6))), py(std::log10(std::max(r.colour_mae, 1e-9)))});
-      const auto& c = palette[m % palette.size()];
-      for (size_t i = 0; i < pts.size(); ++i) {
-        cv.rect(int(pts[i].first) - 3, int(pts[i].second) - 3, int(pts[i].first) + 3, int(pts[i].second) + 3, c);
-        if (i > 0) cv.line(pts[i - 1].first, pts[i - 1].second, pts[i].first, pts[i].second, c);
-      }
+        if (r.field == fields[fi] && r.method == m) {
+          s.x.push_back(r.seconds_per_mray);
+          s.y.push_back(std::max(r.colour_mae, 1e-9));  // log axis: an exact 0 sits at the floor
+        }
+      series.push_back(std::move(s));
     }
+    PlotOptions po;
+    po.width = pw;
+    po.height = ph;
+    po.title = fields[fi] + ": colour error vs cost";
+    po.x_label = "seconds per million rays";
+    po.y_label = "colour MAE";
+    po.log_x = po.log_y = true;
+    const ImageU8 panel = plot_lines(series, po);
+    const int ox = int(fi % cols) * pw, oy = int(fi / cols) * ph;
+    for (int y = 0; y < panel.height; ++y)
+      for (int x = 0; x < panel.width; ++x)
+        for (int c = 0; c < 3; ++c) out.at(ox + x, oy + y, c) = panel.at(x, y, c);
   }
-  write_png(path, cv.img);
+  write_png(path, out);
 }
 
 }  // namespace pleno

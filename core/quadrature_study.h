@@ -52,8 +52,8 @@ std::vector<QuadratureRow> run_quadrature_study(const QuadratureStudyOptions& op
 std::string quadrature_markdown(const std::vector<QuadratureRow>& rows);
 std::string quadrature_csv(const std::vector<QuadratureRow>& rows);
 nlohmann::json quadrature_json(const std::vector<QuadratureRow>& rows);
-// Log-log plot of colour error against seconds per million rays, one panel per field, one line
-// per method, as a PNG.
+// Log-log plot (core/plot.h) of colour error against seconds per million rays, one panel per
+// field, one line per method, as a PNG.
 void write_quadrature_plot(const std::string& path, const std::vector<QuadratureRow>& rows);
 
 }  // namespace pleno
