@@ -57,6 +57,66 @@ void NerfModel::update_grid(uint64_t seed, float decay, float fraction) {
                 m_step, seed, decay, fraction);
 }
 
+void MarchedRays::truncate(int64_t n) {
+  if (n >= n_rays()) return;
+  offsets.resize(size_t(n) + 1);
+  t0.resize(size_t(offsets.back()));
+  t1.resize(size_t(offsets.back()));
+}
+
+MarchedRays NerfModel::march_rays(const Eigen::Vector3f* origins, const Eigen::Vector3f* dirs, const float* jitter,
+                                  int64_t n, float near, int max_samples) const {
+  MarchedRays out;
+  out.offsets.assign(size_t(n) + 1, 0);
+  ThreadPool& pool = ThreadPool::global();
+  // Each thread appends its (contiguous) rays' samples to its own buffer; the buffers are then
+  // concatenated in thread order, which is ray order.
+  std::vector<std::vector<float>> bufs(size_t(pool.size()));
+  std::vector<int64_t> first_ray(size_t(pool.size()), -1);
+  pool.parallel_for(n, [&](int64_t b, int64_t e, int t) {
+    std::vector<float>& buf = bufs[size_t(t)];
+    std::vector<float> scratch(size_t(max_samples) * 2);
+    first_ray[size_t(t)] = b;
+    for (int64_t r = b; r < e; ++r) {
+      const int c = march(origins[r], dirs[r], near, jitter ? jitter[r] : 0.5f, max_samples, scratch.data());
+      out.offsets[size_t(r) + 1] = c;
+      buf.insert(buf.end(), scratch.begin(), scratch.begin() + 2 * c);
+    }
+  }, 64);
+  for (int64_t r = 0; r < n; ++r) out.offsets[size_t(r) + 1] += out.offsets[size_t(r)];
+  out.t0.resize(size_t(out.n_samples()));
+  out.t1.resize(size_t(out.n_samples()));
+  pool.run_on_all([&](int t) {
+    if (first_ray[size_t(t)] < 0) return;
+    const std::vector<float>& buf = bufs[size_t(t)];
+    const int64_t base = out.offsets[size_t(first_ray[size_t(t)])];
+    for (size_t k = 0; k < buf.size() / 2; ++k) {
+      out.t0[size_t(base) + k] = buf[2 * k];
+      out.t1[size_t(base) + k] = buf[2 * k + 1];
+    }
+  });
+  return out;
+}
+
+void NerfModel::sample_inputs(const MarchedRays& m, const Eigen::Vector3f* origins, const Eigen::Vector3f* dirs,
+                              std::vector<float>* pos, std::vector<float>* sample_dirs) const {
+  const int64_t ns = m.n_samples();
+  pos->resize(size_t(ns) * 3);
+  sample_dirs->resize(size_t(ns) * 3);
+  float* p_out = pos->data();
+  float* d_out = sample_dirs->data();
+  ThreadPool::global().parallel_for(m.n_rays(), [&](int64_t b, int64_t e, int) {
+    for (int64_t r = b; r < e; ++r)
+      for (int64_t s = m.offsets[size_t(r)]; s < m.offsets[size_t(r) + 1]; ++s) {
+        const Eigen::Vector3f p = to_unit(origins[r] + dirs[r] * (0.5f * (m.t0[size_t(s)] + m.t1[size_t(s)])));
+        for (int a = 0; a < 3; ++a) {
+          p_out[s * 3 + a] = std::clamp(p[a], 0.0f, 1.0f);
+          d_out[s * 3 + a] = dirs[r][a];
+        }
+      }
+  }, 64);
+}
+
 RenderedImage NerfModel::render(const Intrinsics& intr, const Pose& c2w, const RenderOptions& opts) const {
   const int w = intr.width, h = intr.height;
   RenderedImage out;
@@ -65,50 +125,24 @@ RenderedImage NerfModel::render(const Intrinsics& intr, const Pose& c2w, const R
   out.depth.assign(size_t(w) * h, std::numeric_limits<float>::infinity());
   out.samples.assign(size_t(w) * h, 0.0f);
   const int64_t n_pixels = int64_t(w) * h;
-  const int max_s = opts.max_samples_per_ray;
-  std::vector<float> t_buf;
-  std::vector<int> counts;
-  std::vector<float> pos, dirs, sigma, rgb, t0s, t1s;
-  std::vector<int32_t> n_used;
+  std::vector<float> pos, dirs, sigma, rgb;
   for (int64_t begin = 0; begin < n_pixels; begin += opts.rays_per_batch) {
     const int64_t nr = std::min<int64_t>(opts.rays_per_batch, n_pixels - begin);
-    // March every ray of the batch (parallel), then evaluate all their samples at once.
-    t_buf.resize(size_t(nr) * max_s * 2);
-    counts.assign(size_t(nr), 0);
+    // March every ray of the batch, then evaluate all their samples at once.
     std::vector<Eigen::Vector3f> origins(static_cast<size_t>(nr)), ray_dirs(static_cast<size_t>(nr));
     ThreadPool::global().parallel_for(nr, [&](int64_t b, int64_t e, int) {
       for (int64_t r = b; r < e; ++r) {
         const int64_t p = begin + r;
         const Ray ray = pixel_center_ray(intr, c2w, int(p % w), int(p / w));
-        origins[r] = ray.origin;
-        ray_dirs[r] = ray.direction;
-        counts[r] = march(origins[r], ray_dirs[r], 0.0f, 0.5f, max_s, &t_buf[size_t(r) * max_s * 2]);
+        origins[size_t(r)] = ray.origin;
+        ray_dirs[size_t(r)] = ray.direction;
       }
-    }, 64);
-    std::vector<int64_t> offsets(static_cast<size_t>(nr) + 1, 0);
-    for (int64_t r = 0; r < nr; ++r) offsets[r + 1] = offsets[r] + counts[r];
-    const int64_t ns = offsets[nr];
-    pos.resize(size_t(ns) * 3);
-    dirs.resize(size_t(ns) * 3);
+    }, 256);
+    const MarchedRays m = march_rays(origins.data(), ray_dirs.data(), nullptr, nr, 0.0f, opts.max_samples_per_ray);
+    const int64_t ns = m.n_samples();
+    sample_inputs(m, origins.data(), ray_dirs.data(), &pos, &dirs);
     sigma.resize(size_t(ns));
     rgb.resize(size_t(ns) * 3);
-    t0s.resize(size_t(ns));
-    t1s.resize(size_t(ns));
-    ThreadPool::global().parallel_for(nr, [&](int64_t b, int64_t e, int) {
-      for (int64_t r = b; r < e; ++r) {
-        for (int k = 0; k < counts[r]; ++k) {
-          const float* t = &t_buf[(size_t(r) * max_s + k) * 2];
-          const Eigen::Vector3f p = to_unit(origins[r] + ray_dirs[r] * (0.5f * (t[0] + t[1])));
-          const int64_t s = offsets[r] + k;
-          for (int a = 0; a < 3; ++a) {
-            pos[s * 3 + a] = std::clamp(p[a], 0.0f, 1.0f);
-            dirs[s * 3 + a] = ray_dirs[r][a];
-          }
-          t0s[s] = t[0];
-          t1s[s] = t[1];
-        }
-      }
-    }, 64);
     if (ns > 0) m_field->forward(pos.data(), dirs.data(), ns, m_params.data(), sigma.data(), rgb.data(), false);
     CompositeOptions copts;
     copts.t_stop = opts.transmittance_stop;
@@ -117,14 +151,13 @@ RenderedImage NerfModel::render(const Intrinsics& intr, const Pose& c2w, const R
     couts.rgb = &out.rgb.data[size_t(begin) * 3];
     couts.opacity = &out.opacity[size_t(begin)];
     couts.depth = &out.depth[size_t(begin)];
-    couts.n_composited = n_used.data();
-    n_used.assign(size_t(nr), 0);
-    composite_forward(PackedSamples{nr, offsets.data(), t0s.data(), t1s.data()}, sigma.data(), rgb.data(), copts, couts);
+    composite_forward(PackedSamples{nr, m.offsets.data(), m.t0.data(), m.t1.data()}, sigma.data(), rgb.data(), copts,
+                      couts);
     for (int64_t r = 0; r < nr; ++r) {
       const int64_t p = begin + r;
       // Mean hit distance (the composited depth is unnormalised).
-      if (out.opacity[p] > 0) out.depth[p] /= out.opacity[p];
-      out.samples[p] = float(counts[r]);
+      if (out.opacity[size_t(p)] > 0) out.depth[size_t(p)] /= out.opacity[size_t(p)];
+      out.samples[size_t(p)] = float(m.count(r));
     }
   }
   return out;

@@ -28,6 +28,18 @@ struct RenderedImage {
   std::vector<float> samples;  // [h * w], field evaluations spent on each pixel
 };
 
+// Samples of many rays marched through the occupancy grid, packed per ray (CSR).
+struct MarchedRays {
+  std::vector<int64_t> offsets{0};  // [n_rays + 1]
+  std::vector<float> t0, t1;        // [n_samples], world t of each segment
+
+  int64_t n_rays() const { return int64_t(offsets.size()) - 1; }
+  int64_t n_samples() const { return offsets.back(); }
+  int count(int64_t ray) const { return int(offsets[size_t(ray) + 1] - offsets[size_t(ray)]); }
+  // Keeps the first n rays.
+  void truncate(int64_t n);
+};
+
 class NerfModel {
  public:
   NerfModel(const nlohmann::json& field_config, const Eigen::AlignedBox3d& aabb, int occupancy_resolution = 128);
@@ -48,6 +60,15 @@ class NerfModel {
   // Marches one ray through the occupancy grid: writes (t0, t1) pairs and returns their count.
   int march(const Eigen::Vector3f& origin, const Eigen::Vector3f& dir, float near, float jitter, int max_samples,
             float* t_out) const;
+
+  // Marches n rays (world origins, unit directions; jitter in [0, 1) per ray, or null for the
+  // segment midpoints) in parallel. Memory grows with the samples found, not n * max_samples.
+  MarchedRays march_rays(const Eigen::Vector3f* origins, const Eigen::Vector3f* dirs, const float* jitter, int64_t n,
+                         float near, int max_samples) const;
+  // Field inputs of every marched sample: box positions [n_samples, 3] (segment midpoints) and
+  // directions [n_samples, 3].
+  void sample_inputs(const MarchedRays& marched, const Eigen::Vector3f* origins, const Eigen::Vector3f* dirs,
+                     std::vector<float>* pos, std::vector<float>* sample_dirs) const;
 
   RenderedImage render(const Intrinsics& intr, const Pose& c2w, const RenderOptions& opts = {}) const;
 

@@ -192,8 +192,7 @@ StepStats Trainer::step() {
   // 1. Rays: random pixels of random training views, jittered within the pixel; targets.
   std::vector<Eigen::Vector3f> origins(n_rays_marched), dirs(n_rays_marched), target(n_rays_marched),
       background(n_rays_marched);
-  std::vector<float> t_buf(static_cast<size_t>(n_rays_marched) * max_s * 2);
-  std::vector<int> counts(n_rays_marched);
+  std::vector<float> jitter(n_rays_marched);
   ThreadPool::global().parallel_for(n_rays_marched, [&](int64_t b, int64_t e, int) {
     for (int64_t r = b; r < e; ++r) {
       std::mt19937_64 rng(mix(step_seed, uint64_t(r)));
@@ -208,48 +207,30 @@ StepStats Trainer::step() {
       const float alpha = v.channels() == 4 ? v.value(x, y, 3) : 1.0f;
       for (int c = 0; c < 3; ++c) target[r][c] = v.value(x, y, c) * alpha + bg[c] * (1.0f - alpha);
       background[r] = bg;
-      counts[r] = model.march(origins[r], dirs[r], float(data.near), u(rng), max_s, &t_buf[size_t(r) * max_s * 2]);
+      jitter[r] = u(rng);
     }
   }, 64);
+  MarchedRays marched = model.march_rays(origins.data(), dirs.data(), jitter.data(), n_rays_marched, float(data.near), max_s);
+  const double marched_per_ray = double(marched.n_samples()) / n_rays_marched;
 
-  // 2. Pack samples, keeping only as many rays as fit the sample budget (the running estimate of
-  //    samples per ray is off while the grid changes; early on every cell is occupied).
-  std::vector<int64_t> offsets(static_cast<size_t>(n_rays_marched) + 1, 0);
-  int n_rays = 0;
-  while (n_rays < n_rays_marched && (n_rays == 0 || offsets[n_rays] + counts[n_rays] <= m_options.target_samples)) {
-    offsets[n_rays + 1] = offsets[n_rays] + counts[n_rays];
-    ++n_rays;
-  }
-  offsets.resize(static_cast<size_t>(n_rays) + 1);
-  const int64_t ns = offsets[n_rays];
-  std::vector<float> pos(static_cast<size_t>(ns) * 3), sdir(static_cast<size_t>(ns) * 3), t01(static_cast<size_t>(ns) * 2);
-  ThreadPool::global().parallel_for(n_rays, [&](int64_t b, int64_t e, int) {
-    for (int64_t r = b; r < e; ++r)
-      for (int k = 0; k < counts[r]; ++k) {
-        const float* t = &t_buf[(size_t(r) * max_s + k) * 2];
-        const int64_t s = offsets[r] + k;
-        const Eigen::Vector3f p = model.to_unit(origins[r] + dirs[r] * (0.5f * (t[0] + t[1])));
-        for (int a = 0; a < 3; ++a) {
-          pos[s * 3 + a] = std::clamp(p[a], 0.0f, 1.0f);
-          sdir[s * 3 + a] = dirs[r][a];
-        }
-        t01[s * 2] = t[0];
-        t01[s * 2 + 1] = t[1];
-      }
-  }, 64);
+  // 2. Keep only as many rays as fit the sample budget (the running estimate of samples per ray
+  //    is off while the grid changes; early on every cell is occupied).
+  int n_rays = 1;
+  while (n_rays < n_rays_marched && marched.offsets[size_t(n_rays) + 1] <= m_options.target_samples) ++n_rays;
+  marched.truncate(n_rays);
+  const std::vector<int64_t>& offsets = marched.offsets;
+  const int64_t ns = marched.n_samples();
+  std::vector<float> pos, sdir;
+  model.sample_inputs(marched, origins.data(), dirs.data(), &pos, &sdir);
 
   // 3. Field forward, composite, loss and its gradient per ray, composite backward.
   std::vector<float> sigma(static_cast<size_t>(ns)), rgb(static_cast<size_t>(ns) * 3), d_sigma(static_cast<size_t>(ns), 0.0f), d_rgb(static_cast<size_t>(ns) * 3, 0.0f);
   std::unique_ptr<FieldContext> ctx;
   if (ns > 0) ctx = model.field().forward(pos.data(), sdir.data(), ns, model.params().data(), sigma.data(), rgb.data(), true);
-  std::vector<float> t0s(static_cast<size_t>(ns)), t1s(static_cast<size_t>(ns)), bg_flat(static_cast<size_t>(n_rays) * 3);
-  for (int64_t s = 0; s < ns; ++s) {
-    t0s[s] = t01[s * 2];
-    t1s[s] = t01[s * 2 + 1];
-  }
+  std::vector<float> bg_flat(static_cast<size_t>(n_rays) * 3);
   for (int r = 0; r < n_rays; ++r)
     for (int c = 0; c < 3; ++c) bg_flat[size_t(r) * 3 + c] = background[r][c];
-  const PackedSamples packed{n_rays, offsets.data(), t0s.data(), t1s.data()};
+  const PackedSamples packed{n_rays, offsets.data(), marched.t0.data(), marched.t1.data()};
   CompositeOptions copts;
   copts.t_stop = m_options.transmittance_stop;
   copts.background_per_ray = bg_flat.data();
@@ -292,9 +273,7 @@ StepStats Trainer::step() {
   ++m_step;
 
   // 5. Batch sizing and the occupancy grid.
-  int64_t marched = 0;
-  for (int c : counts) marched += c;
-  m_samples_per_ray = 0.8 * m_samples_per_ray + 0.2 * std::max(1.0, double(marched) / n_rays_marched);
+  m_samples_per_ray = 0.8 * m_samples_per_ray + 0.2 * std::max(1.0, marched_per_ray);
   if (m_step % m_options.occupancy_every == 0) {
     const float fraction = m_step < m_options.occupancy_warmup ? 1.0f : 0.25f;
     model.update_grid(mix(step_seed, 0xC0FFEE), m_options.occupancy_decay, fraction);
