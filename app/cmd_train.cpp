@@ -81,7 +81,8 @@ int run_training(const TrainArgs& a) {
     o.seed = a.seed;
     trainer = std::make_unique<Trainer>(data, o);
   }
-  log_info("configuration: " + trainer->snapshot().config.dump());
+  log_info("configuration: " + nlohmann::json({{"field", trainer->model().field().config()},
+                                               {"trainer", trainer->options().to_json()}}).dump());
   std::error_code ec;
   std::filesystem::create_directories(a.out, ec);
   if (ec) throw_error(a.out, "--out", "cannot create directory: " + ec.message());

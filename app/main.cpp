@@ -1,5 +1,7 @@
 // pleno <command> [options]: the command-line entry point. Wires the commands in app/cmd_*.cpp;
 // maps errors to exit codes (0 ok, 1 runtime error with a one-line message, 2 usage error).
+#include <malloc.h>
+
 #include <cstdio>
 #include <exception>
 #include <string>
@@ -20,6 +22,11 @@ int not_built_yet(const std::string& command, const std::string& what) {
 
 int main(int argc, char** argv) {
   using namespace pleno::app;
+  // Training allocates and frees buffers of tens of MB every step. glibc would serve each from a
+  // fresh mmap (its dynamic threshold stops at 32 MB) and the kernel would zero-fill every page
+  // again: keep such blocks in the heap instead (measured: page faults were ~20% of a step).
+  mallopt(M_MMAP_THRESHOLD, 1 << 30);
+  mallopt(M_TRIM_THRESHOLD, 1 << 30);
   CLI::App root{"Pleno: a desktop NeRF studio for the CPU. Run without a command to open the viewer on the built-in scene."};
   root.name("pleno");
   root.require_subcommand(0, 1);
