@@ -24,7 +24,7 @@ namespace {
 
 struct BenchArgs {
   std::string data, model = "ngp", out = "runs/bench", budgets = "15,60,300";
-  int64_t batch = 1 << 16;
+  int64_t batch = 1 << 18;
   int max_views = 0, downscale = 1, threads = 0;
   uint64_t seed = 0;
   bool json = false;

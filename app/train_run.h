@@ -13,7 +13,7 @@ struct TrainArgs {
   std::string out = "runs/train";
   double eval_every = 0;   // seconds of training between test evaluations (0 = only at the end)
   int eval_views = 8;      // views per intermediate evaluation (the final one uses all)
-  int64_t batch = 1 << 16; // target samples per step
+  int64_t batch = 1 << 18; // target samples per step
   float lr = 1e-2f;
   uint64_t seed = 0;
   int threads = 0;

@@ -19,7 +19,8 @@ namespace pleno {
 struct TrainerOptions {
   std::string model = "ngp";
   nlohmann::json field_overrides = nlohmann::json::object();  // merged over the model's defaults
-  int64_t target_samples = 1 << 16;  // field evaluations per step (instant-ngp: 2^18 on a GPU)
+  int64_t target_samples = 1 << 18;  // field evaluations per step (instant-ngp: 2^18); fixed costs
+                                     // per step (Adam over every hash entry) favour big batches on a CPU too
   int max_rays = 1 << 15;
   int max_samples_per_ray = 1024;
   int occupancy_resolution = 128;
