@@ -301,8 +301,19 @@ void Mlp::forward_reference(const double* x, int64_t n, const double* params, do
       const int ni = m_dims[l], no = m_dims[l + 1];
       const double* w = params + m_offsets[l];
       for (int o = 0; o < no; ++o) {
-        double s = 0;
-        for (int i = 0; i < ni; ++i) s += w[size_t(o) * ni + i] * a[i];
+        // Four partial sums: breaks the add latency chain (the finite-difference test calls this
+        // thousands of times); in double the order does not matter at the tested tolerances.
+        const double* wo = w + size_t(o) * ni;
+        double s0 = 0, s1 = 0, s2 = 0, s3 = 0;
+        int i = 0;
+        for (; i + 4 <= ni; i += 4) {
+          s0 += wo[i] * a[i];
+          s1 += wo[i + 1] * a[i + 1];
+          s2 += wo[i + 2] * a[i + 2];
+          s3 += wo[i + 3] * a[i + 3];
+        }
+        for (; i < ni; ++i) s0 += wo[i] * a[i];
+        const double s = (s0 + s1) + (s2 + s3);
         if (l + 1 < L) {
           b[o] = std::max(s, 0.0);
         } else {
