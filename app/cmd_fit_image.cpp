@@ -148,7 +148,7 @@ Action add_fit_image_command(CLI::App& root) {
       "fit-image",
       "The 2D image-fitting exercise: fit IMAGE with a coordinate MLP, pixel (x, y) -> RGB. Defaults: none/pe on the "
       "image resized to 128 px wide, MLP 3 hidden layers x 128, lr 1e-3, full batch; hash on the full image, "
-      "16 levels x 2 features, 2^20 rows, MLP 2 x 64, lr 1e-2, batches of 2^18 random pixels. EXR input is linear: "
+      "16 levels x 2 features, 2^20 rows, MLP 2 x 64, lr 1e-2, batches of 2^16 random pixels. EXR input is linear: "
       "divided by its maximum when that exceeds 1, PSNR reported on that [0, 1] scale, PNGs shown with gamma 1/2.2.");
   auto a = std::make_shared<FitImageArgs>();
   sub->add_option("IMAGE", a->image, "PNG, JPEG or EXR image")->required();
@@ -162,7 +162,7 @@ Action add_fit_image_command(CLI::App& root) {
   sub->add_option("--seconds", a->seconds, "Training time budget in seconds (0 = none); stops at --iters or this")
       ->check(CLI::NonNegativeNumber);
   sub->add_option("--lr", a->lr, "Adam learning rate (default: 1e-3 none/pe, 1e-2 hash)")->check(CLI::PositiveNumber);
-  sub->add_option("--batch", a->batch, "Pixels per step, 0 = full batch (default: full for none/pe, 2^18 for hash)")
+  sub->add_option("--batch", a->batch, "Pixels per step, 0 = full batch (default: full for none/pe, 2^16 for hash)")
       ->check(CLI::Range(int64_t(0), int64_t(1) << 30));
   sub->add_option("--width", a->width, "Resize to this width first, 0 = keep (default: 128 for none/pe, keep for hash)")
       ->check(CLI::Range(0, 1 << 15));

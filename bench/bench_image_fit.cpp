@@ -1,7 +1,7 @@
 // Full image-fit training iterations (encoding + MLP forward/backward + loss + Adam) at the
 // exercise configuration: a 128x103 image (starry_night.jpg at width 128; a generated image of
 // that size unless PLENO_IMAGE names a file), L = 6, MLP 128 wide, full batch. Also 2 hidden
-// layers, no encoding, and the hash grid on a 1280x1028 image with 2^18-pixel batches.
+// layers, no encoding, and the hash grid on a 1280x1028 image with its default 2^16-pixel batches.
 // Counters: iters/s, s_per_10k (projected seconds for 10,000 iterations), MLP GFLOP/s.
 #include <benchmark/benchmark.h>
 

@@ -21,14 +21,15 @@ uint64_t splitmix64(uint64_t& s) {
 }
 
 // Per-encoding defaults (documented in the CLI help): the PE/none exercise is full batch on a
-// 128-wide, 3-hidden-layer MLP; the hash grid follows instant-ngp (2 x 64, lr 1e-2, random
-// batches of 2^18 pixels).
+// 128-wide, 3-hidden-layer MLP; the hash grid follows instant-ngp (2 x 64, lr 1e-2) with random
+// batches of 2^16 pixels (measured on starry_night.jpg at 1280x1028: 27.6 dB after 10 s with
+// 2^16 against 18.7 dB with 2^18 - more, cheaper steps win early).
 ImageFitConfig with_defaults(ImageFitConfig c) {
   const bool hash = c.encoding == FitEncoding::kHashGrid;
   if (c.hidden <= 0) c.hidden = hash ? 64 : 128;
   if (c.layers < 0) c.layers = hash ? 2 : 3;
   if (c.lr <= 0) c.lr = hash ? 1e-2f : 1e-3f;
-  if (c.batch < 0) c.batch = hash ? (int64_t(1) << 18) : 0;
+  if (c.batch < 0) c.batch = hash ? (int64_t(1) << 16) : 0;
   return c;
 }
 

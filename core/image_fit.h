@@ -36,10 +36,10 @@ const char* fit_encoding_name(FitEncoding e);                 // "none" | "pe" |
 struct ImageFitConfig {
   FitEncoding encoding = FitEncoding::kFrequency;
   int pe_octaves = 6;
-  int hidden = 128;           // MLP width
-  int layers = 3;             // hidden layers (n_hidden_layers of the MLP)
+  int hidden = 0;             // MLP width; 0 = default: 128 for none/pe, 64 for hash
+  int layers = -1;            // hidden layers (n_hidden_layers); -1 = default: 3 for none/pe, 2 for hash
   float lr = 0;               // 0 = default: 1e-3 for none/pe, 1e-2 for hash
-  int64_t batch = 0;          // 0 = full batch
+  int64_t batch = -1;         // 0 = full batch, -1 = default: full for none/pe, 2^16 for hash
   uint64_t seed = 0;
   LossConfig loss;
   // Hash grid (encoding hash).
