@@ -1,28 +1,95 @@
+// pleno view [DATA|SNAPSHOT] and the default job of a bare `pleno`: the viewer training a
+// dataset, or, without a display or a window, the headless training job instead.
 #include <cstdio>
 #include <cstdlib>
+#include <string>
 
 #include "app/commands.h"
+#include "app/train_run.h"
+#ifdef PLENO_HAVE_UI
+#include "ui/viewer.h"
+#endif
 
 namespace pleno::app {
 
 namespace {
+
 bool have_display() {
   const char* x = std::getenv("DISPLAY");
   const char* w = std::getenv("WAYLAND_DISPLAY");
   return (x && *x) || (w && *w);
 }
-}  // namespace
 
-int run_default_job() {
-  std::fprintf(stderr, "pleno: %s; running the headless equivalent instead.\n",
-               have_display() ? "the viewer is not built yet" : "no display (DISPLAY/WAYLAND_DISPLAY unset)");
-  return not_built_yet("train", "training (issue 5)");
+// What the viewer would have done, without a window: train the data for a while and write the
+// results to a folder.
+int run_headless(const std::string& data, const std::string& why) {
+  std::fprintf(stderr, "pleno: %s; running the headless equivalent instead: pleno train %s --seconds 60 --out runs/default\n",
+               why.c_str(), data.c_str());
+  TrainArgs args;
+  args.data = data;
+  args.seconds = 60;
+  args.out = "runs/default";
+  args.eval_every = 10;
+  const int code = run_training(args);
+  if (code == 0) std::fprintf(stderr, "pleno: wrote the rendered test views and metrics to %s/\n", args.out.c_str());
+  return code;
 }
 
+struct ViewArgs {
+  std::string data = "builtin:default";
+  std::string script;
+  int width = 1600, height = 1000;
+  std::string screenshot_dir = "screenshots";
+  bool no_train = false;
+};
+
+int run_view(const ViewArgs& a) {
+#ifdef PLENO_HAVE_UI
+  if (!have_display()) {
+    if (!a.script.empty()) {
+      std::fprintf(stderr, "pleno view: --script needs a display (run it under xvfb-run)\n");
+      return 1;
+    }
+    return run_headless(a.data, "no display (DISPLAY and WAYLAND_DISPLAY are unset)");
+  }
+  ui::ViewerOptions o;
+  o.data = a.data;
+  o.script = a.script;
+  o.width = a.width;
+  o.height = a.height;
+  o.screenshot_dir = a.screenshot_dir;
+  o.train = !a.no_train;
+  try {
+    return ui::run_viewer(o);
+  } catch (const ui::ViewerUnavailable& e) {
+    if (!a.script.empty()) throw;
+    return run_headless(a.data, std::string("the viewer cannot open a window (") + e.what() + ")");
+  }
+#else
+  if (!a.script.empty()) {
+    std::fprintf(stderr, "pleno view: this build has no viewer (PLENO_BUILD_UI=OFF)\n");
+    return 1;
+  }
+  return run_headless(a.data, "this build has no viewer (PLENO_BUILD_UI=OFF)");
+#endif
+}
+
+}  // namespace
+
+int run_default_job() { return run_view(ViewArgs{}); }
+
 Action add_view_command(CLI::App& root) {
-  CLI::App* sub = root.add_subcommand("view", "Open the viewer (trains the built-in scene by default)");
-  sub->allow_extras();
-  return [] { return run_default_job(); };
+  CLI::App* sub = root.add_subcommand("view", "Open the viewer: watch training live, fly through the scene, look inside it");
+  auto args = std::make_shared<ViewArgs>();
+  sub->add_option("data", args->data, "Dataset (folder, transforms.json, builtin:default) or a .pleno snapshot")
+      ->capture_default_str();
+  sub->add_option("--script", args->script, "Replay a GUI script (see ui/script.h) and exit when it ends");
+  sub->add_option("--width", args->width, "Window width, pixels")->capture_default_str()->check(CLI::Range(320, 8192));
+  sub->add_option("--height", args->height, "Window height, pixels")->capture_default_str()->check(CLI::Range(240, 8192));
+  sub->add_option("--screenshot-dir", args->screenshot_dir, "Where screenshots (and script file names) go")
+      ->capture_default_str();
+  sub->add_flag("--no-train", args->no_train, "Load the dataset but do not start training");
+  return [args] { return run_view(*args); };
 }
 
 }  // namespace pleno::app

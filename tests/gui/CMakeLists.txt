@@ -1,0 +1,39 @@
+# Headless GUI tests: the viewer driven by a script under Xvfb with Mesa's llvmpipe. Correctness
+# only (it starts, trains, the view changes, every render mode and inspector draws something, a
+# bad dataset shows an error and the app keeps running, it exits 0); performance is bench/'s job.
+find_program(PLENO_XVFB_RUN xvfb-run)
+if(NOT PLENO_XVFB_RUN)
+  message(STATUS "xvfb-run not found: GUI tests are not registered (apt install xvfb xauth)")
+  return()
+endif()
+
+set(PLENO_GUI_ENV "LIBGL_ALWAYS_SOFTWARE=1;GALLIUM_DRIVER=llvmpipe;LP_NUM_THREADS=1")
+set(PLENO_XVFB_ARGS -a -s "-screen 0 1600x1000x24")
+
+function(pleno_gui_test name script)
+  add_test(NAME ${name}
+    COMMAND ${PLENO_XVFB_RUN} ${PLENO_XVFB_ARGS} $<TARGET_FILE:pleno> view builtin:default
+            --script ${CMAKE_CURRENT_SOURCE_DIR}/${script} --width 1280 --height 800
+            --screenshot-dir ${CMAKE_CURRENT_BINARY_DIR}/${name})
+  set_tests_properties(${name} PROPERTIES TIMEOUT 150 ENVIRONMENT "${PLENO_GUI_ENV}" LABELS gui
+    RUN_SERIAL TRUE)
+endfunction()
+
+pleno_gui_test(gui_viewer_smoke smoke.script)
+pleno_gui_test(gui_bad_dataset bad_dataset.script)
+
+# Not a test: regenerates the committed screenshots/ (cmake --build BUILD --target gui_screenshots).
+add_custom_target(gui_screenshots
+  COMMAND ${CMAKE_COMMAND} -E env ${PLENO_GUI_ENV}
+          ${PLENO_XVFB_RUN} ${PLENO_XVFB_ARGS} $<TARGET_FILE:pleno> view builtin:default
+          --script ${CMAKE_CURRENT_SOURCE_DIR}/screenshots.script --width 1280 --height 800
+          --screenshot-dir ${CMAKE_SOURCE_DIR}/screenshots
+  DEPENDS pleno VERBATIM USES_TERMINAL)
+
+# Not a test: UI frame time and preview fps while training (run: cmake --build BUILD --target gui_bench).
+add_custom_target(gui_bench
+  COMMAND ${CMAKE_COMMAND} -E env ${PLENO_GUI_ENV}
+          ${PLENO_XVFB_RUN} ${PLENO_XVFB_ARGS} $<TARGET_FILE:pleno> view builtin:default
+          --script ${CMAKE_CURRENT_SOURCE_DIR}/bench.script --width 1280 --height 800
+          --screenshot-dir ${CMAKE_CURRENT_BINARY_DIR}/gui_bench
+  DEPENDS pleno VERBATIM USES_TERMINAL)

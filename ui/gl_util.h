@@ -1,0 +1,53 @@
+#pragma once
+// Small RAII wrappers over the GL objects the viewer uses. Main thread only (GL context).
+#include <string>
+
+#include "ui/gl.h"
+
+namespace pleno::ui {
+
+// A linked vertex + fragment program. Throws pleno::Error with the compiler log on failure.
+class ShaderProgram {
+ public:
+  ShaderProgram() = default;
+  ShaderProgram(const char* vertex_src, const char* fragment_src, const std::string& name);
+  ~ShaderProgram();
+  ShaderProgram(ShaderProgram&& o) noexcept;
+  ShaderProgram& operator=(ShaderProgram&& o) noexcept;
+  ShaderProgram(const ShaderProgram&) = delete;
+  ShaderProgram& operator=(const ShaderProgram&) = delete;
+
+  GLuint id() const { return m_id; }
+  void use() const { glUseProgram(m_id); }
+  GLint uniform(const char* name) const { return glGetUniformLocation(m_id, name); }
+
+ private:
+  GLuint m_id = 0;
+};
+
+// A 2D texture holding float or byte pixels; reallocated when the size or format changes.
+class Texture {
+ public:
+  Texture() = default;
+  ~Texture();
+  Texture(const Texture&) = delete;
+  Texture& operator=(const Texture&) = delete;
+
+  // data: [height, width, channels] interleaved floats, row 0 at the top (flipped by the
+  // shaders' texture coordinates, not here). channels 1..4.
+  void upload(int width, int height, int channels, const float* data, bool linear_filter);
+  // 8-bit RGBA pixels, row 0 at the top.
+  void upload_rgba8(int width, int height, const unsigned char* data, bool linear_filter);
+  GLuint id() const { return m_id; }
+  int width() const { return m_width; }
+  int height() const { return m_height; }
+  bool valid() const { return m_id != 0 && m_width > 0; }
+
+ private:
+  void ensure(int width, int height, GLint internal_format, bool linear_filter);
+  GLuint m_id = 0;
+  int m_width = 0, m_height = 0;
+  GLint m_format = 0;
+};
+
+}  // namespace pleno::ui

@@ -1,0 +1,334 @@
+#include "ui/render_worker.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <limits>
+#if defined(__linux__)
+#include <pthread.h>
+#endif
+
+#include "core/log.h"
+#include "core/rays.h"
+#include "ui/camera_controller.h"
+#include "ui/probes.h"
+
+namespace pleno::ui {
+
+namespace {
+using Clock = std::chrono::steady_clock;
+double now_seconds() { return std::chrono::duration<double>(Clock::now().time_since_epoch()).count(); }
+
+constexpr int kRaysPerBand = 4096;          // upper bound of one band
+constexpr double kBandSeconds = 0.03;       // target duration of one band
+constexpr double kPublishInterval = 0.08;   // seconds between partial publishes of a level
+
+bool same_intrinsics(const Intrinsics& a, const Intrinsics& b) {
+  return a.width == b.width && a.height == b.height && a.fx == b.fx && a.fy == b.fy && a.cx == b.cx && a.cy == b.cy &&
+         a.model == b.model;
+}
+
+// Nearest-neighbour resample of interleaved rows (keeps the old level visible under a new one).
+void resample(const std::vector<float>& src, int sw, int sh, int c, std::vector<float>* dst, int dw, int dh) {
+  std::vector<float> out(size_t(dw) * dh * c, 0.0f);
+  if (!src.empty() && sw > 0 && sh > 0)
+    for (int y = 0; y < dh; ++y) {
+      const int sy = std::min(sh - 1, int(int64_t(y) * sh / dh));
+      for (int x = 0; x < dw; ++x) {
+        const int sx = std::min(sw - 1, int(int64_t(x) * sw / dw));
+        for (int k = 0; k < c; ++k) out[(size_t(y) * dw + x) * c + k] = src[(size_t(sy) * sw + sx) * c + k];
+      }
+    }
+  *dst = std::move(out);
+}
+}  // namespace
+
+RenderWorker::RenderWorker() {
+  m_thread = std::thread([this] {
+#if defined(__linux__)
+    pthread_setname_np(pthread_self(), "pleno-render");
+#endif
+    run();
+  });
+}
+
+RenderWorker::~RenderWorker() {
+  m_stop = true;
+  m_cv.notify_all();
+  if (m_thread.joinable()) m_thread.join();
+}
+
+void RenderWorker::submit(const RenderRequest& r) {
+  std::lock_guard<std::mutex> lock(m_mutex);
+  const bool camera_changed = !same_intrinsics(r.intrinsics, m_request.intrinsics) || r.c2w != m_request.c2w ||
+                              r.normals != m_request.normals || r.background != m_request.background ||
+                              (r.model == nullptr) != (m_request.model == nullptr);
+  const bool model_changed = r.model != m_request.model;
+  m_request = r;
+  if (camera_changed) ++m_request_camera;
+  if (model_changed) ++m_request_model;
+  if (camera_changed || model_changed) m_cv.notify_all();
+}
+
+std::shared_ptr<const RenderFrame> RenderWorker::frame() const {
+  std::lock_guard<std::mutex> lock(m_mutex);
+  return m_published;
+}
+
+RenderStats RenderWorker::stats() const {
+  std::lock_guard<std::mutex> lock(m_mutex);
+  return m_stats;
+}
+
+void RenderWorker::post(const std::string& key, std::function<void()> job) {
+  {
+    std::lock_guard<std::mutex> lock(m_mutex);
+    m_jobs[key] = std::move(job);
+  }
+  m_cv.notify_all();
+}
+
+bool RenderWorker::pending(const std::string& key) const {
+  std::lock_guard<std::mutex> lock(m_mutex);
+  return m_jobs.count(key) > 0 || m_running_job == key;
+}
+
+void RenderWorker::publish(bool force) {
+  const double t = now_seconds();
+  if (!force && t - m_last_publish < kPublishInterval) return;
+  m_last_publish = t;
+  m_work.serial = ++m_serial;
+  auto f = std::make_shared<const RenderFrame>(m_work);
+  std::lock_guard<std::mutex> lock(m_mutex);
+  m_published = std::move(f);
+}
+
+void RenderWorker::render_band(const RenderRequest& req, const Intrinsics& level, int y0, int y1) {
+  Intrinsics band = level;
+  band.height = y1 - y0;
+  band.cy = level.cy - y0;  // the lens model acts after subtracting the principal point
+  RenderOptions opts;
+  opts.background = req.background;
+  opts.max_samples_per_ray = req.max_samples_per_ray;
+  const RenderedImage img = req.model->render(band, req.c2w, opts);
+  const int w = level.width;
+  for (int y = y0; y < y1; ++y)
+    for (int x = 0; x < w; ++x) {
+      const size_t src = size_t(y - y0) * w + x, dst = size_t(y) * w + x;
+      for (int c = 0; c < 3; ++c) m_work.rgba[dst * 4 + c] = img.rgb.data[src * 3 + c];
+      m_work.rgba[dst * 4 + 3] = img.opacity[src];
+      m_work.aux[dst * 2] = img.depth[src];
+      m_work.aux[dst * 2 + 1] = img.samples[src];
+    }
+  if (!req.normals) return;
+  // Normals where the pixel is mostly opaque, at its expected-depth point.
+  std::vector<float> pts;
+  std::vector<size_t> idx;
+  for (int y = y0; y < y1; ++y)
+    for (int x = 0; x < w; ++x) {
+      const size_t i = size_t(y) * w + x;
+      const float d = m_work.aux[i * 2];
+      if (m_work.rgba[i * 4 + 3] < 0.3f || !std::isfinite(d)) {
+        for (int c = 0; c < 3; ++c) m_work.normals[i * 3 + c] = 0;
+        continue;
+      }
+      const Ray ray = pixel_center_ray(level, req.c2w, x, y);
+      const Eigen::Vector3f p = ray.origin + ray.direction * d;
+      pts.insert(pts.end(), {p.x(), p.y(), p.z()});
+      idx.push_back(i);
+    }
+  std::vector<float> nrm(pts.size());
+  density_normals(*req.model, pts.data(), int64_t(idx.size()), 4.0f * req.model->step_size(), nrm.data());
+  for (size_t k = 0; k < idx.size(); ++k)
+    for (int c = 0; c < 3; ++c) m_work.normals[idx[k] * 3 + c] = nrm[k * 3 + c];
+}
+
+void RenderWorker::run() {
+  uint64_t work_camera = 0, work_model = 0, pass_model = 0;
+  bool have_work = false;     // m_work belongs to work_camera
+  int band_y = 0;             // next row of the current level
+  bool pass_clean = true;     // this pass of the level used one model throughout
+  double sequence_start = 0;  // when the camera last changed
+  double level_start = 0;
+  double last_preview = 0;
+  while (!m_stop) {
+    RenderRequest req;
+    uint64_t cam = 0, mod = 0;
+    std::function<void()> job;
+    {
+      std::unique_lock<std::mutex> lock(m_mutex);
+      m_running_job.clear();
+      auto idle = [&] {
+        return m_request_camera == work_camera && m_request_model == work_model && have_work && m_work.refined;
+      };
+      m_cv.wait(lock, [&] {
+        return m_stop || !m_jobs.empty() || (m_request.model && (!idle() || !have_work));
+      });
+      if (m_stop) break;
+      if (!m_jobs.empty()) {
+        auto it = m_jobs.begin();
+        m_running_job = it->first;
+        job = std::move(it->second);
+        m_jobs.erase(it);
+      } else {
+        req = m_request;
+        cam = m_request_camera;
+        mod = m_request_model;
+      }
+    }
+    if (job) {
+      try {
+        job();
+      } catch (const std::exception& e) {
+        log_warn(std::string("viewer probe failed: ") + e.what());
+      }
+      continue;
+    }
+    if (!req.model || req.intrinsics.width <= 0 || req.intrinsics.height <= 0) continue;
+
+    const Intrinsics& full = req.intrinsics;
+    RenderStats stats;
+    {
+      std::lock_guard<std::mutex> lock(m_mutex);
+      stats = m_stats;
+    }
+    const double rate = std::max(1e3, stats.pixels_per_second > 0 ? stats.pixels_per_second : 1e5);
+    const double full_pixels = double(full.width) * full.height;
+    auto start_level = [&](double downscale) {
+      const int w = std::max(1, int(std::lround(full.width / downscale)));
+      const int h = std::max(1, int(std::lround(full.height / downscale)));
+      if (have_work) {
+        resample(m_work.rgba, m_work.width, m_work.height, 4, &m_work.rgba, w, h);
+        resample(m_work.aux, m_work.width, m_work.height, 2, &m_work.aux, w, h);
+        if (req.normals) resample(m_work.normals, m_work.width, m_work.height, 3, &m_work.normals, w, h);
+      } else {
+        m_work.rgba.assign(size_t(w) * h * 4, 0.0f);
+        m_work.aux.assign(size_t(w) * h * 2, std::numeric_limits<float>::infinity());
+      }
+      if (!req.normals) m_work.normals.clear();
+      else if (m_work.normals.size() != size_t(w) * h * 3) m_work.normals.assign(size_t(w) * h * 3, 0.0f);
+      m_work.width = w;
+      m_work.height = h;
+      m_work.intrinsics = scale_intrinsics(full, w, h);
+      m_work.downscale = double(full.width) / w;
+      m_work.complete = false;
+      m_work.refined = false;
+      band_y = 0;
+      pass_clean = true;
+      pass_model = mod;
+      level_start = now_seconds();
+    };
+
+    if (cam != work_camera || !have_work) {
+      // New viewpoint: start over at the dynamic resolution. A fresh buffer, no stale pixels.
+      const double ds = std::clamp(std::sqrt(full_pixels / (rate * req.target_seconds)), 1.0, double(req.max_downscale));
+      have_work = false;
+      work_camera = cam;
+      work_model = mod;
+      m_work.camera_id = cam;
+      m_work.c2w = req.c2w;
+      m_work.full_res_once = false;
+      start_level(ds);
+      have_work = true;
+      sequence_start = level_start;
+    } else if (mod != work_model) {
+      work_model = mod;
+      if (m_work.complete) {
+        // Same level again, band by band over the old pixels.
+        m_work.complete = false;
+        m_work.refined = false;
+        band_y = 0;
+        pass_clean = true;
+        pass_model = mod;
+        level_start = now_seconds();
+      } else {
+        pass_clean = false;
+      }
+    } else if (m_work.complete) {
+      if (m_work.downscale <= 1.0) {
+        m_work.refined = true;
+        m_work.full_res_once = true;
+        m_work.seconds_to_refined = now_seconds() - sequence_start;
+        {
+          std::lock_guard<std::mutex> lock(m_mutex);
+          m_stats.last_refine_seconds = m_work.seconds_to_refined;
+        }
+        publish(true);
+        continue;
+      }
+      start_level(std::max(1.0, m_work.downscale / 2.0 < 1.4 ? 1.0 : m_work.downscale / 2.0));
+    }
+
+    // Render bands. A moving camera's preview frame is rendered whole (it is small by
+    // construction); otherwise one band per iteration so a new request interrupts quickly.
+    const Intrinsics level = m_work.intrinsics;
+    // Bands of about kBandSeconds at the measured rate (at most kRaysPerBand rays): the
+    // latency of an interruption, and of a queued probe.
+    const double band_rays = std::clamp(rate * kBandSeconds, 64.0, double(kRaysPerBand));
+    const int rows = std::max(1, int(band_rays / std::max(1, level.width)));
+    const double band_start = now_seconds();
+    do {
+      const int y1 = std::min(level.height, band_y + rows);
+      try {
+        render_band(req, level, band_y, y1);
+      } catch (const std::exception& e) {
+        log_warn(std::string("viewer render failed: ") + e.what());
+        have_work = false;
+        break;
+      }
+      band_y = y1;
+    } while (req.moving && band_y < level.height);
+    if (!have_work) continue;
+    {
+      // Render rate from every band (not only whole levels), so the first level after a slow
+      // start already picks a sensible dynamic resolution.
+      const double spent = std::max(1e-4, now_seconds() - band_start);
+      const double measured = double(level.width) * (req.moving ? level.height : rows) / spent;
+      std::lock_guard<std::mutex> lock(m_mutex);
+      m_stats.pixels_per_second =
+          m_stats.pixels_per_second > 0 ? 0.7 * m_stats.pixels_per_second + 0.3 * measured : measured;
+    }
+    {
+      // Share the CPU with training: sleep in proportion to the work just done, or at least
+      // long enough for the training thread to take the thread pool (its mutex is not fair).
+      const double spent = now_seconds() - band_start;
+      const double share = std::clamp(double(req.training_share), 0.0, 0.95);
+      const double nap = req.moving ? (share > 0 ? 0.001 : 0.0) : std::min(0.25, spent * share / (1.0 - share));
+      if (nap > 0) {
+        std::unique_lock<std::mutex> lock(m_mutex);
+        const uint64_t cam_before = m_request_camera;
+        m_cv.wait_for(lock, std::chrono::duration<double>(nap), [&] { return m_stop || m_request_camera != cam_before; });
+      }
+    }
+
+    if (band_y >= level.height) {
+      const double t = now_seconds();
+      if (m_work.downscale <= 1.0) m_work.full_res_once = true;
+      if (m_work.downscale <= 1.0 && (!pass_clean || pass_model != work_model)) {
+        // The model changed during this full-resolution pass: wipe again with the current one.
+        // (A coarser level just moves on: the next level re-renders every pixel anyway.)
+        band_y = 0;
+        pass_clean = true;
+        pass_model = work_model;
+        level_start = t;
+        publish(false);
+        continue;
+      }
+      m_work.complete = true;
+      {
+        std::lock_guard<std::mutex> lock(m_mutex);
+        m_stats.downscale = m_work.downscale;
+        if (req.moving) {
+          const double dt = t - last_preview;
+          if (last_preview > 0 && dt < 2.0) m_stats.preview_fps = m_stats.preview_fps > 0 ? 0.8 * m_stats.preview_fps + 0.2 / dt : 1.0 / dt;
+          last_preview = t;
+        }
+      }
+      publish(true);
+    } else {
+      publish(false);
+    }
+  }
+}
+
+}  // namespace pleno::ui

@@ -1,0 +1,109 @@
+#pragma once
+// The viewer's render thread. The UI thread submits what it wants to see every frame (camera,
+// model, options); this thread renders it progressively on the CPU and publishes immutable
+// frames the UI uploads as textures. The UI thread never waits on a render.
+//
+// Progression: while the camera moves, one whole frame at a dynamic downscale chosen so a frame
+// takes about the target time; when it stops, levels of halving downscale, each rendered in
+// row bands, down to full resolution. A camera change interrupts between two bands (a few
+// milliseconds); a new model (training published one) re-renders the current level band by band
+// over the old pixels, so the picture updates without dropping resolution.
+#include <Eigen/Core>
+#include <atomic>
+#include <condition_variable>
+#include <cstdint>
+#include <deque>
+#include <functional>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "core/camera.h"
+#include "core/nerf_model.h"
+
+namespace pleno::ui {
+
+struct RenderRequest {
+  std::shared_ptr<const NerfModel> model;  // null: nothing to render
+  Intrinsics intrinsics;                   // full resolution
+  Pose c2w = Pose::Identity();
+  bool moving = false;                     // the camera changed this frame
+  bool normals = false;                    // also compute density-gradient normals
+  Eigen::Vector3f background{1, 1, 1};
+  double target_seconds = 1.0 / 15.0;      // per preview frame while moving
+  int max_downscale = 16;
+  int max_samples_per_ray = 256;
+  // Fraction of the CPU training should get while the camera is still (0 when it is paused):
+  // the render thread sleeps after each band so that it uses about (1 - share) of a core's time.
+  // A moving camera is not throttled (the user is waiting for it).
+  float training_share = 0;
+};
+
+struct RenderFrame {
+  uint64_t serial = 0;       // increments with every publish
+  uint64_t camera_id = 0;    // increments with every camera / size change
+  int width = 0, height = 0;
+  Intrinsics intrinsics;     // of this resolution
+  Pose c2w = Pose::Identity();
+  std::vector<float> rgba;     // [h * w * 4] rgb composited on the background, opacity
+  std::vector<float> aux;      // [h * w * 2] expected depth (world units, +inf none), samples per pixel
+  std::vector<float> normals;  // [h * w * 3] world-space unit normals, zero where none; empty if not asked
+  double downscale = 1;        // full width / width
+  bool complete = false;       // this level finished
+  bool refined = false;        // full resolution finished for the current model
+  bool full_res_once = false;  // a full-resolution pass finished since the camera last changed
+  double seconds_to_refined = 0;  // from the camera stopping to `refined`
+};
+
+struct RenderStats {
+  double preview_fps = 0;         // frames per second of the moving-camera previews
+  double pixels_per_second = 0;   // measured render rate (EMA)
+  double downscale = 1;           // current dynamic downscale
+  double last_refine_seconds = 0; // camera stop -> full resolution
+};
+
+class RenderWorker {
+ public:
+  RenderWorker();
+  ~RenderWorker();
+  RenderWorker(const RenderWorker&) = delete;
+  RenderWorker& operator=(const RenderWorker&) = delete;
+
+  void submit(const RenderRequest& request);
+  // Latest published frame (null before the first one).
+  std::shared_ptr<const RenderFrame> frame() const;
+  RenderStats stats() const;
+
+  // Runs `job` on the render thread before the next band; a newer job with the same key
+  // replaces one not yet started (e.g. a ray probe superseded by a newer click).
+  void post(const std::string& key, std::function<void()> job);
+  // Whether a job with this key is queued or running.
+  bool pending(const std::string& key) const;
+
+ private:
+  void run();
+  void publish(bool force);
+  void render_band(const RenderRequest& req, const Intrinsics& level, int y0, int y1);
+
+  mutable std::mutex m_mutex;
+  std::condition_variable m_cv;
+  RenderRequest m_request;
+  uint64_t m_request_camera = 0;  // bumps on camera/size/option change
+  uint64_t m_request_model = 0;   // bumps on model change
+  std::shared_ptr<const RenderFrame> m_published;
+  std::map<std::string, std::function<void()>> m_jobs;
+  std::string m_running_job;
+  RenderStats m_stats;
+  std::atomic<bool> m_stop{false};
+
+  // Render-thread only.
+  RenderFrame m_work;
+  uint64_t m_serial = 0;
+  double m_last_publish = 0;
+  std::thread m_thread;
+};
+
+}  // namespace pleno::ui

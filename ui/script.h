@@ -1,0 +1,82 @@
+#pragma once
+// Scripted GUI sessions for headless tests, screenshots and benchmarks. A script is a text file,
+// one action per line, '#' starts a comment:
+//
+//   wait N                 N frames
+//   wait_seconds S
+//   wait_steps N [T]       until training took N more steps (fails after T seconds, default 120)
+//   wait_refined [T]       until the view is rendered at full resolution (default 60 s)
+//   wait_idle [T]          until queued session commands (load, save) have run
+//   press KEY              one key tap (names: a..z, 0..9, space, escape, enter, tab, left, right,
+//                          up, down, pageup, pagedown, [, ], f1..f12)
+//   hold KEY N             key held for N frames
+//   click X Y              left click at window pixel (X, Y)
+//   drag X0 Y0 X1 Y1 [B] [F]  button B (left, right, middle) dragged over F frames (12)
+//   scroll X Y N           wheel notches at (X, Y)
+//   anything else          handed to the host (the viewer): set, mode, snap, screenshot, load,
+//                          expect_*, quit, ... (see ui/viewer.cpp)
+//
+// A failed expectation or a host error is recorded and the script goes on; the viewer exits
+// with code 1 when any failed.
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace pleno::ui {
+
+struct ScriptAction {
+  int line = 0;
+  std::string verb;
+  std::vector<std::string> args;
+};
+
+// What the runner needs from the viewer.
+class ScriptHost {
+ public:
+  virtual ~ScriptHost() = default;
+  virtual int64_t script_training_step() = 0;
+  virtual bool script_render_refined() = 0;
+  virtual bool script_session_idle() = 0;
+  // Injected pointer and keys, applied to the next frame's input.
+  virtual void script_mouse(float x, float y) = 0;
+  virtual void script_button(int button, bool down) = 0;
+  virtual void script_wheel(float notches) = 0;
+  virtual void script_key(int glfw_key, bool down) = 0;
+  // Any other verb; `frame` counts the calls for this action (0 first). Not done: called again
+  // next frame (e.g. a screenshot waits for the frame to be drawn).
+  struct Result {
+    bool done = true;
+    std::string error;
+  };
+  virtual Result script_command(const ScriptAction& action, int frame) = 0;
+};
+
+std::vector<ScriptAction> parse_script(const std::string& text, const std::string& name);
+int key_from_name(const std::string& name);  // GLFW key code, -1 if unknown
+
+class ScriptRunner {
+ public:
+  ScriptRunner(std::vector<ScriptAction> actions, std::string name);
+
+  // Advances by one frame: runs actions until one has to wait.
+  void tick(ScriptHost& host, double now_seconds);
+  bool finished() const { return m_index >= m_actions.size(); }
+  const std::vector<std::string>& failures() const { return m_failures; }
+  void fail(const ScriptAction& a, const std::string& message);
+
+ private:
+  // Returns true when the action is complete.
+  bool run(ScriptHost& host, const ScriptAction& a, double now);
+
+  std::vector<ScriptAction> m_actions;
+  std::string m_name;
+  size_t m_index = 0;
+  // Progress of the current action.
+  bool m_started = false;
+  int m_frames = 0;
+  double m_start_time = 0;
+  int64_t m_start_step = 0;
+  std::vector<std::string> m_failures;
+};
+
+}  // namespace pleno::ui

@@ -1,0 +1,1200 @@
+#include "ui/viewer.h"
+
+#include <imgui.h>
+#include <backends/imgui_impl_glfw.h>
+#include <backends/imgui_impl_opengl3.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <thread>
+
+#include "core/evaluate.h"
+#include "core/file_util.h"
+#include "core/image_io.h"
+#include "core/log.h"
+#include "core/rays.h"
+#include "core/session.h"
+#include "ui/camera_controller.h"
+#include "ui/colormap.h"
+#include "ui/frame_stats.h"
+#include "ui/gl.h"
+#include "ui/image_pass.h"
+#include "ui/overlay.h"
+#include "ui/panels.h"
+#include "ui/probes.h"
+#include "ui/render_worker.h"
+#include "ui/script.h"
+#include "ui/thread_priority.h"
+#include "ui/viewer_state.h"
+
+namespace pleno::ui {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double now_seconds() { return std::chrono::duration<double>(Clock::now().time_since_epoch()).count(); }
+
+constexpr double kUiFrameSeconds = 1.0 / 60.0;  // UI frame pacing (no vsync under Xvfb)
+constexpr double kProbeInterval = 0.5;         // seconds between live re-probes of a new model
+constexpr double kScriptWatchdog = 900.0;      // a script running longer than this is failed
+constexpr const char* kFontPath = "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf";
+
+// Results the render thread's probe jobs hand back; shared so a job outliving a click is safe.
+struct ProbeMailbox {
+  std::mutex mutex;
+  std::optional<RayProfile> ray;
+  std::optional<RadianceLobe> lobe;
+  std::optional<DensitySlice> slice;
+  std::optional<OccupancyPoints> occupancy;
+  std::optional<double> bench_seconds;  // per frame, of the last bench_render
+};
+
+// A rectangle in window (screen) pixels, origin top-left.
+struct Rect {
+  float x = 0, y = 0, w = 0, h = 0;
+  bool contains(float px, float py) const { return px >= x && py >= y && px < x + w && py < y + h; }
+};
+
+Rect letterbox(const Rect& area, float aspect) {
+  Rect r = area;
+  if (area.w / std::max(1.0f, area.h) > aspect) {
+    r.w = area.h * aspect;
+    r.x = area.x + 0.5f * (area.w - r.w);
+  } else {
+    r.h = area.w / aspect;
+    r.y = area.y + 0.5f * (area.h - r.h);
+  }
+  return r;
+}
+
+bool has_extension(const std::string& path, const char* ext) {
+  const std::string e = std::filesystem::path(path).extension().string();
+  std::string lower;
+  for (char c : e) lower += char(std::tolower(static_cast<unsigned char>(c)));
+  return lower == ext;
+}
+
+// Mean absolute difference of two images in [0, 1] (sizes must agree), and per-image spread.
+double image_difference(const ImageF& a, const ImageF& b) {
+  if (a.width != b.width || a.height != b.height || a.channels != b.channels || a.empty()) return -1;
+  double s = 0;
+  for (size_t i = 0; i < a.data.size(); ++i) s += std::abs(a.data[i] - b.data[i]);
+  return s / double(a.data.size());
+}
+double image_spread(const ImageF& a) {
+  if (a.empty()) return 0;
+  double mean = 0, sq = 0;
+  for (float v : a.data) mean += v;
+  mean /= double(a.data.size());
+  for (float v : a.data) sq += (v - mean) * (v - mean);
+  return std::sqrt(sq / double(a.data.size()));
+}
+
+class Viewer : public ScriptHost {
+ public:
+  explicit Viewer(const ViewerOptions& opts) : m_opts(opts) {}
+  ~Viewer() override;
+  // Creates the window and GL state and queues the first session commands. Separate from the
+  // constructor so the destructor cleans up whatever part of it succeeded.
+  void init();
+  int run();
+
+  // ScriptHost
+  int64_t script_training_step() override { return m_state ? m_state->step : 0; }
+  bool script_render_refined() override;
+  bool script_session_idle() override;
+  void script_mouse(float x, float y) override {
+    m_inject.active = true;
+    m_inject.mouse = ImVec2(x, y);
+  }
+  void script_button(int button, bool down) override {
+    m_inject.active = true;
+    m_inject.buttons[std::clamp(button, 0, 2)] = down;
+  }
+  void script_wheel(float notches) override { m_inject.wheel += notches; }
+  void script_key(int key, bool down) override {
+    if (key >= 0 && key < 512) m_inject.keys[key] = down;
+  }
+  Result script_command(const ScriptAction& a, int frame) override;
+
+  static void drop_callback(GLFWwindow* window, int count, const char** paths);
+
+ private:
+  struct GlResources {
+    ImagePass image;
+    OverlayRenderer overlay;
+    Texture lobe, slice;
+  };
+  struct Injected {
+    bool active = false;
+    ImVec2 mouse{-1, -1};
+    bool buttons[3] = {false, false, false};
+    float wheel = 0;
+    bool keys[512] = {};
+  };
+
+  void frame();
+  void apply_injected_input();
+  void on_state_change();
+  void on_new_dataset(const Dataset& data);
+  void handle_shortcuts(UiActions& act);
+  void viewport_interaction(const Rect& viewport, UiActions& act);
+  void apply_actions(const UiActions& act);
+  void snap(int split, int index);
+  void update_render_request(const Rect& viewport);
+  void poll_frame();
+  void update_probes();
+  void inspect_pixel(float mx, float my);
+  void draw_scene(const Rect& viewport);
+  void build_overlay(GeometryBatch& batch, bool for_render_half);
+  void draw_panels(const Rect& left, const Rect& right, UiActions& act);
+  void draw_viewport_hud(const Rect& viewport);
+  void take_screenshots();
+  void save_render(const std::string& path);
+  std::string resolve(const std::string& path) const;
+
+  ViewerOptions m_opts;
+  GLFWwindow* m_window = nullptr;
+  bool m_glfw_ready = false, m_imgui_ready = false;
+  std::unique_ptr<GlResources> m_gl;
+
+  Session m_session;
+  RenderWorker m_worker;
+  std::shared_ptr<ProbeMailbox> m_mail = std::make_shared<ProbeMailbox>();
+
+  std::shared_ptr<const SessionState> m_state;
+  std::shared_ptr<const Dataset> m_dataset;
+  std::shared_ptr<const NerfModel> m_model;  // what is rendered (frozen when not following)
+  uint64_t m_model_version = 0;
+  std::shared_ptr<const RenderFrame> m_frame;
+  uint64_t m_uploaded_serial = 0;
+  Rect m_image_rect, m_truth_rect;
+  bool m_side_by_side = false;
+  float m_depth_lo = 0, m_depth_hi = 1, m_samples_max = 64;
+
+  CameraController m_camera;
+  bool m_camera_moved = false;
+  ViewSettings m_view;
+  SnapState m_snap;
+  InspectState m_inspect;
+  TrainingPanelState m_train_panel;
+  bool m_show_curves_window = false;
+  double m_last_ray_probe = 0, m_last_occ_probe = 0;
+  uint64_t m_occ_model = 0;
+  OccupancyPoints m_occupancy;
+  int m_slice_axis_probed = -1;
+  float m_slice_offset_probed = -1;
+
+  FrameStats m_frame_times, m_frame_work;
+  double m_last_frame_start = 0;
+  double m_last_priority_check = 0;
+  double m_last_time = 0;
+  ImVec2 m_press_pos{0, 0};
+  bool m_pressing = false;
+
+  std::optional<ScriptRunner> m_script;
+  double m_script_start = 0;
+  Injected m_inject;
+  // Window captures to write at the end of the frame; with a rectangle, only that part.
+  std::vector<std::pair<std::string, std::optional<Rect>>> m_pending_window_shots;
+  std::vector<std::string> m_dropped;
+  std::string m_last_screenshot;
+  bool m_quit = false;
+};
+
+void Viewer::init() {
+  const ViewerOptions& opts = m_opts;
+  if (!glfwInit()) throw ViewerUnavailable("cannot initialise GLFW (no display?)");
+  glfwWindowHint(GLFW_CONTEXT_VERSION_MAJOR, 3);
+  glfwWindowHint(GLFW_CONTEXT_VERSION_MINOR, 3);
+  glfwWindowHint(GLFW_OPENGL_PROFILE, GLFW_OPENGL_CORE_PROFILE);
+  glfwWindowHint(GLFW_OPENGL_FORWARD_COMPAT, GLFW_TRUE);
+  m_glfw_ready = true;
+  m_window = glfwCreateWindow(std::max(640, opts.width), std::max(480, opts.height), "Pleno", nullptr, nullptr);
+  if (!m_window) {
+    throw ViewerUnavailable("cannot create an OpenGL 3.3 core window");
+  }
+  glfwMakeContextCurrent(m_window);
+  glfwSwapInterval(1);
+  glfwSetWindowUserPointer(m_window, this);
+  glfwSetDropCallback(m_window, &Viewer::drop_callback);
+
+  IMGUI_CHECKVERSION();
+  ImGui::CreateContext();
+  ImGuiIO& io = ImGui::GetIO();
+  io.IniFilename = nullptr;  // layout is computed, not saved
+  if (std::filesystem::exists(kFontPath)) io.Fonts->AddFontFromFileTTF(kFontPath, 15.0f);
+  ImGui::StyleColorsDark();
+  ImGuiStyle& style = ImGui::GetStyle();
+  style.WindowRounding = 0;
+  style.FrameRounding = 3;
+  style.GrabRounding = 3;
+  style.WindowBorderSize = 0;
+  style.Colors[ImGuiCol_WindowBg] = ImVec4(0.10f, 0.11f, 0.13f, 0.97f);
+  ImGui_ImplGlfw_InitForOpenGL(m_window, true);
+  ImGui_ImplOpenGL3_Init("#version 330 core");
+  m_imgui_ready = true;
+  m_gl = std::make_unique<GlResources>();
+
+  m_session.set_publish_interval(0.5);
+  m_session.set_training_share(m_train_panel.share);
+  m_session.set_eval(m_train_panel.eval_seconds, m_train_panel.eval_views);
+  m_train_panel.dataset_path = opts.data;
+  if (has_extension(opts.data, ".pleno")) {
+    m_train_panel.snapshot_path = opts.data;
+    m_session.load_snapshot(opts.data, "");
+  } else {
+    m_session.load_dataset(opts.data);
+    if (opts.train) m_session.set_training(true);
+  }
+  if (!opts.script.empty()) {
+    m_script.emplace(parse_script(read_file_text(opts.script), opts.script), opts.script);
+    m_script_start = now_seconds();
+  }
+}
+
+Viewer::~Viewer() {
+  m_gl.reset();
+  if (m_imgui_ready) {
+    ImGui_ImplOpenGL3_Shutdown();
+    ImGui_ImplGlfw_Shutdown();
+    ImGui::DestroyContext();
+  }
+  if (m_window) glfwDestroyWindow(m_window);
+  if (m_glfw_ready) glfwTerminate();
+}
+
+void Viewer::drop_callback(GLFWwindow* window, int count, const char** paths) {
+  auto* v = static_cast<Viewer*>(glfwGetWindowUserPointer(window));
+  for (int i = 0; i < count && v; ++i) v->m_dropped.emplace_back(paths[i]);
+}
+
+std::string Viewer::resolve(const std::string& path) const {
+  if (path.empty() || std::filesystem::path(path).is_absolute()) return path;
+  return (std::filesystem::path(m_opts.screenshot_dir) / path).string();
+}
+
+int Viewer::run() {
+  m_last_time = now_seconds();
+  while (!glfwWindowShouldClose(m_window) && !m_quit) {
+    const double start = now_seconds();
+    if (start - m_last_priority_check > 2.0) {
+      lower_worker_priorities();
+      m_last_priority_check = start;
+    }
+    if (m_last_frame_start > 0) m_frame_times.add(start - m_last_frame_start);
+    m_last_frame_start = start;
+    frame();
+    glfwSwapBuffers(m_window);  // llvmpipe rasterises here: part of the frame's work
+    m_frame_work.add(now_seconds() - start);
+    const double left = kUiFrameSeconds - (now_seconds() - start);
+    if (left > 0) std::this_thread::sleep_for(std::chrono::duration<double>(left));
+  }
+  int code = 0;
+  if (m_script) {
+    if (!m_script->finished()) std::fprintf(stderr, "pleno view: script ended early (window closed)\n");
+    code = m_script->failures().empty() ? 0 : 1;
+  }
+  m_session.set_training(false);
+  return code;
+}
+
+void Viewer::apply_injected_input() {
+  if (!m_script) return;
+  ImGuiIO& io = ImGui::GetIO();
+  // A scripted session owns the pointer and keys (there is nobody at the keyboard).
+  io.MousePos = m_inject.mouse;
+  for (int b = 0; b < 3; ++b) io.MouseDown[b] = m_inject.buttons[b];
+  io.MouseWheel += m_inject.wheel;
+  m_inject.wheel = 0;
+  for (int k = 0; k < 512; ++k) io.KeysDown[k] = m_inject.keys[k];
+  io.KeyShift = m_inject.keys[GLFW_KEY_LEFT_SHIFT];
+}
+
+void Viewer::frame() {
+  const double t = now_seconds();
+  const double dt = t - m_last_time;
+  m_last_time = t;
+  glfwPollEvents();
+  if (m_script) {
+    m_script->tick(*this, t);
+    if (t - m_script_start > kScriptWatchdog) {
+      std::fprintf(stderr, "pleno view: script watchdog: still running after %.0f s, quitting\n", kScriptWatchdog);
+      m_script->fail(ScriptAction{0, "watchdog", {}}, "timeout");
+      m_quit = true;
+    }
+    if (m_script->finished()) m_quit = true;
+  }
+  m_state = m_session.state();
+  on_state_change();
+  for (const std::string& p : m_dropped) {
+    if (has_extension(p, ".pleno")) {
+      m_train_panel.snapshot_path = p;
+      m_session.load_snapshot(p, "");
+    } else {
+      m_train_panel.dataset_path = p;
+      m_train_panel.options_loaded = false;
+      m_session.load_dataset(p);
+    }
+  }
+  m_dropped.clear();
+
+  ImGui_ImplOpenGL3_NewFrame();
+  ImGui_ImplGlfw_NewFrame();
+  apply_injected_input();
+  ImGui::NewFrame();
+
+  int win_w = 0, win_h = 0;
+  glfwGetWindowSize(m_window, &win_w, &win_h);
+  const float left_w = std::clamp(win_w * 0.26f, 300.0f, 400.0f);
+  const bool right_on = m_inspect.has_ray || m_inspect.slice_on;
+  const float right_w = right_on ? std::clamp(win_w * 0.22f, 260.0f, 360.0f) : 0.0f;
+  const Rect left{0, 0, left_w, float(win_h)};
+  const Rect right{float(win_w) - right_w, 0, right_w, float(win_h)};
+  const Rect viewport{left_w, 0, std::max(1.0f, float(win_w) - left_w - right_w), float(win_h)};
+
+  UiActions act;
+  draw_panels(left, right, act);
+  viewport_interaction(viewport, act);
+  handle_shortcuts(act);
+
+  CameraInput in;
+  in.dt = dt;
+  in.viewport_height = viewport.h;
+  const ImGuiIO& io = ImGui::GetIO();
+  if (m_camera.state().fly && !io.WantTextInput) {
+    in.forward = ImGui::IsKeyDown(GLFW_KEY_W);
+    in.back = ImGui::IsKeyDown(GLFW_KEY_S);
+    in.left = ImGui::IsKeyDown(GLFW_KEY_A);
+    in.right = ImGui::IsKeyDown(GLFW_KEY_D);
+    in.down = ImGui::IsKeyDown(GLFW_KEY_Q);
+    in.up = ImGui::IsKeyDown(GLFW_KEY_E);
+    in.fast = io.KeyShift;
+  }
+  // Mouse parts of the input were filled by viewport_interaction through m_camera directly.
+  m_camera_moved |= m_camera.update(in);
+  apply_actions(act);
+  if (m_snap.index >= 0 && !m_camera.snapped()) {
+    // The user moved away from the dataset view.
+    m_snap.index = -1;
+    m_gl->image.set_truth(nullptr);
+  }
+
+  update_render_request(viewport);
+  m_camera_moved = false;
+  poll_frame();
+  update_probes();
+  draw_viewport_hud(viewport);
+
+  ImGui::Render();
+  int fb_w = 0, fb_h = 0;
+  glfwGetFramebufferSize(m_window, &fb_w, &fb_h);
+  glViewport(0, 0, fb_w, fb_h);
+  glClearColor(0.06f, 0.065f, 0.075f, 1.0f);
+  glClearDepth(1.0);
+  glClear(GL_COLOR_BUFFER_BIT | GL_DEPTH_BUFFER_BIT);
+  draw_scene(viewport);
+  glViewport(0, 0, fb_w, fb_h);
+  ImGui_ImplOpenGL3_RenderDrawData(ImGui::GetDrawData());
+  take_screenshots();
+}
+
+void Viewer::on_state_change() {
+  if (!m_state) return;
+  if (m_state->dataset && m_state->dataset != m_dataset) {
+    m_dataset = m_state->dataset;
+    on_new_dataset(*m_dataset);
+  }
+  if (m_state->model && (m_view.follow_training || !m_model) && m_state->model != m_model) {
+    m_model = m_state->model;
+    m_model_version = m_state->model_version;
+  }
+}
+
+void Viewer::on_new_dataset(const Dataset& data) {
+  // Home: the scene centre seen from the train cameras' median distance; world up from the
+  // cameras' mean up vector, snapped to an axis when close to one.
+  const Eigen::Vector3d centre = data.aabb.center();
+  std::vector<double> dist;
+  Eigen::Vector3d up(0, 0, 0);
+  for (const View& v : data.train) {
+    dist.push_back((v.c2w.col(3) - centre).norm());
+    up += v.c2w.col(1);
+  }
+  double d = data.aabb.sizes().norm() * 1.2;
+  if (!dist.empty()) {
+    std::nth_element(dist.begin(), dist.begin() + dist.size() / 2, dist.end());
+    d = dist[dist.size() / 2];
+  }
+  up = up.norm() > 1e-6 ? Eigen::Vector3d(up.normalized()) : Eigen::Vector3d(0, 0, 1);
+  for (int a = 0; a < 3; ++a)
+    if (std::abs(up[a]) > 0.8) up = Eigen::Vector3d::Unit(a) * (up[a] > 0 ? 1.0 : -1.0);
+  m_camera.set_home(centre, d, up);
+  if (!data.train.empty() && data.train[0].intrinsics.fy > 0)
+    m_camera.set_fov(2 * std::atan(0.5 * data.train[0].intrinsics.height / data.train[0].intrinsics.fy));
+  m_snap = SnapState{};
+  m_gl->image.set_truth(nullptr);
+  m_inspect.has_ray = false;
+  m_inspect.profile = RayProfile{};
+  m_inspect.lobe = RadianceLobe{};
+  m_train_panel.dataset_path = data.source;
+  m_train_panel.options_loaded = false;
+  m_camera_moved = true;
+}
+
+void Viewer::snap(int split, int index) {
+  if (!m_dataset) return;
+  const auto& views = split == 0 ? m_dataset->train : m_dataset->test;
+  if (views.empty()) return;
+  index = ((index % int(views.size())) + int(views.size())) % int(views.size());
+  m_snap = SnapState{split, index};
+  const View& v = views[index];
+  m_camera.snap_to(v.c2w, v.intrinsics);
+  const ImageF truth = ground_truth_rgb(v, m_dataset->background);
+  m_gl->image.set_truth(&truth);
+  m_camera_moved = true;
+}
+
+void Viewer::draw_panels(const Rect& left, const Rect& right, UiActions& act) {
+  const ImGuiWindowFlags fixed = ImGuiWindowFlags_NoMove | ImGuiWindowFlags_NoResize | ImGuiWindowFlags_NoCollapse |
+                                 ImGuiWindowFlags_NoSavedSettings | ImGuiWindowFlags_NoBringToFrontOnFocus;
+  ImGui::SetNextWindowPos(ImVec2(left.x, left.y));
+  ImGui::SetNextWindowSize(ImVec2(left.w, left.h));
+  ImGui::Begin("Pleno", nullptr, fixed);
+  ImGui::PushItemWidth(-130);  // room for the labels right of the widgets
+  if (m_state) {
+    if (ImGui::CollapsingHeader("Training", ImGuiTreeNodeFlags_DefaultOpen))
+      draw_training_panel(m_train_panel, *m_state, act);
+  }
+  if (ImGui::CollapsingHeader("View", ImGuiTreeNodeFlags_DefaultOpen)) {
+    ViewPanelInfo info;
+    info.dataset = m_dataset.get();
+    info.snap = m_snap;
+    info.fly = m_camera.state().fly;
+    info.fov_y = m_camera.state().fov_y;
+    info.fly_speed = m_camera.state().fly_speed;
+    info.render = m_worker.stats();
+    info.frame = m_frame.get();
+    info.frame_times = &m_frame_times;
+    info.frame_work = &m_frame_work;
+    info.last_screenshot = m_last_screenshot;
+    draw_view_panel(m_view, info, act);
+    ImGui::Checkbox("large curves window [C]", &m_show_curves_window);
+  }
+  ImGui::PopItemWidth();
+  ImGui::End();
+
+  if (right.w > 0) {
+    ImGui::SetNextWindowPos(ImVec2(right.x, right.y));
+    ImGui::SetNextWindowSize(ImVec2(right.w, right.h));
+    ImGui::Begin("Inspector", nullptr, fixed);
+    draw_inspector_panel(m_inspect, (ImTextureID)(intptr_t)m_gl->lobe.id(), (ImTextureID)(intptr_t)m_gl->slice.id(), act);
+    ImGui::End();
+  }
+  if (m_show_curves_window && m_state) {
+    ImGui::SetNextWindowPos(ImVec2(left.w + 20, 40), ImGuiCond_Appearing);
+    ImGui::SetNextWindowSize(ImVec2(560, 470), ImGuiCond_Appearing);
+    ImGui::SetNextWindowBgAlpha(0.92f);
+    if (ImGui::Begin("Training curves", &m_show_curves_window, ImGuiWindowFlags_NoSavedSettings)) {
+      ImGui::Checkbox("x axis: steps", &m_train_panel.x_axis_steps);
+      ImGui::SameLine();
+      ImGui::Text("  step %lld, %.1f s, %.2f M samples/s, %.1f samples/ray", (long long)m_state->step,
+                  m_state->train_seconds, m_state->samples_per_second * 1e-6, m_state->samples_per_ray);
+      draw_training_curves(m_train_panel, *m_state, 190);
+    }
+    ImGui::End();
+  }
+}
+
+void Viewer::viewport_interaction(const Rect& vp, UiActions& act) {
+  // An invisible full-viewport ImGui window owns the mouse there, so panels and the viewport
+  // never both react to one click.
+  ImGui::SetNextWindowPos(ImVec2(vp.x, vp.y));
+  ImGui::SetNextWindowSize(ImVec2(vp.w, vp.h));
+  ImGui::PushStyleVar(ImGuiStyleVar_WindowPadding, ImVec2(0, 0));
+  ImGui::Begin("##viewport", nullptr,
+               ImGuiWindowFlags_NoDecoration | ImGuiWindowFlags_NoBackground | ImGuiWindowFlags_NoMove |
+                   ImGuiWindowFlags_NoSavedSettings | ImGuiWindowFlags_NoBringToFrontOnFocus |
+                   ImGuiWindowFlags_NoScrollWithMouse);
+  ImGui::InvisibleButton("view", ImVec2(vp.w, vp.h),
+                         ImGuiButtonFlags_MouseButtonLeft | ImGuiButtonFlags_MouseButtonRight |
+                             ImGuiButtonFlags_MouseButtonMiddle);
+  const bool hovered = ImGui::IsItemHovered();
+  const bool active = ImGui::IsItemActive();
+  const ImGuiIO& io = ImGui::GetIO();
+  if (ImGui::IsItemActivated()) {
+    m_press_pos = io.MousePos;
+    m_pressing = true;
+  }
+  CameraInput in;
+  in.hovered = hovered;
+  in.viewport_height = vp.h;
+  if (active) {
+    in.mouse_delta = Eigen::Vector2f(io.MouseDelta.x, io.MouseDelta.y);
+    if (!std::isfinite(in.mouse_delta.x()) || !std::isfinite(in.mouse_delta.y())) in.mouse_delta.setZero();
+    const bool shift = io.KeyShift;
+    in.drag_rotate = io.MouseDown[0] && !shift;
+    in.drag_pan = io.MouseDown[1] || io.MouseDown[2] || (io.MouseDown[0] && shift);
+  }
+  if (hovered) in.wheel = io.MouseWheel;
+  m_camera_moved |= m_camera.update(in);
+  if (m_pressing && ImGui::IsMouseReleased(ImGuiMouseButton_Left)) {
+    m_pressing = false;
+    const float dx = io.MousePos.x - m_press_pos.x, dy = io.MousePos.y - m_press_pos.y;
+    if (dx * dx + dy * dy < 16.0f) inspect_pixel(m_press_pos.x, m_press_pos.y);
+  }
+  if (!io.MouseDown[0] && !io.MouseDown[1] && !io.MouseDown[2]) m_pressing = false;
+  ImGui::End();
+  ImGui::PopStyleVar();
+  (void)act;
+}
+
+void Viewer::handle_shortcuts(UiActions& act) {
+  const ImGuiIO& io = ImGui::GetIO();
+  if (io.WantTextInput) return;
+  auto pressed = [](int key) { return ImGui::IsKeyPressed(key, false); };
+  for (int i = 0; i < kRenderModeCount; ++i)
+    if (pressed(GLFW_KEY_1 + i)) m_view.mode = RenderMode(i);
+  if (pressed(GLFW_KEY_F)) act.fly = !m_camera.state().fly;
+  if (pressed(GLFW_KEY_R)) act.reset_camera = true;
+  if (pressed(GLFW_KEY_LEFT_BRACKET) || pressed(GLFW_KEY_PAGE_UP)) act.snap_delta = -1;
+  if (pressed(GLFW_KEY_RIGHT_BRACKET) || pressed(GLFW_KEY_PAGE_DOWN)) act.snap_delta = +1;
+  if (pressed(GLFW_KEY_T)) act.snap_split = 1 - m_snap.split;
+  if (pressed(GLFW_KEY_G)) m_view.truth = TruthDisplay((int(m_view.truth) + 1) % 3);
+  if (pressed(GLFW_KEY_SPACE) && m_state) act.set_training = !m_state->training;
+  if (pressed(GLFW_KEY_P)) act.screenshot = true;
+  if (pressed(GLFW_KEY_C)) m_show_curves_window = !m_show_curves_window;
+  if (pressed(GLFW_KEY_O)) m_inspect.slice_on = !m_inspect.slice_on;
+  if (pressed(GLFW_KEY_ESCAPE)) {
+    if (m_snap.index >= 0) act.unsnap = true;
+    else act.clear_inspection = true;
+  }
+}
+
+void Viewer::apply_actions(const UiActions& act) {
+  if (act.load_dataset) m_session.load_dataset(*act.load_dataset);
+  if (act.load_snapshot) m_session.load_snapshot(*act.load_snapshot, "");
+  if (act.save_snapshot) m_session.save_snapshot(*act.save_snapshot);
+  if (act.set_training) m_session.set_training(*act.set_training);
+  if (act.step) m_session.step_once();
+  if (act.reset) m_session.reset();
+  if (act.apply_options) m_session.set_options(*act.apply_options);
+  if (act.training_share) m_session.set_training_share(*act.training_share);
+  if (act.set_eval) m_session.set_eval(act.set_eval->first, act.set_eval->second);
+  if (act.reset_camera) {
+    m_camera.reset();
+    m_camera_moved = true;
+  }
+  if (act.fly) m_camera.set_fly(*act.fly);
+  if (act.fov) {
+    m_camera.set_fov(*act.fov);
+    m_camera_moved = true;
+  }
+  if (act.snap_split) snap(*act.snap_split, m_snap.index >= 0 ? m_snap.index : 0);
+  if (act.snap_delta != 0) snap(m_snap.split, m_snap.index < 0 ? (act.snap_delta > 0 ? 0 : -1) : m_snap.index + act.snap_delta);
+  if (act.unsnap && m_snap.index >= 0) {
+    m_camera.unsnap();
+    m_camera_moved = true;
+  }
+  if (act.clear_inspection) {
+    m_inspect.has_ray = false;
+    m_inspect.profile = RayProfile{};
+    m_inspect.lobe = RadianceLobe{};
+  }
+  if (act.screenshot) {
+    const std::string stamp = std::to_string(std::chrono::duration_cast<std::chrono::seconds>(
+                                                 std::chrono::system_clock::now().time_since_epoch())
+                                                 .count());
+    m_pending_window_shots.push_back({resolve("pleno_" + stamp + "_window.png"), std::nullopt});
+    save_render(resolve("pleno_" + stamp + "_render.png"));
+    save_render(resolve("pleno_" + stamp + "_render.exr"));
+  }
+}
+
+void Viewer::update_render_request(const Rect& vp) {
+  if (!m_model) return;
+  // Full-resolution size: the snapped view's own size, or the viewport's aspect; long side
+  // capped by the resolution setting (and by the viewport in pixels).
+  float scale_x = 1, scale_y = 1;
+  glfwGetWindowContentScale(m_window, &scale_x, &scale_y);
+  const int vp_long = int(std::max(vp.w * scale_x, vp.h * scale_y));
+  const int cap = m_view.max_resolution > 0 ? std::min(m_view.max_resolution, std::max(64, vp_long)) : vp_long;
+  int w = 0, h = 0;
+  if (m_camera.snapped() && m_camera.state().snapped_intrinsics) {
+    const Intrinsics& vi = *m_camera.state().snapped_intrinsics;
+    const double s = std::min(1.0, double(cap) / std::max(vi.width, vi.height));
+    w = std::max(1, int(std::lround(vi.width * s)));
+    h = std::max(1, int(std::lround(vi.height * s)));
+  } else {
+    const double aspect = vp.w / std::max(1.0f, vp.h);
+    if (aspect >= 1) {
+      w = cap;
+      h = std::max(1, int(std::lround(cap / aspect)));
+    } else {
+      h = cap;
+      w = std::max(1, int(std::lround(cap * aspect)));
+    }
+  }
+  RenderRequest r;
+  r.model = m_model;
+  r.intrinsics = m_camera.intrinsics(w, h);
+  r.c2w = m_camera.pose();
+  r.moving = m_camera_moved;
+  r.normals = m_view.mode == RenderMode::kNormals;
+  if (m_dataset) r.background = m_dataset->background;
+  r.target_seconds = 1.0 / std::max(1.0f, m_view.target_fps);
+  r.max_samples_per_ray = m_view.max_samples_per_ray;
+  r.training_share = m_state && m_state->training ? m_train_panel.share : 0.0f;
+  m_worker.submit(r);
+}
+
+void Viewer::poll_frame() {
+  auto f = m_worker.frame();
+  if (!f || f->serial == m_uploaded_serial) return;
+  m_frame = f;
+  m_uploaded_serial = f->serial;
+  m_gl->image.upload(*f);
+  // Depth range (2nd..98th percentile of opaque pixels) and the samples scale, subsampled.
+  std::vector<float> depths, samples;
+  const size_t n = size_t(f->width) * f->height;
+  const size_t stride = std::max<size_t>(1, n / 20000);
+  for (size_t i = 0; i < n; i += stride) {
+    if (f->rgba[i * 4 + 3] > 0.5f && std::isfinite(f->aux[i * 2])) depths.push_back(f->aux[i * 2]);
+    samples.push_back(f->aux[i * 2 + 1]);
+  }
+  if (depths.size() > 8) {
+    std::sort(depths.begin(), depths.end());
+    m_depth_lo = depths[depths.size() * 2 / 100];
+    m_depth_hi = depths[depths.size() * 98 / 100];
+    if (m_depth_hi - m_depth_lo < 1e-3f) m_depth_hi = m_depth_lo + 1e-3f;
+  }
+  if (!samples.empty()) {
+    std::sort(samples.begin(), samples.end());
+    m_samples_max = std::max(1.0f, samples[samples.size() * 99 / 100]);
+  }
+  if (m_view.auto_depth_range) {
+    m_view.depth_lo = m_depth_lo;
+    m_view.depth_hi = m_depth_hi;
+  }
+}
+
+void Viewer::inspect_pixel(float mx, float my) {
+  if (!m_frame || !m_model) return;
+  // The ground-truth half shows the same camera: a click there inspects the same pixel.
+  const Rect& r = m_side_by_side && m_truth_rect.contains(mx, my) ? m_truth_rect : m_image_rect;
+  if (!r.contains(mx, my)) return;
+  const RenderFrame& f = *m_frame;
+  const float px = (mx - r.x) / r.w * f.width;
+  const float py = (my - r.y) / r.h * f.height;
+  const Ray ray = pixel_ray(f.intrinsics, f.c2w, px, py);
+  m_inspect.has_ray = true;
+  m_inspect.origin = ray.origin;
+  m_inspect.direction = ray.direction;
+  m_inspect.pixel = Eigen::Vector2f(px, py);
+  const int ix = std::clamp(int(px), 0, f.width - 1), iy = std::clamp(int(py), 0, f.height - 1);
+  m_inspect.render_depth = f.aux[(size_t(iy) * f.width + ix) * 2];
+  m_inspect.probed_model = 0;  // probe now
+  m_last_ray_probe = 0;
+}
+
+void Viewer::update_probes() {
+  const double t = now_seconds();
+  // Collect results.
+  {
+    std::lock_guard<std::mutex> lock(m_mail->mutex);
+    if (m_mail->ray) {
+      m_inspect.profile = std::move(*m_mail->ray);
+      m_mail->ray.reset();
+    }
+    if (m_mail->lobe) {
+      m_inspect.lobe = std::move(*m_mail->lobe);
+      m_mail->lobe.reset();
+      const RadianceLobe& l = m_inspect.lobe;
+      std::vector<uint8_t> px(size_t(l.width) * l.height * 4);
+      for (size_t i = 0; i < size_t(l.width) * l.height; ++i) {
+        for (int c = 0; c < 3; ++c) px[i * 4 + c] = uint8_t(std::lround(std::clamp(l.rgb[i * 3 + c], 0.0f, 1.0f) * 255));
+        px[i * 4 + 3] = 255;
+      }
+      m_gl->lobe.upload_rgba8(l.width, l.height, px.data(), true);
+    }
+    if (m_mail->slice) {
+      m_inspect.slice = std::move(*m_mail->slice);
+      m_mail->slice.reset();
+      const DensitySlice& s = m_inspect.slice;
+      std::vector<float> v = s.sigma;
+      float hi = s.max_sigma;
+      if (m_inspect.slice_log) {
+        for (float& x : v) x = std::log1p(x);
+        hi = std::log1p(hi);
+      }
+      std::vector<uint8_t> px = ramp_image(v, 0.0f, std::max(1e-3f, hi));
+      // Alpha follows density so the in-scene plane is see-through where empty.
+      for (size_t i = 0; i < v.size(); ++i) px[i * 4 + 3] = uint8_t(std::lround(std::clamp(v[i] / std::max(1e-3f, hi), 0.0f, 1.0f) * 255));
+      m_gl->slice.upload_rgba8(s.width, s.height, px.data(), true);
+    }
+    if (m_mail->occupancy) {
+      m_occupancy = std::move(*m_mail->occupancy);
+      m_mail->occupancy.reset();
+    }
+  }
+  if (!m_model) return;
+  auto model = m_model;
+  auto mail = m_mail;
+  if (m_inspect.has_ray && m_inspect.probed_model != m_model_version && t - m_last_ray_probe > kProbeInterval &&
+      !m_worker.pending("ray")) {
+    const Eigen::Vector3f o = m_inspect.origin, d = m_inspect.direction;
+    m_worker.post("ray", [model, mail, o, d] {
+      RayProfile p = probe_ray(*model, o, d);
+      RadianceLobe lobe;
+      if (p.valid) lobe = probe_lobe(*model, p.point);
+      std::lock_guard<std::mutex> lock(mail->mutex);
+      mail->ray = std::move(p);
+      mail->lobe = std::move(lobe);
+    });
+    m_inspect.probed_model = m_model_version;
+    m_last_ray_probe = t;
+  }
+  if (m_inspect.slice_on && !m_worker.pending("slice") &&
+      (m_inspect.sliced_model != m_model_version || m_slice_axis_probed != m_inspect.slice_axis ||
+       m_slice_offset_probed != m_inspect.slice_offset)) {
+    const int axis = m_inspect.slice_axis;
+    const float off = m_inspect.slice_offset;
+    m_worker.post("slice", [model, mail, axis, off] {
+      DensitySlice s = probe_slice(*model, axis, off);
+      std::lock_guard<std::mutex> lock(mail->mutex);
+      mail->slice = std::move(s);
+    });
+    m_inspect.sliced_model = m_model_version;
+    m_slice_axis_probed = axis;
+    m_slice_offset_probed = off;
+  }
+  if (m_view.mode == RenderMode::kOccupancy && m_occ_model != m_model_version && t - m_last_occ_probe > 1.0 &&
+      !m_worker.pending("occupancy")) {
+    m_worker.post("occupancy", [model, mail] {
+      OccupancyPoints p = occupancy_points(*model);
+      std::lock_guard<std::mutex> lock(mail->mutex);
+      mail->occupancy = std::move(p);
+    });
+    m_occ_model = m_model_version;
+    m_last_occ_probe = t;
+  }
+}
+
+void Viewer::build_overlay(GeometryBatch& b, bool) {
+  if (!m_dataset) return;
+  const Eigen::AlignedBox3f box = m_dataset->aabb.cast<float>();
+  const float scale = box.sizes().maxCoeff();
+  if (m_view.show_box) b.box(box, Eigen::Vector4f(0.85f, 0.85f, 0.9f, 0.8f));
+  if (m_view.show_cameras) {
+    const float depth = 0.08f * scale;
+    for (size_t i = 0; i < m_dataset->train.size(); ++i) {
+      const bool sel = m_snap.split == 0 && m_snap.index == int(i);
+      if (sel) continue;  // the camera we look through
+      b.frustum(m_dataset->train[i].intrinsics, m_dataset->train[i].c2w, depth, Eigen::Vector4f(0.35f, 0.65f, 1.0f, 0.75f));
+    }
+    for (size_t i = 0; i < m_dataset->test.size(); ++i) {
+      const bool sel = m_snap.split == 1 && m_snap.index == int(i);
+      if (sel) continue;
+      b.frustum(m_dataset->test[i].intrinsics, m_dataset->test[i].c2w, depth, Eigen::Vector4f(1.0f, 0.6f, 0.2f, 0.85f));
+    }
+  }
+  if (m_inspect.has_ray && m_inspect.profile.valid) {
+    const RayProfile& p = m_inspect.profile;
+    const Eigen::Vector4f ray_col(1.0f, 0.95f, 0.3f, 0.9f);
+    if (!p.t.empty()) b.line(p.origin + p.direction * p.t.front(), p.origin + p.direction * p.t.back(), ray_col);
+    b.cross(p.point, 0.03f * scale, Eigen::Vector4f(1.0f, 0.2f, 0.9f, 1.0f));
+    b.points.push_back({{p.point.x(), p.point.y(), p.point.z()}, {1.0f, 0.2f, 0.9f, 1.0f}});
+    const RadianceLobe& l = m_inspect.lobe;
+    if (m_inspect.lobe_in_scene && l.valid) {
+      // Radius follows brightness: r = size * (0.3 + luminance); colour is the radiance itself.
+      const float size = 0.08f * scale * m_inspect.lobe_scale;
+      auto vertex = [&](int i, int j) {
+        const int ii = ((i % l.width) + l.width) % l.width;
+        const int jj = std::clamp(j, 0, l.height - 1);
+        const float* c = &l.rgb[(size_t(jj) * l.width + ii) * 3];
+        const float lum = 0.2126f * c[0] + 0.7152f * c[1] + 0.0722f * c[2];
+        const Eigen::Vector3f pos = l.point + lobe_direction(ii, jj, l.width, l.height) * (size * (0.3f + lum));
+        return ColoredVertex{{pos.x(), pos.y(), pos.z()}, {c[0], c[1], c[2], 0.9f}};
+      };
+      for (int j = 0; j + 1 < l.height; ++j)
+        for (int i = 0; i < l.width; ++i) {
+          const ColoredVertex a = vertex(i, j), bb = vertex(i + 1, j), c = vertex(i + 1, j + 1), d = vertex(i, j + 1);
+          b.triangles.insert(b.triangles.end(), {a, bb, c, a, c, d});
+        }
+    }
+  }
+  if (m_view.mode == RenderMode::kOccupancy) {
+    const float lo = box.min().z(), hi = box.max().z();
+    for (size_t i = 0; i + 2 < m_occupancy.xyz.size(); i += 3) {
+      const auto c = ramp_color((m_occupancy.xyz[i + 2] - lo) / std::max(1e-6f, hi - lo));
+      b.points.push_back({{m_occupancy.xyz[i], m_occupancy.xyz[i + 1], m_occupancy.xyz[i + 2]}, {c[0], c[1], c[2], 0.8f}});
+    }
+  }
+}
+
+void Viewer::draw_scene(const Rect& vp) {
+  if (!m_frame || m_frame->width <= 0) return;
+  const RenderFrame& f = *m_frame;
+  int win_w = 0, win_h = 0, fb_w = 0, fb_h = 0;
+  glfwGetWindowSize(m_window, &win_w, &win_h);
+  glfwGetFramebufferSize(m_window, &fb_w, &fb_h);
+  const float sx = float(fb_w) / std::max(1, win_w), sy = float(fb_h) / std::max(1, win_h);
+  auto set_viewport = [&](const Rect& r) {
+    glViewport(GLint(std::lround(r.x * sx)), GLint(std::lround((win_h - r.y - r.h) * sy)), GLsizei(std::lround(r.w * sx)),
+               GLsizei(std::lround(r.h * sy)));
+  };
+  const float aspect = float(f.width) / float(f.height);
+  m_side_by_side = m_snap.index >= 0 && m_gl->image.has_truth() && m_view.truth == TruthDisplay::kSideBySide;
+  if (m_side_by_side) {
+    m_image_rect = letterbox(Rect{vp.x, vp.y, vp.w * 0.5f, vp.h}, aspect);
+    m_truth_rect = letterbox(Rect{vp.x + vp.w * 0.5f, vp.y, vp.w * 0.5f, vp.h}, aspect);
+  } else {
+    m_image_rect = letterbox(vp, aspect);
+  }
+  const float scene = m_dataset ? float(m_dataset->aabb.sizes().maxCoeff()) : 3.0f;
+  ImagePassParams p;
+  p.mode = m_view.mode;
+  p.depth_lo = m_view.depth_lo;
+  p.depth_hi = m_view.depth_hi;
+  p.samples_max = m_samples_max;
+  p.error_gain = m_view.error_gain;
+  p.show_truth = m_snap.index >= 0 && m_view.truth == TruthDisplay::kBlend ? 2 : 0;
+  p.blend = m_view.blend;
+  p.z_near = 0.01f * scene;
+  p.z_far = 100.0f * scene;
+  set_viewport(m_image_rect);
+  m_gl->image.draw(f, p);
+
+  const Eigen::Matrix4f mvp = projection_from_intrinsics(f.intrinsics, p.z_near, p.z_far) * view_from_pose(f.c2w);
+  GeometryBatch batch;
+  build_overlay(batch, true);
+  m_gl->overlay.draw(batch, mvp, m_view.mode == RenderMode::kOccupancy ? 3.0f : 8.0f);
+  if (m_inspect.slice_on && m_inspect.slice.valid && m_dataset) {
+    Eigen::Vector3f corners[4];
+    const float uv[4][2] = {{0, 1}, {1, 1}, {1, 0}, {0, 0}};  // texture v runs top-down
+    for (int k = 0; k < 4; ++k)
+      corners[k] = slice_point(m_dataset->aabb, m_inspect.slice.axis, m_inspect.slice.offset, uv[k][0], uv[k][1]);
+    m_gl->overlay.draw_quad(corners, m_gl->slice, mvp, 0.85f);
+  }
+  if (m_side_by_side) {
+    set_viewport(m_truth_rect);
+    p.show_truth = 1;
+    p.write_depth = false;
+    m_gl->image.draw(f, p);
+  }
+}
+
+void Viewer::draw_viewport_hud(const Rect& vp) {
+  ImDrawList* dl = ImGui::GetForegroundDrawList();
+  char buf[256];
+  const RenderFrame* f = m_frame.get();
+  std::snprintf(buf, sizeof(buf), "%s  %s%s  |  UI %.1f ms (p99 %.1f)", render_mode_label(m_view.mode),
+                f ? (std::to_string(f->width) + "x" + std::to_string(f->height)).c_str() : "-",
+                f ? (f->refined ? " refined" : f->complete ? " refining" : " rendering") : "",
+                m_frame_times.median() * 1e3, m_frame_times.p99() * 1e3);
+  dl->AddRectFilled(ImVec2(vp.x + 8, vp.y + 8), ImVec2(vp.x + 16 + ImGui::CalcTextSize(buf).x, vp.y + 30),
+                    IM_COL32(0, 0, 0, 150), 3);
+  dl->AddText(ImVec2(vp.x + 12, vp.y + 11), IM_COL32(230, 230, 235, 255), buf);
+  if (m_state) {
+    std::snprintf(buf, sizeof(buf), "%s step %lld  %.1f s  PSNR %.2f dB%s", m_state->training ? "training" : "paused",
+                  (long long)m_state->step, m_state->train_seconds, m_state->last_psnr,
+                  m_camera.state().fly ? "  |  FLY: WASD QE, drag to look" : "");
+    dl->AddRectFilled(ImVec2(vp.x + 8, vp.y + 34), ImVec2(vp.x + 16 + ImGui::CalcTextSize(buf).x, vp.y + 56),
+                      IM_COL32(0, 0, 0, 150), 3);
+    dl->AddText(ImVec2(vp.x + 12, vp.y + 37), IM_COL32(230, 230, 235, 255), buf);
+    if (!m_state->error.empty()) {
+      std::snprintf(buf, sizeof(buf), "error: %s", m_state->error.c_str());
+      const float y = vp.y + vp.h - 34;
+      dl->AddRectFilled(ImVec2(vp.x + 8, y), ImVec2(vp.x + 16 + ImGui::CalcTextSize(buf).x, y + 24), IM_COL32(120, 20, 20, 220), 3);
+      dl->AddText(ImVec2(vp.x + 12, y + 4), IM_COL32(255, 235, 235, 255), buf);
+    }
+  }
+  if (m_side_by_side) {
+    dl->AddText(ImVec2(m_image_rect.x + 6, m_image_rect.y + m_image_rect.h + 4), IM_COL32(200, 200, 210, 255), "render");
+    dl->AddText(ImVec2(m_truth_rect.x + 6, m_truth_rect.y + m_truth_rect.h + 4), IM_COL32(200, 200, 210, 255),
+                "ground truth");
+  }
+}
+
+void Viewer::take_screenshots() {
+  if (m_pending_window_shots.empty()) return;
+  int fb_w = 0, fb_h = 0;
+  glfwGetFramebufferSize(m_window, &fb_w, &fb_h);
+  std::vector<uint8_t> px(size_t(fb_w) * fb_h * 3);
+  glPixelStorei(GL_PACK_ALIGNMENT, 1);
+  glReadBuffer(GL_BACK);
+  glReadPixels(0, 0, fb_w, fb_h, GL_RGB, GL_UNSIGNED_BYTE, px.data());
+  ImageU8 img(fb_w, fb_h, 3);
+  for (int y = 0; y < fb_h; ++y)
+    std::copy_n(&px[size_t(fb_h - 1 - y) * fb_w * 3], size_t(fb_w) * 3, &img.data[size_t(y) * fb_w * 3]);
+  int win_w = 0, win_h = 0;
+  glfwGetWindowSize(m_window, &win_w, &win_h);
+  const float sx = float(fb_w) / std::max(1, win_w), sy = float(fb_h) / std::max(1, win_h);
+  for (const auto& [path, rect] : m_pending_window_shots) {
+    try {
+      ImageU8 out = img;
+      if (rect && rect->w >= 1 && rect->h >= 1) {
+        const int x0 = std::clamp(int(rect->x * sx), 0, fb_w - 1), y0 = std::clamp(int(rect->y * sy), 0, fb_h - 1);
+        const int w = std::clamp(int(rect->w * sx), 1, fb_w - x0), h = std::clamp(int(rect->h * sy), 1, fb_h - y0);
+        out = ImageU8(w, h, 3);
+        for (int y = 0; y < h; ++y)
+          std::copy_n(&img.data[(size_t(y0 + y) * fb_w + x0) * 3], size_t(w) * 3, &out.data[size_t(y) * w * 3]);
+      }
+      ensure_parent_dir(path);
+      write_png(path, out);
+      m_last_screenshot = path;
+      log_info("wrote " + path);
+    } catch (const std::exception& e) {
+      m_last_screenshot = std::string("failed: ") + e.what();
+    }
+  }
+  m_pending_window_shots.clear();
+}
+
+void Viewer::save_render(const std::string& path) {
+  if (!m_frame || m_frame->width <= 0) return;
+  const RenderFrame& f = *m_frame;
+  try {
+    ensure_parent_dir(path);
+    ImageF rgba(f.width, f.height, 4);
+    rgba.data = f.rgba;
+    if (has_extension(path, ".exr")) {
+      std::vector<float> depth(size_t(f.width) * f.height);
+      for (size_t i = 0; i < depth.size(); ++i) depth[i] = f.aux[i * 2];
+      write_exr(path, make_exr(rgba, &depth));
+    } else {
+      ImageF rgb(f.width, f.height, 3);
+      for (size_t i = 0; i < size_t(f.width) * f.height; ++i)
+        for (int c = 0; c < 3; ++c) rgb.data[i * 3 + c] = f.rgba[i * 4 + c];
+      write_image(path, rgb);
+    }
+    m_last_screenshot = path;
+  } catch (const std::exception& e) {
+    m_last_screenshot = std::string("failed: ") + e.what();
+  }
+}
+
+bool Viewer::script_render_refined() {
+  if (!m_frame || !m_model) return false;
+  // Full resolution reached for the current camera (training may already be re-rendering it).
+  return m_frame->full_res_once && m_frame->c2w == m_camera.pose();
+}
+
+bool Viewer::script_session_idle() { return m_state && !m_state->busy; }
+
+ScriptHost::Result Viewer::script_command(const ScriptAction& a, int frame) {
+  auto arg = [&](size_t i) -> std::string { return i < a.args.size() ? a.args[i] : std::string(); };
+  auto num = [&](size_t i, double fallback) {
+    try {
+      return i < a.args.size() ? std::stod(a.args[i]) : fallback;
+    } catch (const std::exception&) {
+      throw Error("expected a number, got '" + a.args[i] + "'");
+    }
+  };
+  auto flag = [&](size_t i) { return arg(i) == "1" || arg(i) == "on" || arg(i) == "true"; };
+  Result ok;
+  const std::string& v = a.verb;
+  if (v == "quit") {
+    m_quit = true;
+    return ok;
+  }
+  if (v == "mode" || (v == "set" && arg(0) == "mode")) {
+    const std::string key = v == "mode" ? arg(0) : arg(1);
+    const auto m = render_mode_from_key(key);
+    if (!m) return {true, "unknown render mode '" + key + "'"};
+    m_view.mode = *m;
+    return ok;
+  }
+  if (v == "set") {
+    const std::string k = arg(0);
+    if (k == "share") {
+      m_train_panel.share = float(num(1, 1));
+      m_session.set_training_share(m_train_panel.share);
+    } else if (k == "resolution") m_view.max_resolution = int(num(1, 512));
+    else if (k == "fps") m_view.target_fps = float(num(1, 12));
+    else if (k == "truth") m_view.truth = arg(1) == "blend" ? TruthDisplay::kBlend : arg(1) == "side" ? TruthDisplay::kSideBySide : TruthDisplay::kOff;
+    else if (k == "blend") m_view.blend = float(num(1, 0.5));
+    else if (k == "fov") {
+      m_camera.set_fov(num(1, 40) * M_PI / 180.0);
+      m_camera_moved = true;
+    } else if (k == "fly") m_camera.set_fly(flag(1));
+    else if (k == "slice") m_inspect.slice_on = flag(1);
+    else if (k == "slice_axis") m_inspect.slice_axis = arg(1) == "x" ? 0 : arg(1) == "y" ? 1 : 2;
+    else if (k == "slice_pos") m_inspect.slice_offset = float(num(1, 0.5));
+    else if (k == "follow") m_view.follow_training = flag(1);
+    else if (k == "cameras") m_view.show_cameras = flag(1);
+    else if (k == "box") m_view.show_box = flag(1);
+    else if (k == "curves") m_show_curves_window = flag(1);
+    else if (k == "x_steps") m_train_panel.x_axis_steps = flag(1);
+    else if (k == "lobe_scale") m_inspect.lobe_scale = float(num(1, 1));
+    else if (k == "eval") m_session.set_eval(num(1, 4), int(num(2, 2)));
+    else return {true, "unknown setting '" + k + "'"};
+    return ok;
+  }
+  if (v == "snap") {
+    snap(arg(0) == "test" ? 1 : 0, int(num(1, 0)));
+    return ok;
+  }
+  if (v == "camera") {  // camera EX EY EZ TX TY TZ
+    m_camera.set_pose(Eigen::Vector3d(num(0, 0), num(1, -4), num(2, 2)), Eigen::Vector3d(num(3, 0), num(4, 0), num(5, 0)));
+    m_camera_moved = true;
+    return ok;
+  }
+  if (v == "reset_camera") {
+    m_camera.reset();
+    m_camera_moved = true;
+    return ok;
+  }
+  if (v == "screenshot" || v == "screenshot_view" || v == "save_render") {
+    const std::string path = resolve(arg(0));
+    if (path.empty()) return {true, "expected a file name"};
+    if (frame == 0) {
+      if (v == "screenshot") m_pending_window_shots.push_back({path, std::nullopt});
+      else if (v == "screenshot_view") m_pending_window_shots.push_back({path, m_image_rect});
+      else save_render(path);
+      return {false, ""};
+    }
+    if (!std::filesystem::exists(path)) return {true, "was not written: " + path};
+    return ok;
+  }
+  if (v == "load") {
+    m_train_panel.dataset_path = arg(0);
+    m_session.load_dataset(arg(0));
+    return ok;
+  }
+  if (v == "load_snapshot") {
+    m_session.load_snapshot(resolve(arg(0)), arg(1));
+    return ok;
+  }
+  if (v == "save_snapshot") {
+    m_session.save_snapshot(resolve(arg(0)));
+    return ok;
+  }
+  if (v == "train") {
+    m_session.set_training(flag(0));
+    return ok;
+  }
+  if (v == "step") {
+    m_session.step_once();
+    return ok;
+  }
+  if (v == "reset") {
+    m_session.reset();
+    return ok;
+  }
+  if (v == "expect_error") {
+    if (!m_state || m_state->error.empty()) return {true, "no error is shown"};
+    if (!arg(0).empty() && m_state->error.find(arg(0)) == std::string::npos)
+      return {true, "the error '" + m_state->error + "' does not mention '" + arg(0) + "'"};
+    std::printf("pleno view: script: error shown as expected: %s\n", m_state->error.c_str());
+    return ok;
+  }
+  if (v == "expect_no_error") {
+    if (m_state && !m_state->error.empty()) return {true, "unexpected error: " + m_state->error};
+    return ok;
+  }
+  if (v == "expect_training") {
+    if (!m_state || !m_state->training || m_state->step <= 0) return {true, "training is not running"};
+    return ok;
+  }
+  if (v == "expect_images_differ") {
+    const ImageF x = read_image(resolve(arg(0))), y = read_image(resolve(arg(1)));
+    const double d = image_difference(x, y), need = num(2, 0.002);
+    std::printf("pleno view: script: %s vs %s: mean abs difference %.4f\n", arg(0).c_str(), arg(1).c_str(), d);
+    if (d < need) return {true, "images differ by " + std::to_string(d) + " < " + std::to_string(need)};
+    return ok;
+  }
+  if (v == "expect_nonempty") {
+    const ImageF x = read_image(resolve(arg(0)));
+    const double s = image_spread(x), need = num(1, 0.01);
+    std::printf("pleno view: script: %s: spread %.4f\n", arg(0).c_str(), s);
+    if (s < need) return {true, "image is nearly constant (spread " + std::to_string(s) + ")"};
+    return ok;
+  }
+  if (v == "expect_inspector") {
+    if (!m_inspect.profile.valid) return {true, "no ray profile"};
+    if (!m_inspect.lobe.valid) return {true, "no radiance lobe"};
+    double sum = 0;
+    for (float x : m_inspect.profile.sigma) sum += x;
+    std::printf("pleno view: script: ray opacity %.3f depth %.3f, sum sigma %.1f\n", m_inspect.profile.opacity,
+                m_inspect.profile.expected_depth, sum);
+    if (!(sum > 0)) return {true, "the ray profile has no density"};
+    return ok;
+  }
+  if (v == "expect_slice") {
+    if (!m_inspect.slice.valid) return {true, "no density slice"};
+    if (!(m_inspect.slice.max_sigma > 0)) return {true, "the density slice is empty"};
+    return ok;
+  }
+  if (v == "click_view") {  // click at a fraction (u, v) of the displayed image
+    return {true, "use click X Y"};
+  }
+  if (v == "report") {  // report FILE: UI frame times and render stats as JSON
+    const RenderStats rs = m_worker.stats();
+    char buf[512];
+    std::snprintf(buf, sizeof(buf),
+                  "{\"ui_frame_ms_median\": %.3f, \"ui_frame_ms_p99\": %.3f, \"ui_work_ms_median\": %.3f, "
+                  "\"ui_work_ms_p99\": %.3f, \"frames\": %zu, \"preview_fps\": %.2f, \"pixels_per_second\": %.0f, "
+                  "\"refine_seconds\": %.3f, \"step\": %lld}\n",
+                  m_frame_times.median() * 1e3, m_frame_times.p99() * 1e3, m_frame_work.median() * 1e3,
+                  m_frame_work.p99() * 1e3, m_frame_times.count(), rs.preview_fps, rs.pixels_per_second,
+                  rs.last_refine_seconds, (long long)(m_state ? m_state->step : 0));
+    std::printf("pleno view: report: %s", buf);
+    if (!arg(0).empty()) write_file_atomic(resolve(arg(0)), std::string(buf));
+    return ok;
+  }
+  if (v == "bench_render") {  // bench_render SIZE N: N full frames of SIZE^2 on the render thread
+    const int size = int(num(0, 256)), n = std::max(1, int(num(1, 5)));
+    if (frame == 0) {
+      if (!m_model) return {true, "no model to render"};
+      {
+        std::lock_guard<std::mutex> lock(m_mail->mutex);
+        m_mail->bench_seconds.reset();
+      }
+      auto model = m_model;
+      auto mail = m_mail;
+      const Intrinsics intr = m_camera.intrinsics(size, size);
+      const Pose pose = m_camera.pose();
+      const Eigen::Vector3f bg = m_dataset ? m_dataset->background : Eigen::Vector3f(1, 1, 1);
+      m_worker.post("bench", [model, mail, intr, pose, bg, n] {
+        RenderOptions ro;
+        ro.background = bg;
+        const double t0 = now_seconds();
+        for (int i = 0; i < n; ++i) model->render(intr, pose, ro);
+        const double per = (now_seconds() - t0) / n;
+        std::lock_guard<std::mutex> lock(mail->mutex);
+        mail->bench_seconds = per;
+      });
+      return {false, ""};
+    }
+    std::lock_guard<std::mutex> lock(m_mail->mutex);
+    if (!m_mail->bench_seconds) return {false, ""};
+    const double per = *m_mail->bench_seconds;
+    std::printf("pleno view: bench_render %dx%d: %.1f ms per frame, %.2f fps (training %s, share %.2f)\n", size, size,
+                per * 1e3, 1.0 / per, m_state && m_state->training ? "on" : "off", m_train_panel.share);
+    return ok;
+  }
+  if (v == "reset_frame_stats") {
+    m_frame_times = FrameStats();
+    m_frame_work = FrameStats();
+    return ok;
+  }
+  return {true, "unknown action"};
+}
+
+}  // namespace
+
+int run_viewer(const ViewerOptions& options) {
+  Viewer viewer(options);
+  viewer.init();
+  return viewer.run();
+}
+
+}  // namespace pleno::ui
