@@ -223,49 +223,68 @@ StepStats Trainer::step() {
   std::vector<float> pos, sdir;
   model.sample_inputs(marched, origins.data(), dirs.data(), &pos, &sdir);
 
-  // 3. Field forward, composite, loss and its gradient per ray, composite backward.
-  std::vector<float> sigma(static_cast<size_t>(ns)), rgb(static_cast<size_t>(ns) * 3), d_sigma(static_cast<size_t>(ns), 0.0f), d_rgb(static_cast<size_t>(ns) * 3, 0.0f);
-  std::unique_ptr<FieldContext> ctx;
-  if (ns > 0) ctx = model.field().forward(pos.data(), sdir.data(), ns, model.params().data(), sigma.data(), rgb.data(), true);
-  std::vector<float> bg_flat(static_cast<size_t>(n_rays) * 3);
-  for (int r = 0; r < n_rays; ++r)
-    for (int c = 0; c < 3; ++c) bg_flat[size_t(r) * 3 + c] = background[r][c];
-  const PackedSamples packed{n_rays, offsets.data(), marched.t0.data(), marched.t1.data()};
+  // 3. In chunks of whole rays (about kChunkSamples samples each, which bounds the memory of the
+  //    forward contexts and keeps them in cache): field forward, composite, loss and its gradient,
+  //    composite backward, field backward adding into the gradient. The chunks' sum is the whole
+  //    batch's gradient.
+  constexpr int64_t kChunkSamples = int64_t(1) << 16;
+  if (ns > 0) std::fill(m_grads.begin(), m_grads.end(), 0.0f);
+  double loss = 0;
+  const float loss_scale = 2.0f / (3.0f * float(n_rays));  // d/dpred of the mean over rays and channels
+  std::vector<float> sigma, rgb, d_sigma, d_rgb, bg_flat, pred, d_pred;
+  std::vector<int64_t> chunk_offsets;
   CompositeOptions copts;
   copts.t_stop = m_options.transmittance_stop;
-  copts.background_per_ray = bg_flat.data();
-  std::vector<float> pred(static_cast<size_t>(n_rays) * 3), d_pred(static_cast<size_t>(n_rays) * 3);
-  CompositeOutputs couts;
-  couts.rgb = pred.data();
-  composite_forward(packed, sigma.data(), rgb.data(), copts, couts);
-  // Loss: mean squared error over rays and channels; its gradient wrt the composited colour.
-  double loss = 0;
-  const float loss_scale = 2.0f / (3.0f * float(n_rays));
-  for (int r = 0; r < n_rays; ++r)
-    for (int c = 0; c < 3; ++c) {
-      const float diff = pred[size_t(r) * 3 + c] - target[r][c];
-      loss += double(diff) * diff;
-      d_pred[size_t(r) * 3 + c] = loss_scale * diff;
+  for (int r0 = 0; r0 < n_rays;) {
+    int r1 = r0 + 1;
+    while (r1 < n_rays && offsets[size_t(r1) + 1] - offsets[size_t(r0)] <= kChunkSamples) ++r1;
+    const int nr = r1 - r0;
+    const int64_t s0 = offsets[size_t(r0)], cs = offsets[size_t(r1)] - s0;
+    chunk_offsets.resize(size_t(nr) + 1);
+    for (int k = 0; k <= nr; ++k) chunk_offsets[size_t(k)] = offsets[size_t(r0 + k)] - s0;
+    sigma.resize(size_t(cs));
+    rgb.resize(size_t(cs) * 3);
+    d_sigma.resize(size_t(cs));
+    d_rgb.resize(size_t(cs) * 3);
+    bg_flat.resize(size_t(nr) * 3);
+    pred.resize(size_t(nr) * 3);
+    d_pred.resize(size_t(nr) * 3);
+    for (int k = 0; k < nr; ++k)
+      for (int c = 0; c < 3; ++c) bg_flat[size_t(k) * 3 + c] = background[size_t(r0 + k)][c];
+    const float* cpos = pos.data() + s0 * 3;
+    const float* cdir = sdir.data() + s0 * 3;
+    std::unique_ptr<FieldContext> ctx;
+    if (cs > 0) ctx = model.field().forward(cpos, cdir, cs, model.params().data(), sigma.data(), rgb.data(), true);
+    const PackedSamples packed{nr, chunk_offsets.data(), marched.t0.data() + s0, marched.t1.data() + s0};
+    copts.background_per_ray = bg_flat.data();
+    CompositeOutputs couts;
+    couts.rgb = pred.data();
+    composite_forward(packed, sigma.data(), rgb.data(), copts, couts);
+    for (int k = 0; k < nr; ++k)
+      for (int c = 0; c < 3; ++c) {
+        const float diff = pred[size_t(k) * 3 + c] - target[size_t(r0 + k)][c];
+        loss += double(diff) * diff;
+        d_pred[size_t(k) * 3 + c] = loss_scale * diff;
+      }
+    if (cs > 0) {
+      composite_backward(packed, sigma.data(), rgb.data(), copts, d_pred.data(), nullptr, nullptr, d_sigma.data(),
+                         d_rgb.data());
+      model.field().backward(ctx.get(), cpos, cdir, cs, model.params().data(), d_sigma.data(), d_rgb.data(),
+                             m_grads.data());
     }
+    r0 = r1;
+  }
   loss /= 3.0 * n_rays;
-  if (ns > 0)
-    composite_backward(packed, sigma.data(), rgb.data(), copts, d_pred.data(), nullptr, nullptr, d_sigma.data(),
-                       d_rgb.data());
 
   stats.rays = n_rays;
   stats.samples = ns;
   stats.loss = loss;
   stats.psnr = psnr_from_mse(loss);
 
-  // 4. Backward through the field and one optimiser step (skipped when anything is non-finite
-  //    or when no ray hit the scene box).
+  // 4. One optimiser step, skipped when the loss or any gradient is non-finite (Adam refuses
+  //    those) or when no ray hit the scene box.
   bool applied = false;
-  if (ns > 0 && std::isfinite(loss)) {
-    std::fill(m_grads.begin(), m_grads.end(), 0.0f);
-    model.field().backward(ctx.get(), pos.data(), sdir.data(), ns, model.params().data(), d_sigma.data(), d_rgb.data(),
-                           m_grads.data());
-    applied = m_adam->step(model.params().data(), m_grads.data());
-  }
+  if (ns > 0 && std::isfinite(loss)) applied = m_adam->step(model.params().data(), m_grads.data());
   if (!applied) {
     ++m_skipped;
     stats.skipped = true;
