@@ -202,7 +202,10 @@ void RenderWorker::run() {
         resample(m_work.aux, m_work.width, m_work.height, 2, &m_work.aux, w, h);
         if (req.normals) resample(m_work.normals, m_work.width, m_work.height, 3, &m_work.normals, w, h);
       } else {
+        // Not yet rendered pixels show the background (transparent), not black.
         m_work.rgba.assign(size_t(w) * h * 4, 0.0f);
+        for (size_t i = 0; i < size_t(w) * h; ++i)
+          for (int c = 0; c < 3; ++c) m_work.rgba[i * 4 + c] = req.background[c];
         m_work.aux.assign(size_t(w) * h * 2, std::numeric_limits<float>::infinity());
       }
       if (!req.normals) m_work.normals.clear();
