@@ -1,6 +1,8 @@
 // Runs the pleno binary as a user would and checks exit codes and messages.
 #include <gtest/gtest.h>
 
+#include "tests/app/run_pleno.h"
+
 #include <array>
 #include <cstdio>
 #include <string>
@@ -8,23 +10,9 @@
 
 namespace {
 
-struct Result {
-  int code = -1;
-  std::string out;  // stdout + stderr
-};
+using Result = pleno::test::RunResult;
 
-Result run(const std::string& args) {
-  std::string cmd = std::string(PLENO_BINARY) + " " + args + " 2>&1";
-  Result r;
-  FILE* p = popen(cmd.c_str(), "r");
-  if (!p) return r;
-  std::array<char, 4096> buf{};
-  size_t n;
-  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) r.out.append(buf.data(), n);
-  int status = pclose(p);
-  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return r;
-}
+Result run(const std::string& args, bool merge_stderr = true) { return pleno::test::run_pleno(args, merge_stderr); }
 
 TEST(Cli, HelpExitsZeroAndListsCommands) {
   Result r = run("--help");

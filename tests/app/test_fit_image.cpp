@@ -1,6 +1,8 @@
 // `pleno fit-image` as a user runs it: outputs written, JSON last line, --compare, errors.
 #include <gtest/gtest.h>
 
+#include "tests/app/run_pleno.h"
+
 #include <array>
 #include <cmath>
 #include <cstdio>
@@ -19,23 +21,9 @@ namespace {
 
 namespace fs = std::filesystem;
 
-struct Result {
-  int code = -1;
-  std::string out;
-};
+using Result = pleno::test::RunResult;
 
-Result run(const std::string& args, bool merge_stderr = true) {
-  std::string cmd = std::string(PLENO_BINARY) + " " + args + (merge_stderr ? " 2>&1" : " 2>/dev/null");
-  Result r;
-  FILE* p = popen(cmd.c_str(), "r");
-  if (!p) return r;
-  std::array<char, 4096> buf{};
-  size_t n;
-  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) r.out.append(buf.data(), n);
-  int status = pclose(p);
-  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return r;
-}
+Result run(const std::string& args, bool merge_stderr = true) { return pleno::test::run_pleno(args, merge_stderr); }
 
 std::string last_line(const std::string& s) {
   std::string t = s;

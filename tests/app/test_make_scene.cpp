@@ -1,5 +1,7 @@
 // `pleno make-scene`: runs the binary, checks the files it writes load back, and its usage errors.
 #include <gtest/gtest.h>
+
+#include "tests/app/run_pleno.h"
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -15,23 +17,9 @@ namespace fs = std::filesystem;
 
 namespace {
 
-struct Result {
-  int code = -1;
-  std::string out;  // stdout + stderr
-};
+using Result = pleno::test::RunResult;
 
-Result run(const std::string& args) {
-  const std::string cmd = std::string(PLENO_BINARY) + " " + args + " 2>&1";
-  Result r;
-  FILE* p = popen(cmd.c_str(), "r");
-  if (!p) return r;
-  std::array<char, 4096> buf{};
-  size_t n;
-  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) r.out.append(buf.data(), n);
-  const int status = pclose(p);
-  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return r;
-}
+Result run(const std::string& args, bool merge_stderr = true) { return pleno::test::run_pleno(args, merge_stderr); }
 
 struct TempDir {
   fs::path path;

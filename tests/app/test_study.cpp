@@ -1,5 +1,7 @@
 // pleno study quadrature as a user runs it: exit codes, the files it writes, the JSON last line.
 #include <gtest/gtest.h>
+
+#include "tests/app/run_pleno.h"
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -11,23 +13,9 @@
 
 namespace {
 
-struct Result {
-  int code = -1;
-  std::string out;
-};
+using Result = pleno::test::RunResult;
 
-Result run(const std::string& args, bool merge_stderr = true) {
-  std::string cmd = std::string(PLENO_BINARY) + " " + args + (merge_stderr ? " 2>&1" : " 2>/dev/null");
-  Result r;
-  FILE* p = popen(cmd.c_str(), "r");
-  if (!p) return r;
-  std::array<char, 4096> buf{};
-  size_t n;
-  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) r.out.append(buf.data(), n);
-  int status = pclose(p);
-  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return r;
-}
+Result run(const std::string& args, bool merge_stderr = true) { return pleno::test::run_pleno(args, merge_stderr); }
 
 TEST(StudyCommand, QuadratureWritesTableCsvPlotAndJson) {
   const std::filesystem::path dir =
