@@ -9,6 +9,8 @@
 
 #include "core/builtin_scene.h"
 #include "core/dataset_blender.h"
+#include "core/dataset_colmap.h"
+#include "core/dataset_transforms.h"
 #include "core/error.h"
 
 namespace fs = std::filesystem;
@@ -17,8 +19,10 @@ namespace pleno {
 namespace {
 
 constexpr const char* kAcceptedForms =
-    "expected \"builtin:default[?size=S&views=N&test_views=M&supersample=K]\" or a Blender / NeRF-synthetic "
-    "folder containing transforms_train.json";
+    "expected \"builtin:default[?size=S&views=N&test_views=M&supersample=K]\", a Blender / NeRF-synthetic "
+    "folder containing transforms_train.json, an instant-ngp or nerfstudio transforms.json (or its folder), "
+    "or a COLMAP folder (DIR/sparse/0 or DIR/sparse with cameras and images .bin or .txt, plus DIR/images; or "
+    "the sparse model folder itself)";
 
 int parse_int(const std::string& spec, const std::string& key, const std::string& value) {
   int v = 0;
@@ -63,11 +67,13 @@ Dataset load_builtin(const std::string& spec, const DatasetOptions& options) {
   o.size = std::max(1, o.size / options.downscale);
   Dataset ds = make_builtin_scene(o);
   ds.source = spec;
+  ds.background = options.background;
   return ds;
 }
 
-// Formats are tried in order; the first whose detect() accepts the spec loads it. New formats
-// (instant-ngp, nerfstudio, COLMAP) add a row here.
+// Formats are tried in order; the first whose detect() accepts the spec loads it. A folder with
+// both transforms_train.json and transforms.json is Blender; one with transforms.json and a COLMAP
+// model (as nerfstudio's ns-process-data writes) is read through transforms.json.
 struct Loader {
   bool (*detect)(const std::string& spec);
   Dataset (*load)(const std::string& spec, const DatasetOptions& options);
@@ -76,6 +82,8 @@ struct Loader {
 const Loader kLoaders[] = {
     {[](const std::string& s) { return s.rfind("builtin:", 0) == 0; }, load_builtin},
     {[](const std::string& s) { return is_blender_dataset(s); }, load_blender_dataset},
+    {[](const std::string& s) { return is_transforms_dataset(s); }, load_transforms_dataset},
+    {[](const std::string& s) { return is_colmap_dataset(s); }, load_colmap_dataset},
 };
 
 template <class T>
