@@ -110,8 +110,8 @@ class ByteReader {
   T get(const std::string& what) {
     if (remaining() < sizeof(T))
       throw_error(m_path, what,
-                  strprintf("file truncated: expected %zu more bytes at offset %zu, the file has %zu", sizeof(T),
-                            m_pos, m_bytes.size()));
+                  strprintf("file truncated: expected %zu more bytes at offset %zu, the file has %zu", sizeof(T), m_pos,
+                            m_bytes.size()));
     T v;
     std::memcpy(&v, m_bytes.data() + m_pos, sizeof(T));
     m_pos += sizeof(T);
@@ -260,7 +260,8 @@ std::map<uint32_t, ColmapCamera> read_colmap_cameras_binary(const std::string& p
     const std::string named = strprintf("camera %u", c.id);
     const int np = colmap_model_param_count(model_id);
     if (np < 0)
-      throw_error(path, named, strprintf("unknown camera model id %d; expected %s (ids 0-5)", model_id, kSupportedModels));
+      throw_error(path, named,
+                  strprintf("unknown camera model id %d; expected %s (ids 0-5)", model_id, kSupportedModels));
     c.model = ColmapModel(model_id);
     const uint64_t w = r.get<uint64_t>(named + " width"), h = r.get<uint64_t>(named + " height");
     check_size(path, named, w, h);
@@ -285,9 +286,9 @@ std::vector<ColmapImage> read_colmap_images_text(const std::string& path) {
     const std::string where = strprintf("line %zu", ln + 1);
     const std::vector<std::string> t = tokens(lines[ln]);
     if (t.size() < 10)
-      throw_error(path, where,
-                  strprintf("expected IMAGE_ID QW QX QY QZ TX TY TZ CAMERA_ID NAME, got %zu fields (truncated?)",
-                            t.size()));
+      throw_error(
+          path, where,
+          strprintf("expected IMAGE_ID QW QX QY QZ TX TY TZ CAMERA_ID NAME, got %zu fields (truncated?)", t.size()));
     ColmapImage im;
     im.id = parse_id(path, where + " image id", t[0]);
     const std::string field = where + " (image " + t[0] + ")";
@@ -349,8 +350,9 @@ Intrinsics colmap_intrinsics(const ColmapCamera& c, const std::string& file, con
   k.height = c.height;
   const std::vector<double>& p = c.params;
   if (int(p.size()) != colmap_model_param_count(int(c.model)))
-    throw_error(file, field, strprintf("%s takes %d parameters, got %zu", colmap_model_name(c.model),
-                                       colmap_model_param_count(int(c.model)), p.size()));
+    throw_error(file, field,
+                strprintf("%s takes %d parameters, got %zu", colmap_model_name(c.model),
+                          colmap_model_param_count(int(c.model)), p.size()));
   switch (c.model) {
     case ColmapModel::kSimplePinhole:
     case ColmapModel::kSimpleRadial:
@@ -436,7 +438,8 @@ Dataset load_colmap_dataset(const std::string& spec, const DatasetOptions& optio
     if (!ids.insert(im.id).second) throw_error(images_file, strprintf("image %u", im.id), "duplicate image id");
     order.push_back(&im);
   }
-  std::stable_sort(order.begin(), order.end(), [](const ColmapImage* a, const ColmapImage* b) { return a->name < b->name; });
+  std::stable_sort(order.begin(), order.end(),
+                   [](const ColmapImage* a, const ColmapImage* b) { return a->name < b->name; });
 
   const std::string image_dir = layout.image_dir.string();
   std::vector<FrameSpec> specs(order.size());
@@ -447,14 +450,13 @@ Dataset load_colmap_dataset(const std::string& spec, const DatasetOptions& optio
     s.field = strprintf("image %u (\"%s\")", im.id, im.name.c_str());
     auto cam = model.cameras.find(im.camera_id);
     if (cam == model.cameras.end())
-      throw_error(images_file, s.field,
-                  strprintf("camera id %u is not in %s; expected one of its camera ids", im.camera_id,
-                            cameras_file.c_str()));
+      throw_error(
+          images_file, s.field,
+          strprintf("camera id %u is not in %s; expected one of its camera ids", im.camera_id, cameras_file.c_str()));
     views[i].intrinsics = colmap_intrinsics(cam->second, cameras_file, strprintf("camera %u", cam->first));
     s.c2w = colmap_camera_to_world(im, images_file, s.field);
     const fs::path p = checked_relative_path(images_file, s.field, im.name, image_dir);
-    if (!fs::is_regular_file(p, ec))
-      throw_error(images_file, s.field, "image file not found: expected " + p.string());
+    if (!fs::is_regular_file(p, ec)) throw_error(images_file, s.field, "image file not found: expected " + p.string());
     s.image_path = p.string();
     s.name = fs::path(im.name).lexically_normal().replace_extension().generic_string();
   }
@@ -462,10 +464,10 @@ Dataset load_colmap_dataset(const std::string& spec, const DatasetOptions& optio
   for (size_t i = 0; i < specs.size(); ++i) {
     const Intrinsics& k = views[i].intrinsics;
     if (specs[i].info.width != k.width || specs[i].info.height != k.height)
-      throw_error(images_file, specs[i].field,
-                  strprintf("%s is %dx%d but its camera %u is %dx%d; expected the calibrated size",
-                            specs[i].image_path.c_str(), specs[i].info.width, specs[i].info.height,
-                            order[i]->camera_id, k.width, k.height));
+      throw_error(
+          images_file, specs[i].field,
+          strprintf("%s is %dx%d but its camera %u is %dx%d; expected the calibrated size", specs[i].image_path.c_str(),
+                    specs[i].info.width, specs[i].info.height, order[i]->camera_id, k.width, k.height));
     views[i].name = specs[i].name;
     views[i].c2w = specs[i].c2w;
   }

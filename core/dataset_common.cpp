@@ -135,7 +135,9 @@ std::string find_image(const std::string& file, const std::string& field, const 
 
 namespace {
 
-bool decodes_to_float(const ImageInfo& info) { return info.format == ImageFormat::kExr || info.bits == 16; }
+bool decodes_to_float(const ImageInfo& info) {
+  return info.format == ImageFormat::kExr || info.bits == 16;
+}
 
 int kept_channels(const ImageInfo& info) {
   if (info.channels <= 1) return 3;
@@ -155,7 +157,9 @@ Image<T> expand_grey(Image<T> img) {
   return out;
 }
 
-std::string gib(uint64_t bytes) { return strprintf("%.2f GiB", double(bytes) / double(uint64_t(1) << 30)); }
+std::string gib(uint64_t bytes) {
+  return strprintf("%.2f GiB", double(bytes) / double(uint64_t(1) << 30));
+}
 
 }  // namespace
 
@@ -309,7 +313,8 @@ CaptureNormalisation compute_capture_normalisation(const std::vector<Pose>& c2w)
     b += perp * p.col(3);
   }
   centroid /= count;
-  if (up.norm() > 1e-9) n.rotation = Eigen::Quaterniond::FromTwoVectors(up, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+  if (up.norm() > 1e-9)
+    n.rotation = Eigen::Quaterniond::FromTwoVectors(up, Eigen::Vector3d::UnitZ()).toRotationMatrix();
 
   n.centre = centroid;
   const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(a / count);
@@ -339,9 +344,8 @@ void normalise_capture(Dataset& ds, double aabb_scale) {
   ds.aabb = ngp_scene_box(kNgpDefaultScale, Eigen::Vector3d::Constant(kNgpDefaultOffset), aabb_scale);
   ds.near = 0.0;
   log_debug(strprintf("%s: normalised %zu cameras: centre (%g, %g, %g) from %s, scale %g, box half-size %g",
-                     ds.source.c_str(), poses.size(), n.centre.x(), n.centre.y(), n.centre.z(),
-                     n.centre_from_axes ? "the optical axes" : "the camera centroid", n.scale,
-                     ds.aabb.max().x()));
+                      ds.source.c_str(), poses.size(), n.centre.x(), n.centre.y(), n.centre.z(),
+                      n.centre_from_axes ? "the optical axes" : "the camera centroid", n.scale, ds.aabb.max().x()));
 }
 
 }  // namespace pleno

@@ -51,8 +51,8 @@ Pose parse_transform(const JsonFile& file, const std::string& field, const nlohm
 std::filesystem::path checked_relative_path(const std::string& file, const std::string& field,
                                             const std::string& relative, const std::string& dir);
 // Same for a JSON value, which must be a non-empty string.
-std::filesystem::path checked_relative_path(const JsonFile& file, const std::string& field,
-                                            const nlohmann::json& value, const std::string& dir);
+std::filesystem::path checked_relative_path(const JsonFile& file, const std::string& field, const nlohmann::json& value,
+                                            const std::string& dir);
 
 // The Blender convention omits the extension ("./train/r_0"): tries the name as written, then
 // with the extensions Pleno decodes. Errors list every candidate tried.

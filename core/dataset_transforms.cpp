@@ -132,7 +132,8 @@ Eigen::AlignedBox3d ngp_box_from_keys(const JsonFile& file, const DatasetOptions
     offset = Eigen::Vector3d::Constant(0.5) - 0.5 * (lo + hi) * scale;
   }
   double aabb_scale = number_key(file, none, "", "aabb_scale").value_or(1.0);
-  if (!(aabb_scale > 0)) throw_error(file.path, "aabb_scale", strprintf("expected a positive number, got %g", aabb_scale));
+  if (!(aabb_scale > 0))
+    throw_error(file.path, "aabb_scale", strprintf("expected a positive number, got %g", aabb_scale));
   if (options.aabb_scale > 0) aabb_scale = options.aabb_scale;
   return ngp_scene_box(scale, offset, aabb_scale);
 }

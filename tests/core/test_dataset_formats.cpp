@@ -34,7 +34,9 @@ struct TempDir {
   ~TempDir() { fs::remove_all(path); }
 };
 
-std::string test_name() { return ::testing::UnitTest::GetInstance()->current_test_info()->name(); }
+std::string test_name() {
+  return ::testing::UnitTest::GetInstance()->current_test_info()->name();
+}
 
 void write_text(const fs::path& p, const std::string& text) {
   fs::create_directories(p.parent_path());
@@ -108,7 +110,7 @@ class NgpDataset : public ::testing::Test {
   void SetUp() override {
     m_dir = std::make_unique<TempDir>(test_name());
     m_poses = ring_poses(10, Eigen::Vector3d(0, 0, 0), 4.0, Eigen::Vector3d::UnitZ());
-    m_doc = {{"fl_x", 20.0}, {"fl_y", 21.0}, {"cx", 7.5}, {"cy", 6.0}, {"w", 16}, {"h", 12},
+    m_doc = {{"fl_x", 20.0}, {"fl_y", 21.0}, {"cx", 7.5},   {"cy", 6.0},    {"w", 16},        {"h", 12},
              {"k1", 0.05},   {"k2", -0.01},  {"p1", 0.001}, {"p2", -0.002}, {"aabb_scale", 4}};
     for (int i = 0; i < 10; ++i) {
       const std::string name = "images/" + std::to_string(i) + ".png";
@@ -463,11 +465,11 @@ struct ColmapScene {
     }
     c2w = ring_poses(kImages, Eigen::Vector3d(1, -2, 3), 2.5, Eigen::Vector3d(0, -1, 0));
     for (int i = 0; i < kImages; ++i) {
-      const Pose cv = opencv_to_opengl(c2w[size_t(i)]);  // the same flip converts back
+      const Pose cv = opencv_to_opengl(c2w[size_t(i)]);        // the same flip converts back
       const Eigen::Matrix3d r = cv.leftCols<3>().transpose();  // world -> camera
       const Eigen::Quaterniond q(r);
       ColmapImage im;
-      im.id = uint32_t(100 + (i * 7) % kImages);  // ids not in name order
+      im.id = uint32_t(100 + (i * 7) % kImages);                                     // ids not in name order
       im.qvec = Eigen::Vector4d(q.w(), q.x(), q.y(), q.z()) * (i % 2 ? -1.0 : 1.0);  // both signs
       im.tvec = -r * cv.col(3);
       im.camera_id = uint32_t(i % 6 + 1);
