@@ -14,6 +14,9 @@
 // Images: 8-bit PNG/JPEG stay 8-bit (View::image_u8), 16-bit PNG and EXR become float
 // (View::image_f); grey and grey+alpha expand to RGB and RGBA.
 // Bounds: the usual NeRF-synthetic box, aabb = [-1.5, 1.5]^3, near = 0.
+// Options: all splits' image headers are checked against DatasetOptions::max_image_bytes before
+// any pixel is decoded; background is copied to Dataset::background. The splits are the file's
+// own (no hold-out), and a missing image is always an error.
 #include <string>
 
 #include "core/dataset.h"
