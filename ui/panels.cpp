@@ -280,8 +280,11 @@ void draw_view_panel(ViewSettings& v, const ViewPanelInfo& info, UiActions& out)
     if (info.render.last_refine_seconds > 0) ImGui::Text("full res after stop: %.2f s", info.render.last_refine_seconds);
   }
   if (info.frame_times && info.frame_times->count() > 0)
-    ImGui::Text("UI frame %.1f ms median, %.1f ms p99 (work %.1f / %.1f)", info.frame_times->median() * 1e3,
-                info.frame_times->p99() * 1e3, info.frame_work->median() * 1e3, info.frame_work->p99() * 1e3);
+    ImGui::Text("UI frame %.1f ms median, %.1f ms p99", info.frame_work->median() * 1e3, info.frame_work->p99() * 1e3);
+  if (info.frame_times && info.frame_times->count() > 0 && ImGui::IsItemHovered())
+    ImGui::SetTooltip("time to build and draw one UI frame; frames are paced to 60 Hz while you interact and 12 Hz when "
+                      "idle (interval median %.1f ms, p99 %.1f ms)",
+                      info.frame_times->median() * 1e3, info.frame_times->p99() * 1e3);
   if (ImGui::Button("Screenshot [P]")) out.screenshot = true;
   help_marker("Writes the window as PNG, and the render as PNG + EXR (RGBA + depth Z).");
   if (!info.last_screenshot.empty()) {

@@ -25,6 +25,8 @@
 #include "ui/colormap.h"
 #include "ui/frame_stats.h"
 #include "ui/gl.h"
+#include "ui/image_fit_panel.h"
+#include "ui/image_fit_runner.h"
 #include "ui/image_pass.h"
 #include "ui/overlay.h"
 #include "ui/panels.h"
@@ -41,7 +43,12 @@ namespace {
 using Clock = std::chrono::steady_clock;
 double now_seconds() { return std::chrono::duration<double>(Clock::now().time_since_epoch()).count(); }
 
-constexpr double kUiFrameSeconds = 1.0 / 60.0;  // UI frame pacing (no vsync under Xvfb)
+// UI frame pacing (no vsync under Xvfb): full rate while the user interacts, a slow refresh
+// (training progress) when idle, so the UI thread leaves the CPU to training and rendering; on
+// software GL a redraw of the whole window costs tens of milliseconds.
+constexpr double kUiFrameSeconds = 1.0 / 60.0;
+constexpr double kUiIdleFrameSeconds = 1.0 / 12.0;
+constexpr double kUiIdleAfter = 1.0;  // seconds without input before slowing down
 constexpr double kProbeInterval = 0.5;         // seconds between live re-probes of a new model
 constexpr double kScriptWatchdog = 900.0;      // a script running longer than this is failed
 constexpr const char* kFontPath = "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf";
@@ -131,6 +138,7 @@ class Viewer : public ScriptHost {
     ImagePass image;
     OverlayRenderer overlay;
     Texture lobe, slice;
+    Texture fit_target, fit_reconstruction;
   };
   struct Injected {
     bool active = false;
@@ -156,6 +164,7 @@ class Viewer : public ScriptHost {
   void build_overlay(GeometryBatch& batch, bool for_render_half);
   void draw_panels(const Rect& left, const Rect& right, UiActions& act);
   void draw_viewport_hud(const Rect& viewport);
+  void draw_image_fit();
   void take_screenshots();
   void save_render(const std::string& path);
   std::string resolve(const std::string& path) const;
@@ -186,6 +195,11 @@ class Viewer : public ScriptHost {
   InspectState m_inspect;
   TrainingPanelState m_train_panel;
   bool m_show_curves_window = false;
+  ImageFitPanelState m_fit_panel;
+  std::unique_ptr<ImageFitRunner> m_fit;  // created when the window is first opened
+  const ImageF* m_fit_target_uploaded = nullptr;
+  const ImageF* m_fit_recon_uploaded = nullptr;
+  std::string m_fit_error;  // e.g. an unreadable image path
   double m_last_ray_probe = 0, m_last_occ_probe = 0;
   uint64_t m_occ_model = 0;
   OccupancyPoints m_occupancy;
@@ -195,6 +209,7 @@ class Viewer : public ScriptHost {
   FrameStats m_frame_times, m_frame_work;
   double m_last_frame_start = 0;
   double m_last_priority_check = 0;
+  double m_last_input = 0;  // last frame with user (or scripted) input or camera motion
   double m_last_time = 0;
   ImVec2 m_press_pos{0, 0};
   bool m_pressing = false;
@@ -261,6 +276,7 @@ void Viewer::init() {
 }
 
 Viewer::~Viewer() {
+  m_fit.reset();
   m_gl.reset();
   if (m_imgui_ready) {
     ImGui_ImplOpenGL3_Shutdown();
@@ -294,7 +310,8 @@ int Viewer::run() {
     frame();
     glfwSwapBuffers(m_window);  // llvmpipe rasterises here: part of the frame's work
     m_frame_work.add(now_seconds() - start);
-    const double left = kUiFrameSeconds - (now_seconds() - start);
+    const double budget = start - m_last_input < kUiIdleAfter ? kUiFrameSeconds : kUiIdleFrameSeconds;
+    const double left = budget - (now_seconds() - start);
     if (left > 0) std::this_thread::sleep_for(std::chrono::duration<double>(left));
   }
   int code = 0;
@@ -387,6 +404,13 @@ void Viewer::frame() {
     m_gl->image.set_truth(nullptr);
   }
 
+  {
+    const ImGuiIO& io2 = ImGui::GetIO();
+    bool input = m_camera_moved || io2.MouseDelta.x != 0 || io2.MouseDelta.y != 0 || io2.MouseWheel != 0 ||
+                 ImGui::IsAnyMouseDown() || io2.WantTextInput;
+    for (int k = 0; k < 512 && !input; ++k) input = io2.KeysDown[k];
+    if (input) m_last_input = t;
+  }
   update_render_request(viewport);
   m_camera_moved = false;
   poll_frame();
@@ -487,6 +511,7 @@ void Viewer::draw_panels(const Rect& left, const Rect& right, UiActions& act) {
     info.last_screenshot = m_last_screenshot;
     draw_view_panel(m_view, info, act);
     ImGui::Checkbox("large curves window [C]", &m_show_curves_window);
+    ImGui::Checkbox("image fitting (2D exercise)", &m_fit_panel.open);
   }
   ImGui::PopItemWidth();
   ImGui::End();
@@ -498,6 +523,7 @@ void Viewer::draw_panels(const Rect& left, const Rect& right, UiActions& act) {
     draw_inspector_panel(m_inspect, (ImTextureID)(intptr_t)m_gl->lobe.id(), (ImTextureID)(intptr_t)m_gl->slice.id(), act);
     ImGui::End();
   }
+  if (m_fit_panel.open) draw_image_fit();
   if (m_show_curves_window && m_state) {
     ImGui::SetNextWindowPos(ImVec2(left.w + 20, 40), ImGuiCond_Appearing);
     ImGui::SetNextWindowSize(ImVec2(560, 470), ImGuiCond_Appearing);
@@ -510,6 +536,57 @@ void Viewer::draw_panels(const Rect& left, const Rect& right, UiActions& act) {
       draw_training_curves(m_train_panel, *m_state, 190);
     }
     ImGui::End();
+  }
+}
+
+void Viewer::draw_image_fit() {
+  if (!m_fit) m_fit = std::make_unique<ImageFitRunner>();
+  const auto snap = m_fit->snapshot();
+  auto upload = [](Texture& tex, const ImageF& img) {
+    std::vector<uint8_t> px(img.pixel_count() * 4, 255);
+    for (size_t i = 0; i < img.pixel_count(); ++i)
+      for (int c = 0; c < 3; ++c)
+        px[i * 4 + c] = uint8_t(std::lround(std::clamp(img.data[i * img.channels + std::min(c, img.channels - 1)], 0.0f, 1.0f) * 255));
+    tex.upload_rgba8(img.width, img.height, px.data(), false);
+  };
+  if (snap->target && snap->target.get() != m_fit_target_uploaded) {
+    upload(m_gl->fit_target, *snap->target);
+    m_fit_target_uploaded = snap->target.get();
+  }
+  if (snap->reconstruction && snap->reconstruction.get() != m_fit_recon_uploaded) {
+    upload(m_gl->fit_reconstruction, *snap->reconstruction);
+    m_fit_recon_uploaded = snap->reconstruction.get();
+  }
+  ImGui::SetNextWindowPos(ImVec2(420, 60), ImGuiCond_Appearing);
+  ImageFitActions act;
+  draw_image_fit_window(m_fit_panel, *snap, (ImTextureID)(intptr_t)m_gl->fit_target.id(),
+                        (ImTextureID)(intptr_t)m_gl->fit_reconstruction.id(), act);
+  if (!m_fit_error.empty() && m_fit_panel.open) {
+    ImGui::Begin("Image fitting (2D exercise)");
+    ImGui::TextColored(ImVec4(1.0f, 0.42f, 0.38f, 1.0f), "error: %s", m_fit_error.c_str());
+    ImGui::End();
+  }
+  if (act.set_running) m_fit->set_running(*act.set_running);
+  if (act.start) {
+    m_fit_error.clear();
+    // The target: the named image, or the first training view on the dataset background.
+    try {
+      ImageF target;
+      if (!m_fit_panel.image_path.empty()) {
+        float scale = 1;
+        target = rgb_target_for_fit(read_image(m_fit_panel.image_path), &scale);
+      } else if (m_dataset && !m_dataset->train.empty()) {
+        target = ground_truth_rgb(m_dataset->train[0], m_dataset->background);
+      } else {
+        throw Error("no image: type a path or load a dataset");
+      }
+      const std::string label = act.start->encoding == FitEncoding::kNone
+                                    ? std::string("no PE")
+                                    : "PE L=" + std::to_string(act.start->pe_octaves);
+      m_fit->start(target, *act.start, label);
+    } catch (const std::exception& e) {
+      m_fit_error = e.what();  // shown in the window
+    }
   }
 }
 
@@ -895,10 +972,10 @@ void Viewer::draw_viewport_hud(const Rect& vp) {
   ImDrawList* dl = ImGui::GetForegroundDrawList();
   char buf[256];
   const RenderFrame* f = m_frame.get();
-  std::snprintf(buf, sizeof(buf), "%s  %s%s  |  UI %.1f ms (p99 %.1f)", render_mode_label(m_view.mode),
+  std::snprintf(buf, sizeof(buf), "%s  %s%s  |  UI frame %.1f ms (p99 %.1f)", render_mode_label(m_view.mode),
                 f ? (std::to_string(f->width) + "x" + std::to_string(f->height)).c_str() : "-",
                 f ? (f->refined ? " refined" : f->complete ? " refining" : " rendering") : "",
-                m_frame_times.median() * 1e3, m_frame_times.p99() * 1e3);
+                m_frame_work.median() * 1e3, m_frame_work.p99() * 1e3);
   dl->AddRectFilled(ImVec2(vp.x + 8, vp.y + 8), ImVec2(vp.x + 16 + ImGui::CalcTextSize(buf).x, vp.y + 30),
                     IM_COL32(0, 0, 0, 150), 3);
   dl->AddText(ImVec2(vp.x + 12, vp.y + 11), IM_COL32(230, 230, 235, 255), buf);
@@ -1148,6 +1225,28 @@ ScriptHost::Result Viewer::script_command(const ScriptAction& a, int frame) {
                   rs.last_refine_seconds, (long long)(m_state ? m_state->step : 0));
     std::printf("pleno view: report: %s", buf);
     if (!arg(0).empty()) write_file_atomic(resolve(arg(0)), std::string(buf));
+    return ok;
+  }
+  if (v == "image_fit") {  // image_fit pe|none [L]: opens the window and starts a fit
+    m_fit_panel.open = true;
+    if (!m_fit) m_fit = std::make_unique<ImageFitRunner>();
+    if (!m_dataset || m_dataset->train.empty()) return {true, "no dataset view to fit"};
+    ImageFitConfig c;
+    c.encoding = arg(0) == "none" ? FitEncoding::kNone : FitEncoding::kFrequency;
+    c.pe_octaves = int(num(1, 6));
+    m_fit_panel.positional_encoding = c.encoding != FitEncoding::kNone;
+    m_fit_panel.octaves = c.pe_octaves;
+    m_fit->start(ground_truth_rgb(m_dataset->train[0], m_dataset->background), c,
+                 c.encoding == FitEncoding::kNone ? std::string("no PE") : "PE L=" + std::to_string(c.pe_octaves));
+    return ok;
+  }
+  if (v == "expect_image_fit") {  // expect_image_fit MIN_PSNR
+    if (!m_fit) return {true, "no image fit"};
+    const auto snap = m_fit->snapshot();
+    std::printf("pleno view: script: image fit %s: iteration %lld, PSNR %.2f dB\n", snap->label.c_str(),
+                (long long)snap->iteration, snap->psnr);
+    if (!snap->error.empty()) return {true, snap->error};
+    if (!(snap->psnr >= num(0, 10))) return {true, "PSNR " + std::to_string(snap->psnr) + " below the bound"};
     return ok;
   }
   if (v == "bench_render") {  // bench_render SIZE N: N full frames of SIZE^2 on the render thread

@@ -23,9 +23,13 @@ pleno_gui_test(gui_viewer_smoke smoke.script)
 pleno_gui_test(gui_bad_dataset bad_dataset.script)
 
 # Not a test: regenerates the committed screenshots/ (cmake --build BUILD --target gui_screenshots).
+# The scene is first trained headlessly for 150 s so the pictures show a formed scene on a busy
+# 2-core machine; the viewer then resumes training from that snapshot while it takes them.
 add_custom_target(gui_screenshots
+  COMMAND $<TARGET_FILE:pleno> train builtin:default --seconds 150 --out ${CMAKE_CURRENT_BINARY_DIR}/screenshots_pretrain
   COMMAND ${CMAKE_COMMAND} -E env ${PLENO_GUI_ENV}
-          ${PLENO_XVFB_RUN} ${PLENO_XVFB_ARGS} $<TARGET_FILE:pleno> view builtin:default
+          ${PLENO_XVFB_RUN} ${PLENO_XVFB_ARGS} $<TARGET_FILE:pleno> view
+          ${CMAKE_CURRENT_BINARY_DIR}/screenshots_pretrain/snapshot.pleno
           --script ${CMAKE_CURRENT_SOURCE_DIR}/screenshots.script --width 1280 --height 800
           --screenshot-dir ${CMAKE_SOURCE_DIR}/screenshots
   DEPENDS pleno VERBATIM USES_TERMINAL)
