@@ -19,8 +19,11 @@ namespace pleno {
 struct TrainerOptions {
   std::string model = "ngp";
   nlohmann::json field_overrides = nlohmann::json::object();  // merged over the model's defaults
-  int64_t target_samples = 1 << 18;  // field evaluations per step (instant-ngp: 2^18); fixed costs
-                                     // per step (Adam over every hash entry) favour big batches on a CPU too
+  // Field evaluations per step. 2^16 keeps interactive sessions (the viewer) responsive; the
+  // train and bench commands ask for 2^18 (instant-ngp's value), where the fixed per-step costs
+  // (Adam over every hash entry, the gradient reset) are amortised: measured under equal load,
+  // 0.60 M samples/s at 2^18 against 0.32 M at 2^16.
+  int64_t target_samples = 1 << 16;
   int max_rays = 1 << 15;
   int max_samples_per_ray = 1024;
   int occupancy_resolution = 128;
