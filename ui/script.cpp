@@ -130,6 +130,10 @@ bool ScriptRunner::run(ScriptHost& host, const ScriptAction& a, double now) {
     host.script_key(key, false);
     return m_frames > frames;  // one frame with the key up, so the release is seen
   }
+  if (a.verb == "move") {
+    host.script_mouse(float(arg_number(a, 0, 0)), float(arg_number(a, 1, 0)));
+    return m_frames >= 1;
+  }
   if (a.verb == "click" || a.verb == "drag" || a.verb == "scroll") {
     const float x0 = float(arg_number(a, 0, 0)), y0 = float(arg_number(a, 1, 0));
     if (a.verb == "scroll") {

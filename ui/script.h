@@ -10,6 +10,7 @@
 //   press KEY              one key tap (names: a..z, 0..9, space, escape, enter, tab, left, right,
 //                          up, down, pageup, pagedown, [, ], f1..f12)
 //   hold KEY N             key held for N frames
+//   move X Y               pointer to window pixel (X, Y)
 //   click X Y              left click at window pixel (X, Y)
 //   drag X0 Y0 X1 Y1 [B] [F]  button B (left, right, middle) dragged over F frames (12)
 //   scroll X Y N           wheel notches at (X, Y)

@@ -525,7 +525,7 @@ void Viewer::draw_panels(const Rect& left, const Rect& right, UiActions& act) {
   }
   if (m_fit_panel.open) draw_image_fit();
   if (m_show_curves_window && m_state) {
-    ImGui::SetNextWindowPos(ImVec2(left.w + 20, 40), ImGuiCond_Appearing);
+    ImGui::SetNextWindowPos(ImVec2(left.w + 20, 70), ImGuiCond_Appearing);
     ImGui::SetNextWindowSize(ImVec2(560, 470), ImGuiCond_Appearing);
     ImGui::SetNextWindowBgAlpha(0.92f);
     if (ImGui::Begin("Training curves", &m_show_curves_window, ImGuiWindowFlags_NoSavedSettings)) {
@@ -891,14 +891,14 @@ void Viewer::build_overlay(GeometryBatch& b, bool) {
     const RadianceLobe& l = m_inspect.lobe;
     if (m_inspect.lobe_in_scene && l.valid) {
       // Radius follows brightness: r = size * (0.3 + luminance); colour is the radiance itself.
-      const float size = 0.08f * scale * m_inspect.lobe_scale;
+      const float size = 0.035f * scale * m_inspect.lobe_scale;
       auto vertex = [&](int i, int j) {
         const int ii = ((i % l.width) + l.width) % l.width;
         const int jj = std::clamp(j, 0, l.height - 1);
         const float* c = &l.rgb[(size_t(jj) * l.width + ii) * 3];
         const float lum = 0.2126f * c[0] + 0.7152f * c[1] + 0.0722f * c[2];
         const Eigen::Vector3f pos = l.point + lobe_direction(ii, jj, l.width, l.height) * (size * (0.3f + lum));
-        return ColoredVertex{{pos.x(), pos.y(), pos.z()}, {c[0], c[1], c[2], 0.9f}};
+        return ColoredVertex{{pos.x(), pos.y(), pos.z()}, {c[0], c[1], c[2], 0.75f}};
       };
       for (int j = 0; j + 1 < l.height; ++j)
         for (int i = 0; i < l.width; ++i) {

@@ -64,8 +64,10 @@ struct TrainingPanelState {
   TrainerOptions options;      // being edited; applied with "Apply (resets)"
   bool options_loaded = false;
   float share = 0.75f;
-  float eval_seconds = 10.0f;  // test-set PSNR costs full renders: not too often
-  int eval_views = 2;
+  // Test-set PSNR costs full renders of test views (tens of seconds while the early model is
+  // still fog): rarely, on one view, by default.
+  float eval_seconds = 30.0f;
+  int eval_views = 1;
   bool x_axis_steps = false;
 };
 

@@ -32,6 +32,10 @@ add_custom_target(gui_screenshots
           ${CMAKE_CURRENT_BINARY_DIR}/screenshots_pretrain/snapshot.pleno
           --script ${CMAKE_CURRENT_SOURCE_DIR}/screenshots.script --width 1280 --height 800
           --screenshot-dir ${CMAKE_SOURCE_DIR}/screenshots
+  COMMAND ${CMAKE_COMMAND} -E env ${PLENO_GUI_ENV}
+          ${PLENO_XVFB_RUN} ${PLENO_XVFB_ARGS} $<TARGET_FILE:pleno> view builtin:default
+          --script ${CMAKE_CURRENT_SOURCE_DIR}/curves.script --width 1280 --height 800
+          --screenshot-dir ${CMAKE_SOURCE_DIR}/screenshots
   DEPENDS pleno VERBATIM USES_TERMINAL)
 
 # Not a test: UI frame time and preview fps while training (run: cmake --build BUILD --target gui_bench).
