@@ -127,17 +127,9 @@ SplitSpec parse_split(const std::string& dir, const std::string& split, const Da
   for (size_t i = 0; i < frames.size(); ++i) {
     const json& f = frames[i];
     FrameSpec& s = specs[i];
-    s.field = "frames[" + std::to_string(i) + "]";
-    if (!f.is_object()) throw_error(file.path, s.field, "expected an object with file_path and transform_matrix");
-    auto fp = f.find("file_path");
-    if (fp == f.end()) throw_error(file.path, s.field + ".file_path", "missing; expected the image path");
-    auto tm = f.find("transform_matrix");
-    if (tm == f.end())
-      throw_error(file.path, s.field + ".transform_matrix", "missing; expected a 4x4 camera-to-world matrix");
-    s.c2w = parse_transform(file, s.field + ".transform_matrix", *tm);
-    const fs::path p = checked_relative_path(file, s.field + ".file_path", *fp, dir);
-    s.image_path = find_image(file.path, s.field + ".file_path", p);
-    s.name = fs::path(fp->get<std::string>()).lexically_normal().replace_extension().generic_string();
+    const FrameEntry entry = parse_frame_entry(file, f, i, dir, &s);
+    s.image_path = find_image(file.path, s.field + ".file_path", entry.path);
+    s.name = frame_name(*entry.file_path);
     auto dp = f.find("depth_file_path");
     if (dp != f.end() && options.load_depth) {
       const fs::path d = checked_relative_path(file, s.field + ".depth_file_path", *dp, dir);

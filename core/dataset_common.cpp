@@ -348,4 +348,21 @@ void normalise_capture(Dataset& ds, double aabb_scale) {
                       n.centre_from_axes ? "the optical axes" : "the camera centroid", n.scale, ds.aabb.max().x()));
 }
 
+FrameEntry parse_frame_entry(const JsonFile& file, const nlohmann::json& f, size_t index, const std::string& dir,
+                             FrameSpec* spec) {
+  spec->field = "frames[" + std::to_string(index) + "]";
+  if (!f.is_object()) throw_error(file.path, spec->field, "expected an object with file_path and transform_matrix");
+  auto fp = f.find("file_path");
+  if (fp == f.end()) throw_error(file.path, spec->field + ".file_path", "missing; expected the image path");
+  auto tm = f.find("transform_matrix");
+  if (tm == f.end())
+    throw_error(file.path, spec->field + ".transform_matrix", "missing; expected a 4x4 camera-to-world matrix");
+  spec->c2w = parse_transform(file, spec->field + ".transform_matrix", *tm);
+  return FrameEntry{&*fp, checked_relative_path(file, spec->field + ".file_path", *fp, dir)};
+}
+
+std::string frame_name(const nlohmann::json& file_path) {
+  return std::filesystem::path(file_path.get<std::string>()).lexically_normal().replace_extension().generic_string();
+}
+
 }  // namespace pleno

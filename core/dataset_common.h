@@ -72,6 +72,18 @@ struct FrameSpec {
   ImageInfo info;          // from probe_image, filled by probe_frames
 };
 
+// One entry frames[index] of a transforms.json: checks it is an object with "file_path" and
+// "transform_matrix", fills spec->field ("frames[i]") and spec->c2w, and returns the file_path
+// entry and its path checked to stay inside dir (the image itself is not looked up).
+struct FrameEntry {
+  const nlohmann::json* file_path;
+  std::filesystem::path path;
+};
+FrameEntry parse_frame_entry(const JsonFile& file, const nlohmann::json& frame, size_t index, const std::string& dir,
+                             FrameSpec* spec);
+// View::name of a frame: its file_path normalised, without extension ("./train/r_0.png" -> "train/r_0").
+std::string frame_name(const nlohmann::json& file_path);
+
 // Bytes a decoded image keeps in a View after downscaling: 8-bit sources stay 8-bit (1 byte per
 // channel), 16-bit PNG and EXR become float (4 bytes); grey expands to RGB, grey+alpha to RGBA.
 uint64_t kept_image_bytes(const ImageInfo& info, int downscale);

@@ -182,25 +182,17 @@ Dataset load_transforms_dataset(const std::string& spec, const DatasetOptions& o
   for (size_t i = 0; i < frames.size(); ++i) {
     const json& f = frames[i];
     FrameSpec& s = specs[frame_of.size()];
-    s.field = "frames[" + std::to_string(i) + "]";
-    if (!f.is_object()) throw_error(file.path, s.field, "expected an object with file_path and transform_matrix");
-    auto fp = f.find("file_path");
-    if (fp == f.end()) throw_error(file.path, s.field + ".file_path", "missing; expected the image path");
-    auto tm = f.find("transform_matrix");
-    if (tm == f.end())
-      throw_error(file.path, s.field + ".transform_matrix", "missing; expected a 4x4 camera-to-world matrix");
-    s.c2w = parse_transform(file, s.field + ".transform_matrix", *tm);
-    const fs::path p = checked_relative_path(file, s.field + ".file_path", *fp, dir);
+    const FrameEntry entry = parse_frame_entry(file, f, i, dir, &s);
     if (options.skip_missing_images) {
-      s.image_path = find_image_if_exists(p);
+      s.image_path = find_image_if_exists(entry.path);
       if (s.image_path.empty()) {
-        if (missing++ == 0) first_missing = s.field + ".file_path = " + fp->dump();
+        if (missing++ == 0) first_missing = s.field + ".file_path = " + entry.file_path->dump();
         continue;
       }
     } else {
-      s.image_path = find_image(file.path, s.field + ".file_path", p);
+      s.image_path = find_image(file.path, s.field + ".file_path", entry.path);
     }
-    s.name = fs::path(fp->get<std::string>()).lexically_normal().replace_extension().generic_string();
+    s.name = frame_name(*entry.file_path);
     frame_of.push_back(i);
   }
   specs.resize(frame_of.size());
