@@ -1,6 +1,8 @@
 // `pleno make-scene`: runs the binary, checks the files it writes load back, and its usage errors.
 #include <gtest/gtest.h>
 
+#include "tests/temp_dir.h"
+
 #include "tests/app/run_pleno.h"
 #include <sys/wait.h>
 #include <unistd.h>
@@ -21,14 +23,7 @@ using Result = pleno::test::RunResult;
 
 Result run(const std::string& args, bool merge_stderr = true) { return pleno::test::run_pleno(args, merge_stderr); }
 
-struct TempDir {
-  fs::path path;
-  explicit TempDir(const std::string& name) {
-    path = fs::temp_directory_path() / ("pleno_cli_" + std::to_string(::getpid()) + "_" + name);
-    fs::remove_all(path);
-  }
-  ~TempDir() { fs::remove_all(path); }
-};
+using pleno::test::TempDir;
 
 TEST(MakeSceneCli, WritesALoadableBlenderDataset) {
   TempDir dir("make_scene");

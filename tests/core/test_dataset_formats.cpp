@@ -1,6 +1,8 @@
 // instant-ngp / nerfstudio transforms.json and COLMAP (text and binary) loaders, on fixtures
 // generated here; dataset options (hold-out, memory budget, downscale, background).
 #include <gtest/gtest.h>
+
+#include "tests/temp_dir.h"
 #include <unistd.h>
 
 #include <chrono>
@@ -24,15 +26,7 @@ using json = nlohmann::json;
 namespace pleno {
 namespace {
 
-struct TempDir {
-  fs::path path;
-  explicit TempDir(const std::string& name) {
-    path = fs::temp_directory_path() / ("pleno_fmt_" + std::to_string(::getpid()) + "_" + name);
-    fs::remove_all(path);
-    fs::create_directories(path);
-  }
-  ~TempDir() { fs::remove_all(path); }
-};
+using pleno::test::TempDir;
 
 std::string test_name() {
   return ::testing::UnitTest::GetInstance()->current_test_info()->name();
