@@ -8,6 +8,7 @@
 #include <sstream>
 
 #include "app/commands.h"
+#include "core/field.h"
 #include "core/dataset_io.h"
 #include "core/error.h"
 #include "core/evaluate.h"
@@ -151,7 +152,7 @@ Action add_bench_command(CLI::App& root) {
   CLI::App* sub = root.add_subcommand("bench", "Train once and evaluate the full test split at wall-clock budgets");
   sub->add_option("DATA", a->data, "Dataset folder or builtin:default")->required();
   sub->add_option("--budgets", a->budgets, "Training seconds at which to evaluate, comma separated")->capture_default_str();
-  sub->add_option("--model", a->model, "Model: ngp")->check(CLI::IsMember({"ngp"}))->capture_default_str();
+  sub->add_option("--model", a->model, "Model (ngp: hash grid, the default; nerf: the original MLP)")->check(CLI::IsMember(field_models()))->capture_default_str();
   sub->add_option("--out", a->out, "Output folder")->capture_default_str();
   sub->add_option("--batch", a->batch, "Target samples per step")->capture_default_str();
   sub->add_option("--max-views", a->max_views, "Evaluate at most this many test views (0: all)");

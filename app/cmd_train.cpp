@@ -12,6 +12,7 @@
 #include "core/dataset_io.h"
 #include "core/error.h"
 #include "core/evaluate.h"
+#include "core/field.h"
 #include "core/file_util.h"
 #include "core/log.h"
 #include "core/thread_pool.h"
@@ -159,7 +160,7 @@ Action add_train_command(CLI::App& root) {
   auto args = std::make_shared<TrainArgs>();
   CLI::App* sub = root.add_subcommand("train", "Train a radiance field on a dataset");
   sub->add_option("DATA", args->data, "Dataset folder or builtin:default")->required();
-  sub->add_option("--model", args->model, "Model: ngp")->check(CLI::IsMember({"ngp"}));
+  sub->add_option("--model", args->model, "Model (ngp: hash grid, the default; nerf: the original MLP)")->check(CLI::IsMember(field_models()));
   auto* secs = sub->add_option("--seconds", args->seconds, "Training wall-clock budget (default 60)")->check(CLI::PositiveNumber);
   sub->add_option("--steps", args->steps, "Step budget instead of seconds")->check(CLI::PositiveNumber)->excludes(secs);
   sub->add_option("--out", args->out, "Output folder")->capture_default_str();

@@ -6,6 +6,7 @@
 #include <cstdint>
 #include <memory>
 #include <nlohmann/json.hpp>
+#include <string>
 #include <vector>
 
 #include "core/module.h"
@@ -39,7 +40,9 @@ class Field {
 // {"type": "ngp", ...} (hash grid + SH + two small MLPs, instant-ngp's recipe). Throws pleno::Error
 // naming the field on bad config.
 std::unique_ptr<Field> make_field(const nlohmann::json& config);
-// The default config of a model name ("ngp").
+// The default config of a model name (one of field_models()).
 nlohmann::json default_field_config(const std::string& model);
+// The model names make_field/default_field_config know, for the CLI and the viewer.
+std::vector<std::string> field_models();
 
 }  // namespace pleno

@@ -143,6 +143,8 @@ class NgpField final : public Field {
 
 }  // namespace
 
+std::vector<std::string> field_models() { return {"ngp"}; }
+
 nlohmann::json default_field_config(const std::string& model) {
   if (model != "ngp") throw Error(error_text("", "model", "unknown model \"" + model + "\"; expected ngp"));
   return {
