@@ -13,6 +13,7 @@ option(PLENO_PORTABLE "Generic x86-64-v2 build instead of -march=native" OFF)
 option(PLENO_SANITIZE "AddressSanitizer + UndefinedBehaviorSanitizer build" OFF)
 option(PLENO_BUILD_UI "Build the OpenGL/ImGui viewer" ON)
 option(PLENO_BUILD_BENCH "Build the benchmark programs" ON)
+option(PLENO_FUZZ "libFuzzer targets in tests/fuzz (clang only; ./test.sh --fuzz)" OFF)
 
 set(CMAKE_CXX_FLAGS_RELEASE "-O3 -DNDEBUG")
 if(PLENO_PORTABLE)
@@ -22,6 +23,15 @@ else()
 endif()
 if(PLENO_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+if(PLENO_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+    message(FATAL_ERROR "PLENO_FUZZ needs clang (libFuzzer): configure with -DCMAKE_CXX_COMPILER=clang++")
+  endif()
+  # Everything gets coverage instrumentation and ASan + UBSan; the targets link libFuzzer.
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=undefined
+    -fno-omit-frame-pointer -Wno-unknown-warning-option)
   add_link_options(-fsanitize=address,undefined)
 endif()
 # -Wno-restrict: GCC 12 false positive on std::string concatenation (GCC bug 105329).
@@ -79,6 +89,9 @@ endif()
 include(CTest)
 if(BUILD_TESTING)
   add_subdirectory(tests)
+  # Fuzz targets' regression runs over the committed corpus (every build); libFuzzer binaries
+  # only with PLENO_FUZZ.
+  add_subdirectory(tests/fuzz)
 endif()
 
 # ---- benchmarks ----
