@@ -14,49 +14,68 @@ namespace pleno {
 // Density callback: pos [n, 3] in [0, 1]^3 -> sigma [n] (per world unit).
 using DensityFn = std::function<void(const float* pos, int64_t n, float* sigma)>;
 
+// Cascades (instant-ngp, for scenes whose box is aabb_scale times the region of interest): cascade
+// k covers the centred cube of side 2^-k in box units, each at resolution^3; cascade 0 is the
+// whole box, cascade n_cascades-1 the innermost (instant-ngp's unit cube). A point is looked up
+// in the finest cascade containing it; the cells of a cascade hidden under a finer one are never
+// used (nor updated).
 class OccupancyGrid {
  public:
   static constexpr float kMaxThreshold = 0.01f;
 
-  explicit OccupancyGrid(int resolution = 128);
+  explicit OccupancyGrid(int resolution = 128, int cascades = 1);
 
   int resolution() const { return m_res; }
-  int64_t cell_count() const { return int64_t(m_res) * m_res * m_res; }
+  int cascades() const { return m_cascades; }
+  int64_t cells_per_cascade() const { return int64_t(m_res) * m_res * m_res; }
+  int64_t cell_count() const { return cells_per_cascade() * m_cascades; }
 
   // One EMA update: value = max(value * decay, sigma(random point in cell) * step), where the
-  // density is evaluated in a random `fraction` of the cells (the others only decay), then occupancy = value > threshold with threshold = min(kMaxThreshold, mean value). The
-  // threshold can therefore never empty the grid while any cell has density (at least the
-  // cells above the mean stay occupied). Deterministic for a seed.
+  // density is evaluated in a random `fraction` of the used cells (the others only decay), then
+  // occupancy = value > threshold with threshold = min(kMaxThreshold, mean value over used
+  // cells). The threshold can therefore never empty the grid while any cell has density (at
+  // least the cells above the mean stay occupied). Deterministic for a seed.
   void update(const DensityFn& density, float step, uint64_t seed, float decay = 0.95f, float fraction = 1.0f);
   // Marks every cell occupied (before the first update: warm-up).
   void fill(bool occupied);
 
-  bool occupied_cell(int x, int y, int z) const {
-    const int64_t i = index(x, y, z);
-    return (m_bits[i >> 6] >> (i & 63)) & 1;
+  bool occupied_cell(int x, int y, int z, int cascade = 0) const {
+    const int64_t i = index(x, y, z, cascade);
+    return (m_bits[size_t(i >> 6)] >> (i & 63)) & 1;
   }
-  // p in [0, 1]^3 (outside -> false).
+  // The finest cascade containing box point p (p outside [0, 1]^3 -> 0).
+  int cascade_of(float x, float y, float z) const;
+  // p in [0, 1]^3, looked up in its finest cascade (outside -> false).
   bool occupied(float x, float y, float z) const;
+  // Fraction of the box's volume that is occupied (each cascade weighted by the volume only it covers).
   double occupied_fraction() const;
   float threshold() const { return m_threshold; }
   int updates() const { return m_updates; }
 
-  // Marches the ray p(t) = o + t d (o, d in normalised-box units per world t) from t0 to t1 with
-  // step dt, starting at t0 + jitter * dt, emitting [t, t + dt] intervals in occupied cells and
-  // jumping over empty cells. Writes up to max_samples (t_begin, t_end) pairs into t_out
-  // [2 * max_samples]; returns the count.
+  // Marches the ray p(t) = o + t d (o, d in normalised-box units per world t) from t0 to t1,
+  // emitting [t, t + dt] intervals in occupied cells and jumping over empty cells. Writes up to
+  // max_samples (t_begin, t_end) pairs into t_out [2 * max_samples]; returns the count.
+  //   cone == 0: a fixed step dt from t0 + jitter * dt, on that lattice (empty cells skipped
+  //              by whole steps).
+  //   cone > 0:  dt inside the innermost cascade; outside it the step grows with distance,
+  //              clamp(t * cone, dt, dt * 2^(cascades-1-k)) in cascade k (instant-ngp's cone
+  //              stepping, bounded by the cascade's cell size ratio).
   int march(const float o[3], const float d[3], float t0, float t1, float dt, float jitter, int max_samples,
-            float* t_out) const;
+            float* t_out, float cone = 0.0f) const;
 
-  // Raw state for snapshots and the viewer. values: [res^3], x fastest.
+  // Raw state for snapshots and the viewer. values: [cascades][res^3], x fastest.
   const std::vector<float>& values() const { return m_values; }
   void set_state(std::vector<float> values, int updates);
 
  private:
-  int64_t index(int x, int y, int z) const { return (int64_t(z) * m_res + y) * m_res + x; }
+  int64_t index(int x, int y, int z, int c) const { return ((int64_t(c) * m_res + z) * m_res + y) * m_res + x; }
+  // Whether a cell of cascade c lies under cascade c + 1 (never looked up).
+  bool hidden(int x, int y, int z, int c) const;
+  void cell_of(float x, float y, float z, int c, int* cell) const;
   void rebuild_bits();
 
   int m_res;
+  int m_cascades;
   std::vector<float> m_values;
   std::vector<uint64_t> m_bits;
   float m_threshold = kMaxThreshold;

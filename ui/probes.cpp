@@ -133,7 +133,9 @@ OccupancyPoints occupancy_points(const NerfModel& model, int max_res) {
   for (int z = 0; z < res; ++z)
     for (int y = 0; y < res; ++y)
       for (int x = 0; x < res; ++x)
-        if (g.occupied_cell(x, y, z)) pooled[(size_t(z / f) * pr + y / f) * pr + x / f] = 1;
+        // Looked up at the cell centre in its finest cascade (the outer grid when there is one).
+        if (g.occupied((x + 0.5f) / res, (y + 0.5f) / res, (z + 0.5f) / res))
+          pooled[(size_t(z / f) * pr + y / f) * pr + x / f] = 1;
   const Eigen::Vector3f lo = model.aabb().min().cast<float>(), size = model.aabb().sizes().cast<float>();
   out.cell_size = size.maxCoeff() / float(pr);
   for (int z = 0; z < pr; ++z)

@@ -4,6 +4,8 @@
 
 #include <cmath>
 
+#include "core/error.h"
+
 namespace pleno {
 namespace {
 
@@ -63,6 +65,96 @@ TEST(OccupancyGrid, UpdateIsDeterministic) {
   a.update(ball, 0.01f, 7, 0.95f, 0.5f);
   b.update(ball, 0.01f, 7, 0.95f, 0.5f);
   EXPECT_EQ(a.values(), b.values());
+}
+
+
+// A small ball (radius 0.05 box units) at the centre: a 32^3 grid alone sees it in ~3 cells
+// across; with 3 cascades the innermost sees it at 4x finer cells.
+void small_ball(const float* p, int64_t n, float* sigma) {
+  for (int64_t i = 0; i < n; ++i) {
+    const float dx = p[3 * i] - 0.5f, dy = p[3 * i + 1] - 0.5f, dz = p[3 * i + 2] - 0.5f;
+    sigma[i] = dx * dx + dy * dy + dz * dz < 0.0025f ? 100.0f : 0.0f;
+  }
+}
+
+TEST(OccupancyGrid, CascadesLookUpTheFinestContainingLevel) {
+  OccupancyGrid g(32, 3);
+  EXPECT_EQ(g.cell_count(), 3 * 32 * 32 * 32);
+  EXPECT_EQ(g.cascade_of(0.5f, 0.5f, 0.5f), 2);
+  EXPECT_EQ(g.cascade_of(0.05f, 0.5f, 0.5f), 0);   // outside the middle half
+  EXPECT_EQ(g.cascade_of(0.3f, 0.5f, 0.5f), 1);    // inside [0.25, 0.75), outside [0.375, 0.625)
+  EXPECT_EQ(g.cascade_of(0.4f, 0.6f, 0.5f), 2);
+  EXPECT_DOUBLE_EQ(g.occupied_fraction(), 1.0);
+}
+
+TEST(OccupancyGrid, CascadesResolveASmallObjectFiner) {
+  const double truth = 4.0 / 3.0 * M_PI * 0.05 * 0.05 * 0.05;
+  OccupancyGrid single(32), cascaded(32, 3);
+  single.update(small_ball, 0.01f, 1);
+  cascaded.update(small_ball, 0.01f, 1);
+  EXPECT_TRUE(cascaded.occupied(0.5f, 0.5f, 0.5f));
+  EXPECT_FALSE(cascaded.occupied(0.58f, 0.5f, 0.5f));
+  EXPECT_FALSE(cascaded.occupied(0.1f, 0.9f, 0.5f));
+  const double err_single = std::fabs(single.occupied_fraction() - truth);
+  const double err_cascaded = std::fabs(cascaded.occupied_fraction() - truth);
+  EXPECT_LT(err_cascaded, 0.5 * err_single);
+  EXPECT_NEAR(cascaded.occupied_fraction(), truth, 0.6 * truth);
+}
+
+TEST(OccupancyGrid, ConeSteppingGrowsOutsideTheInnerCascadeOnly) {
+  OccupancyGrid g(32, 3);  // full: every cell occupied
+  const float o[3] = {-1.0f, 0.5f, 0.5f}, d[3] = {1.0f, 0.0f, 0.0f};
+  const float dt = 1.0f / 1024;
+  std::vector<float> t(2 * 8192);
+  const int n = g.march(o, d, 1.0f, 2.0f, dt, 0.0f, 8192, t.data(), 1.0f / 64);
+  ASSERT_GT(n, 0);
+  const int fixed = g.march(o, d, 1.0f, 2.0f, dt, 0.0f, 8192, t.data() + 0, 0.0f);
+  EXPECT_EQ(fixed, 1024);
+  const int n2 = g.march(o, d, 1.0f, 2.0f, dt, 0.0f, 8192, t.data(), 1.0f / 64);
+  EXPECT_EQ(n, n2);
+  EXPECT_LT(n, fixed);
+  float covered = 0;
+  for (int i = 0; i < n; ++i) {
+    const float a = t[2 * i], b = t[2 * i + 1];
+    covered += b - a;
+    const float x = o[0] + a;  // box x where the step was chosen
+    if (i > 0) {
+      EXPECT_NEAR(a, t[2 * i - 1], 1e-5f) << "no gaps in a full grid";
+    }
+    const int k = g.cascade_of(x, 0.5f, 0.5f);
+    if (k == 2) {
+      EXPECT_NEAR(b - a, dt, 1e-6f) << "fixed step inside the inner cascade, x=" << x;
+    } else {
+      EXPECT_LE(b - a, dt * float(1 << (2 - k)) * 1.0001f) << x;
+    }
+  }
+  EXPECT_NEAR(covered, 1.0f, 2 * dt * 4);
+}
+
+TEST(OccupancyGrid, CascadedMarchSkipsEmptySpace) {
+  OccupancyGrid g(32, 3);
+  g.update(small_ball, 0.01f, 3);
+  const float o[3] = {0.0f, 0.5f, 0.5f}, d[3] = {1.0f, 0.0f, 0.0f};
+  std::vector<float> t(2 * 4096);
+  const float dt = 1.0f / 1024;
+  for (float cone : {0.0f, 1.0f / 256}) {
+    const int n = g.march(o, d, 0.0f, 1.0f, dt, 0.5f, 4096, t.data(), cone);
+    ASSERT_GT(n, 0);
+    // Innermost cells are 1/128 wide: samples stay within a cell of the ball (x in [0.45, 0.55]).
+    for (int i = 0; i < n; ++i) {
+      EXPECT_GT(t[2 * i], 0.45f - 1.5f / 128) << cone;
+      EXPECT_LT(t[2 * i + 1], 0.55f + 1.5f / 128) << cone;
+    }
+    EXPECT_NEAR(n * dt, 0.1f, 3.0f / 128) << cone;
+  }
+}
+
+TEST(OccupancyGrid, StateSizeMustMatchCascades) {
+  OccupancyGrid g(16, 2);
+  EXPECT_THROW(g.set_state(std::vector<float>(16 * 16 * 16, 0.0f), 1), Error);
+  g.set_state(std::vector<float>(2 * 16 * 16 * 16, 0.0f), 1);
+  EXPECT_GT(g.occupied_fraction(), 0.0);
+  EXPECT_THROW(OccupancyGrid(30, 2), Error);
 }
 
 }  // namespace
