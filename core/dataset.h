@@ -39,6 +39,10 @@ struct Dataset {
   Eigen::AlignedBox3d aabb{Eigen::Vector3d(-1, -1, -1), Eigen::Vector3d(1, 1, 1)};
   // Colour RGBA images are composited on for evaluation (white, as the NeRF papers).
   Eigen::Vector3f background{1.0f, 1.0f, 1.0f};
+  // aabb is this many times the side of the centred region holding the content (instant-ngp's
+  // aabb_scale; 1 for a bounded object): the trainer gives the occupancy grid one cascade per
+  // doubling and steps coarser outside the inner region.
+  double aabb_scale = 1.0;
   // Near bound of rays, world units (rays start at max(near, entry into aabb)).
   double near = 0.0;
 

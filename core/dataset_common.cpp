@@ -342,6 +342,7 @@ void normalise_capture(Dataset& ds, double aabb_scale) {
   for (auto* split : {&ds.train, &ds.val, &ds.test})
     for (View& v : *split) v.c2w = n.apply(v.c2w);
   ds.aabb = ngp_scene_box(kNgpDefaultScale, Eigen::Vector3d::Constant(kNgpDefaultOffset), aabb_scale);
+  ds.aabb_scale = aabb_scale;
   ds.near = 0.0;
   log_debug(strprintf("%s: normalised %zu cameras: centre (%g, %g, %g) from %s, scale %g, box half-size %g",
                       ds.source.c_str(), poses.size(), n.centre.x(), n.centre.y(), n.centre.z(),

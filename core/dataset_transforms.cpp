@@ -97,7 +97,7 @@ void validate_applied_transform(const JsonFile& file, const json& m) {
 }
 
 // instant-ngp's scene box in NeRF space from scale / offset / aabb / aabb_scale.
-Eigen::AlignedBox3d ngp_box_from_keys(const JsonFile& file, const DatasetOptions& options) {
+Eigen::AlignedBox3d ngp_box_from_keys(const JsonFile& file, const DatasetOptions& options, double* aabb_scale_out) {
   const json none = json::object();
   double scale = number_key(file, none, "", "scale").value_or(kNgpDefaultScale);
   if (!(scale > 0)) throw_error(file.path, "scale", strprintf("expected a positive number, got %g", scale));
@@ -135,6 +135,7 @@ Eigen::AlignedBox3d ngp_box_from_keys(const JsonFile& file, const DatasetOptions
   if (!(aabb_scale > 0))
     throw_error(file.path, "aabb_scale", strprintf("expected a positive number, got %g", aabb_scale));
   if (options.aabb_scale > 0) aabb_scale = options.aabb_scale;
+  *aabb_scale_out = aabb_scale;
   return ngp_scene_box(scale, offset, aabb_scale);
 }
 
@@ -223,7 +224,7 @@ Dataset load_transforms_dataset(const std::string& spec, const DatasetOptions& o
   ds.background = options.background;
   ds.train = std::move(views);
   if (flavour == TransformsFlavour::kInstantNgp) {
-    ds.aabb = ngp_box_from_keys(file, options);
+    ds.aabb = ngp_box_from_keys(file, options, &ds.aabb_scale);
     ds.near = 0.0;
   } else {
     normalise_capture(ds, options.aabb_scale > 0 ? options.aabb_scale : kCaptureDefaultAabbScale);
