@@ -15,6 +15,7 @@
 #include "core/file_util.h"
 #include "core/image_io.h"
 #include "core/log.h"
+#include "core/resolved_config.h"
 #include "core/plot.h"
 #include "core/thread_pool.h"
 #include "core/trainer.h"
@@ -34,6 +35,8 @@ struct BenchArgs {
 struct BenchRow {
   double seconds, psnr, ssim, samples_per_second, samples_per_ray, peak_memory_mb, render_seconds;
   int64_t steps;
+  double train_samples_per_ray;  // marched per training ray (the trainer's running mean)
+  double space_skipped;          // share of the scene box the occupancy grid marks empty
 };
 
 double peak_memory_mb() {
@@ -95,6 +98,7 @@ int run_bench(const BenchArgs& a) {
   o.target_samples = a.batch;
   o.seed = a.seed;
   Trainer trainer(data, o);
+  for (const std::string& l : resolve_training_config(trainer).lines) log_info("config: " + l);
   std::vector<BenchRow> rows;
   double train_seconds = 0;
   int64_t samples = 0;
@@ -108,32 +112,40 @@ int run_bench(const BenchArgs& a) {
     eo.max_views = a.max_views;
     EvalResult er = evaluate(trainer.model(), *data, views, eo);
     rows.push_back({train_seconds, er.mean_psnr, er.mean_ssim, samples / train_seconds, er.mean_samples_per_ray,
-                    peak_memory_mb(), er.mean_render_seconds, trainer.steps()});
+                    peak_memory_mb(), er.mean_render_seconds, trainer.steps(), trainer.mean_samples_per_ray(),
+                    1.0 - trainer.model().grid().occupied_fraction()});
     std::fprintf(stderr, "%.0f s: %lld steps, test PSNR %.2f dB, SSIM %.4f\n", budget, (long long)trainer.steps(),
                  er.mean_psnr, er.mean_ssim);
   }
 
-  std::string md = "| system | budget (s) | steps | PSNR (dB) | SSIM | samples/s | samples/ray | peak memory (MB) | render s/view |\n"
-                   "| --- | --- | --- | --- | --- | --- | --- | --- | --- |\n";
+  // samples/ray: test renders (train: marched per training ray); space skipped: share of the box
+  // the occupancy grid marks empty.
+  std::string md = "| system | budget (s) | steps | PSNR (dB) | SSIM | samples/s | samples/ray (train) | space skipped | peak memory (MB) | render s/view |\n"
+                   "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n";
   for (const auto& r : rows)
-    md += strprintf("| Pleno %s (2 CPU cores) | %.0f | %lld | %.2f | %.4f | %.2fM | %.1f | %.0f | %.2f |\n", a.model.c_str(),
-                    r.seconds, (long long)r.steps, r.psnr, r.ssim, r.samples_per_second / 1e6, r.samples_per_ray,
-                    r.peak_memory_mb, r.render_seconds);
-  md += "| NeRF (Mildenhall 2020), 800x800 lego | 1-2 days, V100 | | 32.54 | | | | | |\n"
-        "| Instant-NGP, 800x800 lego | 1 / 5 / 15 / 60 / 300, RTX 3090 | | 18.8 / 30.1 / 33.7 / 35.6 / 36.4 | | | | | |\n"
-        "| Plenoxels, 800x800 lego | ~660, GPU | | 34.1 | | | | | |\n"
-        "| TensoRF, 800x800 lego | ~1020, GPU | | 36.46 | | | | | |\n"
-        "| 3D Gaussian Splatting, 800x800 lego | A6000 | | 35.78 | | | | | |\n";
+    md += strprintf("| Pleno %s (2 CPU cores) | %.0f | %lld | %.2f | %.4f | %.2fM | %.1f (%.1f) | %.1f%% | %.0f | %.2f |\n",
+                    a.model.c_str(), r.seconds, (long long)r.steps, r.psnr, r.ssim, r.samples_per_second / 1e6,
+                    r.samples_per_ray, r.train_samples_per_ray, 100.0 * r.space_skipped, r.peak_memory_mb,
+                    r.render_seconds);
+  md += "| NeRF (Mildenhall 2020), 800x800 lego | 1-2 days, V100 | | 32.54 | | | | | | |\n"
+        "| Instant-NGP, 800x800 lego | 1 / 5 / 15 / 60 / 300, RTX 3090 | | 18.8 / 30.1 / 33.7 / 35.6 / 36.4 | | | | | | |\n"
+        "| Plenoxels, 800x800 lego | ~660, GPU | | 34.1 | | | | | | |\n"
+        "| TensoRF, 800x800 lego | ~1020, GPU | | 36.46 | | | | | | |\n"
+        "| 3D Gaussian Splatting, 800x800 lego | A6000 | | 35.78 | | | | | | |\n";
   std::printf("%s", md.c_str());
 
-  std::string csv = "seconds,steps,psnr,ssim,samples_per_second,samples_per_ray,peak_memory_mb,render_seconds_per_view\n";
+  std::string csv =
+      "seconds,steps,psnr,ssim,samples_per_second,samples_per_ray,train_samples_per_ray,space_skipped,peak_memory_mb,"
+      "render_seconds_per_view\n";
   nlohmann::json results = nlohmann::json::array();
   for (const auto& r : rows) {
-    csv += strprintf("%.2f,%lld,%.4f,%.5f,%.0f,%.2f,%.1f,%.3f\n", r.seconds, (long long)r.steps, r.psnr, r.ssim,
-                     r.samples_per_second, r.samples_per_ray, r.peak_memory_mb, r.render_seconds);
+    csv += strprintf("%.2f,%lld,%.4f,%.5f,%.0f,%.2f,%.2f,%.4f,%.1f,%.3f\n", r.seconds, (long long)r.steps, r.psnr,
+                     r.ssim, r.samples_per_second, r.samples_per_ray, r.train_samples_per_ray, r.space_skipped,
+                     r.peak_memory_mb, r.render_seconds);
     results.push_back({{"seconds", r.seconds}, {"steps", r.steps}, {"psnr", r.psnr}, {"ssim", r.ssim},
                        {"samples_per_second", r.samples_per_second}, {"samples_per_ray", r.samples_per_ray},
-                       {"peak_memory_mb", r.peak_memory_mb}, {"render_seconds_per_view", r.render_seconds}});
+                       {"peak_memory_mb", r.peak_memory_mb}, {"render_seconds_per_view", r.render_seconds},
+                       {"train_samples_per_ray", r.train_samples_per_ray}, {"space_skipped", r.space_skipped}});
   }
   nlohmann::json summary = {{"model", a.model}, {"dataset", a.data}, {"test_views", views.size()}, {"results", results}};
   write_file_atomic(a.out + "/bench.md", md);

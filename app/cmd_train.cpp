@@ -15,6 +15,7 @@
 #include "core/field.h"
 #include "core/file_util.h"
 #include "core/log.h"
+#include "core/resolved_config.h"
 #include "core/thread_pool.h"
 #include "core/trainer.h"
 
@@ -82,11 +83,15 @@ int run_training(const TrainArgs& a) {
     o.seed = a.seed;
     trainer = std::make_unique<Trainer>(data, o);
   }
-  log_info("configuration: " + nlohmann::json({{"field", trainer->model().field().config()},
-                                               {"trainer", trainer->options().to_json()}}).dump());
   std::error_code ec;
   std::filesystem::create_directories(a.out, ec);
   if (ec) throw_error(a.out, "--out", "cannot create directory: " + ec.message());
+  // What this run uses and what it leaves out, printed and kept beside the snapshot.
+  const ResolvedConfig resolved = resolve_training_config(*trainer);
+  for (const std::string& l : resolved.lines) log_info("config: " + l);
+  nlohmann::json config_file = resolved.json;
+  config_file["trainer"] = trainer->options().to_json();
+  write_file_atomic(a.out + "/config.json", config_file.dump(2) + "\n");
 
   const bool tty = ::isatty(STDERR_FILENO);
   const double budget = a.seconds > 0 ? a.seconds : (a.steps > 0 ? 0 : 60.0);

@@ -11,13 +11,16 @@
 
 namespace pleno {
 
-NerfModel::NerfModel(const nlohmann::json& field_config, const Eigen::AlignedBox3d& aabb, int occupancy_resolution)
-    : m_field(make_field(field_config)), m_aabb(aabb), m_grid(occupancy_resolution) {
+NerfModel::NerfModel(const nlohmann::json& field_config, const Eigen::AlignedBox3d& aabb, int occupancy_resolution,
+                     int occupancy_cascades)
+    : m_field(make_field(field_config)), m_aabb(aabb), m_grid(occupancy_resolution, occupancy_cascades) {
   if (aabb.isEmpty() || !(aabb.sizes().minCoeff() > 0)) throw Error(error_text("", "aabb", "expected a non-empty scene box"));
   m_box = aabb.cast<float>();
   m_min = aabb.min().cast<float>();
   m_inv_size = aabb.sizes().cast<float>().cwiseInverse();
-  m_step = float(std::sqrt(3.0) / 1024.0 * aabb.sizes().maxCoeff());
+  // sqrt(3) / 1024 of the inner cube's side (the whole box with one cascade), as instant-ngp.
+  m_step = float(std::sqrt(3.0) / 1024.0 * aabb.sizes().maxCoeff() / double(1 << (m_grid.cascades() - 1)));
+  m_cone = m_grid.cascades() > 1 ? 1.0f / 256.0f : 0.0f;
   m_params.assign(m_field->n_params(), 0.0f);
   m_field->init_params(m_params.data(), 1);
 }
@@ -29,6 +32,7 @@ NerfModel::NerfModel(const NerfModel& o)
       m_min(o.m_min),
       m_inv_size(o.m_inv_size),
       m_step(o.m_step),
+      m_cone(o.m_cone),
       m_params(o.m_params),
       m_grid(o.m_grid) {}
 
@@ -42,7 +46,7 @@ int NerfModel::march(const Eigen::Vector3f& origin, const Eigen::Vector3f& dir, 
   const Eigen::Vector3f o = to_unit(origin);
   const Eigen::Vector3f d = dir.cwiseProduct(m_inv_size);
   const float t0 = hit.t_near, t1 = hit.t_far;
-  return m_grid.march(o.data(), d.data(), t0, t1, m_step, jitter, max_samples, t_out);
+  return m_grid.march(o.data(), d.data(), t0, t1, m_step, jitter, max_samples, t_out, m_cone);
 }
 
 void NerfModel::density_world(const float* pos_world, int64_t n, float* sigma) const {

@@ -42,7 +42,10 @@ struct MarchedRays {
 
 class NerfModel {
  public:
-  NerfModel(const nlohmann::json& field_config, const Eigen::AlignedBox3d& aabb, int occupancy_resolution = 128);
+  // occupancy_cascades > 1 (scenes whose box is 2^(cascades-1) times their content, see
+  // OccupancyGrid): the fine step covers the inner cube and rays cone-step outside it.
+  NerfModel(const nlohmann::json& field_config, const Eigen::AlignedBox3d& aabb, int occupancy_resolution = 128,
+            int occupancy_cascades = 1);
   NerfModel(const NerfModel& other);
 
   const Field& field() const { return *m_field; }
@@ -54,6 +57,8 @@ class NerfModel {
 
   // Marching step in world units: sqrt(3) / 1024 of the box's largest side (instant-ngp).
   float step_size() const { return m_step; }
+  // Cone-stepping angle (step / distance) outside the inner cascade: 1/256 with cascades, else 0.
+  float cone() const { return m_cone; }
   // World point -> field box [0, 1]^3.
   Eigen::Vector3f to_unit(const Eigen::Vector3f& p) const;
 
@@ -83,6 +88,7 @@ class NerfModel {
   Eigen::AlignedBox3f m_box;
   Eigen::Vector3f m_min, m_inv_size;
   float m_step;
+  float m_cone = 0.0f;
   std::vector<float> m_params;
   OccupancyGrid m_grid;
 };

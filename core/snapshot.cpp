@@ -71,6 +71,7 @@ std::vector<uint8_t> serialize_snapshot(const Snapshot& s) {
   put<uint64_t>(out, s.optimizer_state.size());
   put_floats(out, s.optimizer_state);
   put<uint32_t>(out, uint32_t(s.occupancy_resolution));
+  put<uint32_t>(out, uint32_t(s.occupancy_cascades));
   put<uint32_t>(out, uint32_t(s.occupancy_updates));
   put_floats(out, s.occupancy);
   put<uint32_t>(out, crc32(out.data(), out.size()));
@@ -97,10 +98,13 @@ Snapshot parse_snapshot(const uint8_t* data, size_t size, const std::string& nam
   s.params = r.floats(r.get<uint64_t>("params"), "params");
   s.optimizer_state = r.floats(r.get<uint64_t>("optimizer_state"), "optimizer_state");
   s.occupancy_resolution = int(r.get<uint32_t>("occupancy"));
+  s.occupancy_cascades = version >= 2 ? int(r.get<uint32_t>("occupancy")) : 1;
   s.occupancy_updates = int(r.get<uint32_t>("occupancy"));
   if (s.occupancy_resolution > 1024) r.fail("occupancy", "resolution above 1024");
+  if (s.occupancy_cascades < 1 || s.occupancy_cascades > 8)
+    r.fail("occupancy", "expected 1 to 8 cascades, got " + std::to_string(s.occupancy_cascades));
   const uint64_t res = uint64_t(s.occupancy_resolution);
-  s.occupancy = r.floats(res * res * res, "occupancy");
+  s.occupancy = r.floats(uint64_t(s.occupancy_cascades) * res * res * res, "occupancy");
   if (r.pos() + 4 != size)
     r.fail("crc", r.pos() + 4 > size ? "truncated: the file ends before its checksum"
                                      : "unexpected " + std::to_string(size - r.pos() - 4) + " trailing bytes");

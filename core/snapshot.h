@@ -7,7 +7,8 @@
 //   u64 json_size, json       the configuration (field, trainer, scene box, step, ...)
 //   u64 n_params, f32[n]      field parameters
 //   u64 n_opt, f32[n_opt]     optimiser state (may be 0)
-//   u32 occ_res, u32 occ_updates, f32[occ_res^3]   occupancy grid values (occ_res may be 0)
+//   u32 occ_res, u32 occ_cascades (format 2 on; 1 before), u32 occ_updates,
+//   f32[occ_cascades * occ_res^3]   occupancy grid values (occ_res may be 0)
 //   u32 crc32                 of every byte before it
 // Written to a temporary file, fsynced and renamed, so the previous snapshot survives any
 // failure or crash during a save.
@@ -18,15 +19,17 @@
 
 namespace pleno {
 
-constexpr uint32_t kSnapshotVersion = 1;
+// 2: occupancy cascades. Format 1 files (one cascade) still load.
+constexpr uint32_t kSnapshotVersion = 2;
 
 struct Snapshot {
   nlohmann::json config;
   std::vector<float> params;
   std::vector<float> optimizer_state;
   int occupancy_resolution = 0;
+  int occupancy_cascades = 1;
   int occupancy_updates = 0;
-  std::vector<float> occupancy;  // [res^3]
+  std::vector<float> occupancy;  // [cascades * res^3]
 };
 
 std::vector<uint8_t> serialize_snapshot(const Snapshot& s);

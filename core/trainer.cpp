@@ -126,7 +126,10 @@ void unpack_adam_state(const std::vector<float>& in, Adam* adam) {
 Trainer::Trainer(std::shared_ptr<const Dataset> dataset, const TrainerOptions& options)
     : m_dataset(std::move(dataset)), m_options(options) {
   if (!m_dataset || m_dataset->train.empty()) throw Error("trainer: the dataset has no training views");
-  m_model = std::make_unique<NerfModel>(field_config_for(m_options), m_dataset->aabb, m_options.occupancy_resolution);
+  // One occupancy cascade per doubling of the box over the scene's content (instant-ngp).
+  const int cascades = std::clamp(1 + int(std::ceil(std::log2(std::max(1.0, m_dataset->aabb_scale)) - 1e-9)), 1, 8);
+  m_model = std::make_unique<NerfModel>(field_config_for(m_options), m_dataset->aabb, m_options.occupancy_resolution,
+                                        cascades);
   m_model->field().init_params(m_model->params().data(), m_options.seed + 1);
   init();
 }
@@ -158,6 +161,7 @@ Snapshot Trainer::snapshot() const {
   s.params = m_model->params();
   s.optimizer_state = pack_adam_state(*m_adam);
   s.occupancy_resolution = m_model->grid().resolution();
+  s.occupancy_cascades = m_model->grid().cascades();
   s.occupancy_updates = m_model->grid().updates();
   s.occupancy = m_model->grid().values();
   return s;
@@ -169,7 +173,8 @@ std::unique_ptr<NerfModel> model_from_snapshot(const Snapshot& snap) {
     throw Error(error_text("snapshot", "config", "missing \"field\" or a 6-number \"aabb\""));
   Eigen::AlignedBox3d box(Eigen::Vector3d(c["aabb"][0], c["aabb"][1], c["aabb"][2]),
                           Eigen::Vector3d(c["aabb"][3], c["aabb"][4], c["aabb"][5]));
-  auto model = std::make_unique<NerfModel>(c["field"], box, std::max(1, snap.occupancy_resolution));
+  auto model = std::make_unique<NerfModel>(c["field"], box, std::max(1, snap.occupancy_resolution),
+                                           snap.occupancy_resolution > 0 ? snap.occupancy_cascades : 1);
   if (snap.params.size() != model->params().size())
     throw Error(error_text("snapshot", "params",
                            "holds " + std::to_string(snap.params.size()) + " parameters but its field config needs " +
