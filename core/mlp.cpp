@@ -7,6 +7,7 @@
 
 #include "core/error.h"
 #include "core/log.h"
+#include "core/mlp_bf16.h"
 #include "core/mlp_kernels.h"
 #include "core/thread_pool.h"
 
@@ -16,6 +17,7 @@ namespace {
 
 using mlp_kernels::Epilogue;
 using mlp_kernels::kTileRows;
+static_assert(mlp_bf16::kTileRows == kTileRows, "the bf16 kernels use the same tiles");
 
 // Recycles the large activation buffers of forward contexts. A training step allocates tens to
 // hundreds of MB of activations; fresh allocations of that size are mmapped by glibc and every
@@ -76,7 +78,11 @@ class BufferPool {
 // so every tile is full; rows >= n hold whatever the zero-padded inputs produced.
 struct MlpContext final : ModuleContext {
   int64_t n = 0, n_pad = 0;
-  std::vector<BufferPool::Buffer> hidden;  // [n_hidden][n_pad, n_neurons], after ReLU
+  bool bf16 = false;
+  // fp32: [n_hidden][n_pad, n_neurons], after ReLU. bf16: [n_hidden][n_pad / 2, even(n_neurons)]
+  // pairs of bf16 values (uint32_t) in float-sized storage, interleaved as core/mlp_bf16.h lays
+  // them out.
+  std::vector<BufferPool::Buffer> hidden;
   BufferPool::Buffer z;                    // [n_pad, n_outputs], output before activation
 };
 
@@ -121,12 +127,13 @@ std::string get_string(const nlohmann::json& j, const char* key, const char* def
 MlpConfig parse_config(const nlohmann::json& j) {
   if (!j.is_object()) throw Error(error_text("", "mlp", "expected a config object"));
   static const char* const kKeys[] = {"type",       "n_input_dims",      "n_output_dims", "n_neurons",
-                                      "n_hidden_layers", "activation", "output_activation", "simd"};
+                                      "n_hidden_layers", "activation", "output_activation", "simd",
+                                      "precision"};
   for (auto it = j.begin(); it != j.end(); ++it)
     if (std::none_of(std::begin(kKeys), std::end(kKeys), [&](const char* k) { return it.key() == k; }))
       throw Error(error_text("", "mlp." + it.key(),
                              "unknown key; expected n_input_dims, n_output_dims, n_neurons, n_hidden_layers, "
-                             "activation, output_activation or simd"));
+                             "activation, output_activation, simd or precision"));
   MlpConfig c;
   c.n_input_dims = get_int(j, "n_input_dims", c.n_input_dims, 1, 1 << 16);
   c.n_output_dims = get_int(j, "n_output_dims", c.n_output_dims, 1, 1 << 16);
@@ -154,6 +161,7 @@ MlpConfig parse_config(const nlohmann::json& j) {
     c.simd = SimdPath::kScalar;
   else
     throw Error(error_text("", "mlp.simd", "expected auto, avx512, avx2 or scalar, got \"" + simd + "\""));
+  c.precision = precision_from_string(get_string(j, "precision", "fp32"));
   return c;
 }
 
@@ -215,6 +223,16 @@ const char* simd_path_name(SimdPath p) {
   return "auto";
 }
 
+const char* precision_name(Precision p) { return p == Precision::kBf16 ? "bf16" : "fp32"; }
+
+Precision precision_from_string(const std::string& s, const std::string& field) {
+  if (s == "fp32") return Precision::kFp32;
+  if (s == "bf16") return Precision::kBf16;
+  throw Error(error_text("", field, "expected fp32 or bf16, got \"" + s + "\""));
+}
+
+bool bf16_available() { return mlp_bf16::available(); }
+
 std::vector<SimdPath> available_simd_paths() {
   std::vector<SimdPath> p;
 #if defined(__AVX512F__)
@@ -239,6 +257,16 @@ Mlp::Mlp(const MlpConfig& config) : m_cfg(config) {
                              std::string("path \"") + simd_path_name(m_cfg.simd) + "\" is not available in this build"));
     m_path = m_cfg.simd;
   }
+  if (m_cfg.precision == Precision::kBf16) {
+    if (bf16_available()) {
+      m_precision = Precision::kBf16;
+    } else {
+      static std::once_flag warned;
+      std::call_once(warned, [] {
+        log_warn("mlp: precision bf16 needs a CPU with avx512_bf16; running the MLPs in fp32 instead");
+      });
+    }
+  }
   m_dims.push_back(m_cfg.n_input_dims);
   for (int i = 0; i < m_cfg.n_hidden_layers; ++i) m_dims.push_back(m_cfg.n_neurons);
   m_dims.push_back(m_cfg.n_output_dims);
@@ -256,7 +284,8 @@ nlohmann::json Mlp::config() const {
           {"n_hidden_layers", m_cfg.n_hidden_layers},
           {"activation", "relu"},
           {"output_activation", output_activation_name(m_cfg.output_activation)},
-          {"simd", simd_path_name(m_cfg.simd)}};
+          {"simd", simd_path_name(m_cfg.simd)},
+          {"precision", precision_name(m_cfg.precision)}};
 }
 
 void Mlp::init_params(float* params, uint64_t seed) const {
@@ -384,7 +413,8 @@ template <class S>
 void Mlp::backward_impl(const ModuleContext* context, const float* x, int64_t n, const float* params,
                         const float* d_y, float* d_params, float* d_x) const {
   const auto* ctx = dynamic_cast<const MlpContext*>(context);
-  if (!ctx || ctx->n != n) throw Error("mlp backward: expected the context of a forward pass over the same batch");
+  if (!ctx || ctx->n != n || ctx->bf16)
+    throw Error("mlp backward: expected the context of a forward pass over the same batch");
   const int L = n_layers();
   const int n_in = m_dims[0], n_out = m_dims[L], width = m_cfg.n_neurons;
   const int64_t n_tiles = (n + kTileRows - 1) / kTileRows;
@@ -434,29 +464,128 @@ void Mlp::backward_impl(const ModuleContext* context, const float* x, int64_t n,
   }
 }
 
+// bf16 products (core/mlp_bf16.h): the same tiles and thread split as the fp32 path; the kernels
+// take whole tiles, the output activation and its derivative stay fp32 here. Weights are
+// rounded to bf16 pairs on every call, from the fp32 master weights the optimiser updates
+// (tens of thousands of values, negligible next to the products).
+template <class S>
+std::unique_ptr<ModuleContext> Mlp::forward_bf16(const float* x, int64_t n, const float* params, float* y,
+                                                 bool need_context) const {
+  const int L = n_layers();
+  const int n_in = m_dims[0], n_out = m_dims[L];
+  const int ldh = mlp_bf16::even(m_cfg.n_neurons);
+  const int64_t n_tiles = (n + kTileRows - 1) / kTileRows;
+  const mlp_bf16::Shape shape{L, m_dims.data(), m_offsets.data()};
+  mlp_bf16::PackedWeights w;
+  mlp_bf16::pack_forward(shape, params, w);
+  std::unique_ptr<MlpContext> ctx;
+  if (need_context) {
+    ctx = std::make_unique<MlpContext>();
+    ctx->n = n;
+    ctx->n_pad = n_tiles * kTileRows;
+    ctx->bf16 = true;
+    for (int l = 0; l + 1 < L; ++l) ctx->hidden.push_back(alloc_floats(size_t(ctx->n_pad / 2) * ldh));
+    ctx->z = alloc_floats(size_t(ctx->n_pad) * n_out);
+  }
+  ThreadPool::global().parallel_for(n_tiles, [&](int64_t t0, int64_t t1, int) {
+    mlp_bf16::TileScratch scratch(shape);
+    std::vector<float> xin(size_t(kTileRows) * n_in), zs(size_t(kTileRows) * n_out);
+    std::vector<uint32_t*> hid(size_t(std::max(L - 1, 1)));
+    for (int64_t t = t0; t < t1; ++t) {
+      const int64_t p0 = t * kTileRows;
+      const int n_valid = int(std::min<int64_t>(kTileRows, n - p0));
+      const float* in = input_tile(x, p0, n_valid, n_in, xin.data());
+      if (ctx)
+        for (int l = 0; l + 1 < L; ++l) hid[l] = reinterpret_cast<uint32_t*>(ctx->hidden[l].get()) + p0 / 2 * ldh;
+      float* z = ctx ? ctx->z.get() + p0 * n_out : zs.data();
+      mlp_bf16::forward_tile(shape, w, in, ctx ? hid.data() : nullptr, z, scratch);
+      apply_output_activation<S>(m_cfg.output_activation, int64_t(n_valid) * n_out, z, y + p0 * n_out);
+    }
+  });
+  return ctx;
+}
+
+template <class S>
+void Mlp::backward_bf16(const ModuleContext* context, const float* x, int64_t n, const float* params,
+                        const float* d_y, float* d_params, float* d_x) const {
+  const auto* ctx = dynamic_cast<const MlpContext*>(context);
+  if (!ctx || ctx->n != n || !ctx->bf16)
+    throw Error("mlp backward: expected the context of a forward pass over the same batch");
+  const int L = n_layers();
+  const int n_in = m_dims[0], n_out = m_dims[L];
+  const int ldh = mlp_bf16::even(m_cfg.n_neurons);
+  const int64_t n_tiles = (n + kTileRows - 1) / kTileRows;
+  const mlp_bf16::Shape shape{L, m_dims.data(), m_offsets.data()};
+  mlp_bf16::PackedWeights w;
+  mlp_bf16::pack_backward(shape, params, w);
+  ThreadPool& pool = ThreadPool::global();
+  const int n_threads = pool.size();
+  // Per-thread weight-gradient partials [n_threads, n_params], reduced in thread order below.
+  std::vector<float> partial(size_t(n_threads) * m_n_params, 0.0f);
+  pool.parallel_for(n_tiles, [&](int64_t t0, int64_t t1, int tid) {
+    float* dw = partial.data() + size_t(tid) * m_n_params;
+    mlp_bf16::TileScratch scratch(shape);
+    std::vector<float> xin(size_t(kTileRows) * n_in), dz_out(size_t(kTileRows) * n_out), dxs(size_t(kTileRows) * n_in);
+    std::vector<const uint32_t*> hid(size_t(std::max(L - 1, 1)));
+    for (int64_t t = t0; t < t1; ++t) {
+      const int64_t p0 = t * kTileRows;
+      const int n_valid = int(std::min<int64_t>(kTileRows, n - p0));
+      output_activation_backward<S>(m_cfg.output_activation, int64_t(n_valid) * n_out, ctx->z.get() + p0 * n_out,
+                                    d_y + p0 * n_out, dz_out.data());
+      // Padded rows carry zero gradient so they add nothing to dW.
+      std::fill(dz_out.begin() + size_t(n_valid) * n_out, dz_out.end(), 0.0f);
+      const float* in = input_tile(x, p0, n_valid, n_in, xin.data());
+      for (int l = 0; l + 1 < L; ++l)
+        hid[l] = reinterpret_cast<const uint32_t*>(ctx->hidden[l].get()) + p0 / 2 * ldh;
+      float* dx = d_x ? (n_valid == kTileRows ? d_x + p0 * n_in : dxs.data()) : nullptr;
+      mlp_bf16::backward_tile(shape, w, dz_out.data(), in, hid.data(), dw, dx, scratch);
+      if (dx && dx != d_x + p0 * n_in) std::memcpy(d_x + p0 * n_in, dx, sizeof(float) * size_t(n_valid) * n_in);
+    }
+  });
+  for (size_t j = 0; j < m_n_params; ++j) {
+    float s = 0.0f;
+    for (int t = 0; t < n_threads; ++t) s += partial[size_t(t) * m_n_params + j];
+    d_params[j] += s;
+  }
+}
+
 std::unique_ptr<ModuleContext> Mlp::forward(const float* x, int64_t n, const float* params, float* y,
                                             bool need_context) const {
+  const bool bf16 = m_precision == Precision::kBf16;
   switch (m_path) {
 #if defined(__AVX512F__)
-    case SimdPath::kAvx512: return forward_impl<mlp_simd::SimdAvx512>(x, n, params, y, need_context);
+    case SimdPath::kAvx512:
+      return bf16 ? forward_bf16<mlp_simd::SimdAvx512>(x, n, params, y, need_context)
+                  : forward_impl<mlp_simd::SimdAvx512>(x, n, params, y, need_context);
 #endif
 #if defined(__AVX2__) && defined(__FMA__)
-    case SimdPath::kAvx2: return forward_impl<mlp_simd::SimdAvx2>(x, n, params, y, need_context);
+    case SimdPath::kAvx2:
+      return bf16 ? forward_bf16<mlp_simd::SimdAvx2>(x, n, params, y, need_context)
+                  : forward_impl<mlp_simd::SimdAvx2>(x, n, params, y, need_context);
 #endif
-    default: return forward_impl<mlp_simd::SimdScalar>(x, n, params, y, need_context);
+    default:
+      return bf16 ? forward_bf16<mlp_simd::SimdScalar>(x, n, params, y, need_context)
+                  : forward_impl<mlp_simd::SimdScalar>(x, n, params, y, need_context);
   }
 }
 
 void Mlp::backward(const ModuleContext* ctx, const float* x, int64_t n, const float* params, const float* d_y,
                    float* d_params, float* d_x) const {
+  const bool bf16 = m_precision == Precision::kBf16;
   switch (m_path) {
 #if defined(__AVX512F__)
-    case SimdPath::kAvx512: return backward_impl<mlp_simd::SimdAvx512>(ctx, x, n, params, d_y, d_params, d_x);
+    case SimdPath::kAvx512:
+      return bf16 ? backward_bf16<mlp_simd::SimdAvx512>(ctx, x, n, params, d_y, d_params, d_x)
+                  : backward_impl<mlp_simd::SimdAvx512>(ctx, x, n, params, d_y, d_params, d_x);
 #endif
 #if defined(__AVX2__) && defined(__FMA__)
-    case SimdPath::kAvx2: return backward_impl<mlp_simd::SimdAvx2>(ctx, x, n, params, d_y, d_params, d_x);
+    case SimdPath::kAvx2:
+      return bf16 ? backward_bf16<mlp_simd::SimdAvx2>(ctx, x, n, params, d_y, d_params, d_x)
+                  : backward_impl<mlp_simd::SimdAvx2>(ctx, x, n, params, d_y, d_params, d_x);
 #endif
-    default: return backward_impl<mlp_simd::SimdScalar>(ctx, x, n, params, d_y, d_params, d_x);
+    default:
+      return bf16 ? backward_bf16<mlp_simd::SimdScalar>(ctx, x, n, params, d_y, d_params, d_x)
+                  : backward_impl<mlp_simd::SimdScalar>(ctx, x, n, params, d_y, d_params, d_x);
   }
 }
 

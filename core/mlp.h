@@ -3,7 +3,8 @@
 //
 // Config (every key but "type" optional, defaults shown):
 //   {"type": "mlp", "n_input_dims": 32, "n_output_dims": 16, "n_neurons": 64, "n_hidden_layers": 1,
-//    "activation": "relu", "output_activation": "none" | "sigmoid" | "exp", "simd": "auto"}
+//    "activation": "relu", "output_activation": "none" | "sigmoid" | "exp", "simd": "auto",
+//    "precision": "fp32" | "bf16"}
 //
 // Shape: n_hidden_layers = D hidden layers of n_neurons, each followed by ReLU; D + 1 weight
 // matrices in all. D = 0 is one linear map n_input_dims -> n_output_dims. Instant-ngp's density
@@ -22,6 +23,10 @@
 // Fast path: point tiles of 96 rows, point-major activations, register-blocked FMA kernels
 // (core/mlp_kernels.h) for AVX-512, AVX2 or a portable fallback chosen at compile time (the
 // build's -march); "simd" picks one of the compiled-in paths for tests ("auto" = the widest).
+// Precision "bf16": the matrix products run as bf16 pair dot products with fp32 accumulation
+// (vdpbf16ps, core/mlp_bf16.h) - up to 2x the fp32 FMA rate, about 3 significant digits per
+// product. It needs avx512_bf16 at run time; elsewhere it falls back to fp32 (logged once), so a
+// config or snapshot that asks for bf16 runs on every machine. precision() is the resolved one.
 // Threads: tiles split statically over ThreadPool::global(); weight gradients go to per-thread
 // partial buffers summed in thread order, so results are bit-identical for a given thread count.
 #include <string>
@@ -33,6 +38,7 @@ namespace pleno {
 
 enum class OutputActivation { kNone, kSigmoid, kExp };
 enum class SimdPath { kAuto, kAvx512, kAvx2, kScalar };
+enum class Precision { kFp32, kBf16 };
 
 struct MlpConfig {
   int n_input_dims = 32;
@@ -41,11 +47,17 @@ struct MlpConfig {
   int n_hidden_layers = 1;
   OutputActivation output_activation = OutputActivation::kNone;
   SimdPath simd = SimdPath::kAuto;
+  Precision precision = Precision::kFp32;
 };
 
 // Paths compiled into this binary, widest first (never contains kAuto).
 std::vector<SimdPath> available_simd_paths();
 const char* simd_path_name(SimdPath p);
+const char* precision_name(Precision p);  // "fp32" | "bf16"
+// "fp32" | "bf16"; throws pleno::Error naming `field` otherwise.
+Precision precision_from_string(const std::string& s, const std::string& field = "mlp.precision");
+// Whether precision bf16 runs as bf16 here (the CPU has avx512_bf16 and the build the kernels).
+bool bf16_available();
 
 class Mlp final : public Module {
  public:
@@ -73,6 +85,7 @@ class Mlp final : public Module {
 
   const MlpConfig& mlp_config() const { return m_cfg; }
   SimdPath simd_path() const { return m_path; }  // the resolved path (never kAuto)
+  Precision precision() const { return m_precision; }  // the resolved precision (bf16 only if available)
   int n_layers() const { return int(m_dims.size()) - 1; }  // weight matrices
   int layer_inputs(int l) const { return m_dims[l]; }
   int layer_outputs(int l) const { return m_dims[l + 1]; }
@@ -83,11 +96,18 @@ class Mlp final : public Module {
   std::unique_ptr<ModuleContext> forward_impl(const float* x, int64_t n, const float* params, float* y,
                                               bool need_context) const;
   template <class S>
+  std::unique_ptr<ModuleContext> forward_bf16(const float* x, int64_t n, const float* params, float* y,
+                                              bool need_context) const;
+  template <class S>
+  void backward_bf16(const ModuleContext* ctx, const float* x, int64_t n, const float* params, const float* d_y,
+                     float* d_params, float* d_x) const;
+  template <class S>
   void backward_impl(const ModuleContext* ctx, const float* x, int64_t n, const float* params, const float* d_y,
                      float* d_params, float* d_x) const;
 
   MlpConfig m_cfg;
   SimdPath m_path = SimdPath::kScalar;
+  Precision m_precision = Precision::kFp32;
   std::vector<int> m_dims;        // [n_layers + 1]: input, hidden..., output widths
   std::vector<size_t> m_offsets;  // [n_layers]: start of W_l in the parameter vector
   size_t m_n_params = 0;
