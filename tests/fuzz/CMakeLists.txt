@@ -2,7 +2,7 @@
 #   every build:  fuzz_regression runs each target over its committed corpus (ctest
 #                 fuzz_regression_<target>); fuzz_make_corpus regenerates the seeds.
 #   PLENO_FUZZ:   fuzz_<target> libFuzzer binaries (clang; ./test.sh --fuzz SECONDS).
-set(PLENO_FUZZ_TARGETS transforms colmap image snapshot)
+set(PLENO_FUZZ_TARGETS transforms colmap image exr snapshot)
 set(PLENO_FUZZ_CORPUS ${CMAKE_CURRENT_SOURCE_DIR}/corpus)
 
 add_library(pleno_fuzz_targets STATIC fuzz_util.cpp fuzz_transforms.cpp fuzz_colmap.cpp fuzz_image.cpp

@@ -1,7 +1,9 @@
 // Fuzz target: a snapshot file as `pleno eval`, `pleno train --resume` and the viewer open it:
-// parse_snapshot, then restoring the model and trainer state from the parsed config, then a tiny
+// load_snapshot, then restoring the model and trainer state from the parsed config, then a tiny
 // render with the restored parameters.
+#include <cstring>
 #include <memory>
+#include <string>
 #include <vector>
 
 #include "core/crc32.h"
@@ -48,25 +50,28 @@ int snapshot_one_input(const uint8_t* data, size_t size) {
     quiet_logs();
     return tiny_dataset();
   }();
-  Snapshot snap;
-  bool ok = false;
-  expect_only_pleno_errors("parse_snapshot", [&] {
-    snap = parse_snapshot(data, size, "fuzz.pleno");
-    ok = true;
-  });
-  if (ok) restore(dataset, snap);
-  // The same bytes with a correct CRC, so mutated sizes and configs get past the checksum.
-  if (size < 16) return 0;
-  std::vector<uint8_t> fixed(data, data + size);
-  const uint32_t crc = crc32(fixed.data(), size - 4);
-  std::memcpy(fixed.data() + size - 4, &crc, 4);
-  if (std::memcmp(fixed.data() + size - 4, data + size - 4, 4) == 0) return 0;  // already correct
-  ok = false;
-  expect_only_pleno_errors("parse_snapshot (CRC fixed)", [&] {
-    snap = parse_snapshot(fixed.data(), fixed.size(), "fuzz.pleno");
-    ok = true;
-  });
-  if (ok) restore(dataset, snap);
+  static const std::string path = (scratch_dir("snapshot") / "input.pleno").string();
+  // load_snapshot (the file entry point the CLI and viewer use) on the bytes as they are, then
+  // with a correct CRC, so mutated sizes and configs get past the checksum.
+  for (int pass = 0; pass < 2; ++pass) {
+    if (pass == 1) {
+      if (size < 16) break;
+      std::vector<uint8_t> fixed(data, data + size);
+      const uint32_t crc = crc32(fixed.data(), size - 4);
+      if (std::memcmp(&crc, data + size - 4, 4) == 0) break;  // already correct: done in pass 0
+      std::memcpy(fixed.data() + size - 4, &crc, 4);
+      write_bytes(path, fixed.data(), fixed.size());
+    } else {
+      write_bytes(path, data, size);
+    }
+    Snapshot snap;
+    bool ok = false;
+    expect_only_pleno_errors("load_snapshot", [&] {
+      snap = load_snapshot(path);
+      ok = true;
+    });
+    if (ok) restore(dataset, snap);
+  }
   return 0;
 }
 

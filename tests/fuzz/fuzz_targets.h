@@ -17,11 +17,13 @@ int transforms_one_input(const uint8_t* data, size_t size);
 // write cameras / images as COLMAP text instead of binary. Loaded with load_colmap_dataset from
 // DIR/sparse/0 with DIR/images holding a.png (4x4 RGB), b.jpg (4x4 RGB), c.png (6x3 grey).
 int colmap_one_input(const uint8_t* data, size_t size);
-// The input is an image file: probe_image, read_image, read_image_u8, read_image_u16 and, for
-// EXR, read_exr, with limits small enough that no input can make a decoder allocate gigabytes.
+// The input is a PNG or JPEG file (image) or an OpenEXR file (exr; inputs of the other kind are
+// skipped): probe_image, read_image, then read_image_u8 and read_image_u16 (PNG/JPEG) or read_exr
+// (EXR), with limits small enough that no header can make a decoder allocate gigabytes.
 int image_one_input(const uint8_t* data, size_t size);
-// The input is a snapshot: parse_snapshot as is, then with its CRC fixed up (so mutations reach
-// past the checksum), and every snapshot that parses is restored as the CLI and viewer do
+int exr_one_input(const uint8_t* data, size_t size);
+// The input is a snapshot file: load_snapshot as is, then with its CRC fixed up (so mutations
+// reach past the checksum), and every snapshot that loads is restored as the CLI and viewer do
 // (Trainer(dataset, snapshot), model_from_snapshot) and rendered at 2x2 pixels.
 int snapshot_one_input(const uint8_t* data, size_t size);
 
@@ -34,6 +36,7 @@ inline constexpr Target kTargets[] = {
     {"transforms", transforms_one_input},
     {"colmap", colmap_one_input},
     {"image", image_one_input},
+    {"exr", exr_one_input},
     {"snapshot", snapshot_one_input},
 };
 

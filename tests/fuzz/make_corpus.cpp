@@ -1,6 +1,6 @@
 // Writes the seed corpus of every fuzz target: `fuzz_make_corpus OUT_DIR` creates
-// OUT_DIR/<target>/<seed>. The committed tests/fuzz/corpus/ was made with it (then minimised
-// crash reproducers were added by hand). Every seed is a small valid input, so libFuzzer starts
+// OUT_DIR/<target>/<seed>. The committed tests/fuzz/corpus/ was made with it; inputs that once
+// crashed a target were added to it by hand (named after the bug). Every seed is a small valid input, so libFuzzer starts
 // from inputs that reach deep into each loader.
 #include <unistd.h>
 
@@ -246,7 +246,9 @@ std::vector<uint8_t> file_bytes(const fs::path& p) {
 }
 
 void image_seeds(const fs::path& tmp) {
-  auto keep = [&](const std::string& name) { write("image", name, file_bytes(tmp / name)); };
+  auto keep = [&](const std::string& name) {
+    write(name.ends_with(".exr") ? "exr" : "image", name, file_bytes(tmp / name));
+  };
   const std::string t = tmp.string() + "/";
   write_png(t + "rgb8.png", pattern<uint8_t>(5, 3, 3, 255));
   write_png(t + "rgba8.png", pattern<uint8_t>(3, 2, 4, 255));
