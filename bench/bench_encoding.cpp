@@ -10,6 +10,7 @@
 #include <random>
 #include <vector>
 
+#include "bench/bench_points.h"
 #include "core/encoding.h"
 #include "core/thread_pool.h"
 
@@ -18,35 +19,8 @@ namespace {
 
 constexpr int64_t kBatch = 1 << 18;
 
-std::vector<float> uniform_points(int64_t n, int d, uint64_t seed) {
-  std::mt19937_64 rng(seed);
-  std::uniform_real_distribution<float> u(0.0f, 1.0f);
-  std::vector<float> x(size_t(n) * d);
-  for (float& v : x) v = u(rng);
-  return x;
-}
-
-// Points as a NeRF batch sees them: 1024 rays through the unit cube, 256 samples each, so
-// consecutive points are neighbours (the locality a real training batch has).
-std::vector<float> ray_points(int64_t n, uint64_t seed) {
-  std::mt19937_64 rng(seed);
-  std::uniform_real_distribution<float> u(0.0f, 1.0f);
-  std::normal_distribution<float> g(0.0f, 1.0f);
-  const int per_ray = 256;
-  std::vector<float> x(size_t(n) * 3);
-  for (int64_t r = 0; r < n / per_ray; ++r) {
-    float o[3], d[3], len = 0;
-    for (int j = 0; j < 3; ++j) o[j] = u(rng), d[j] = g(rng), len += d[j] * d[j];
-    len = std::sqrt(len);
-    for (int s = 0; s < per_ray; ++s)
-      for (int j = 0; j < 3; ++j) {
-        const float t = (s - per_ray / 2) * (std::sqrt(3.0f) / 1024) / len;
-        float v = o[j] + t * d[j];
-        x[size_t(r * per_ray + s) * 3 + j] = v - std::floor(v);
-      }
-  }
-  return x;
-}
+using bench::ray_points;
+using bench::uniform_points;
 
 void set_counters(benchmark::State& state, const Module& m, int64_t lookups_per_point, int bytes_per_lookup,
                   bool read_write) {

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 
 #include "core/encoding_config.h"
 #include "core/thread_pool.h"
@@ -75,11 +76,11 @@ inline void compute_corners(const float* x, int nb, const LevelView& lv, Corners
     level_corners<D, false>(x, nb, lv, out);
 }
 
-// Backward only: issues the write misses of the next level's rows while the current level
-// is scattered (measured: 1.45x on the DRAM-resident instant-ngp table; the forward gains
-// nothing from it because its independent loads already saturate the miss buffers, and on
-// cache-resident tables it costs 40%). One corner per x-pair: corners k and k+1 differ only in
-// the lowest coordinate and share a 64-byte line 7 times out of 8 for F = 2.
+// Backward only: issues the write misses of the next block's rows while the current block is
+// scattered (measured, level by level: 105 -> 76 ms for 2^18 ray-ordered points on one core;
+// the forward gains nothing from the same trick, its independent loads already keep the miss
+// buffers busy). One corner per x-pair: corners k and k+1 differ only in the lowest coordinate
+// and share a 64-byte line 7 times out of 8 for F = 2.
 template <int D, int F>
 inline void prefetch_rows_for_write(float* table, int nb, const Corners<D>& c) {
   for (int k = 0; k < (1 << D); k += 2)
@@ -105,6 +106,22 @@ inline void gather_level(const float* table, int nb, const Corners<D>& c, float*
 // grad[idx[k][i] * F + f] += w[k][i] g[i * g_stride + f], points in ascending order.
 template <int D, int F>
 inline void scatter_level(float* grad, int nb, const Corners<D>& c, const float* g, int g_stride) {
+  if constexpr (F == 2) {
+    // One 8-byte load-add-store per row instead of two scalar ones (measured 15% faster).
+    typedef float v2f __attribute__((vector_size(8)));
+    for (int i = 0; i < nb; ++i) {
+      v2f gi;
+      std::memcpy(&gi, g + i * g_stride, 8);
+      for (int k = 0; k < (1 << D); ++k) {
+        float* row = grad + size_t(c.idx[k][i]) * 2;
+        v2f r;
+        std::memcpy(&r, row, 8);
+        r += c.w[k][i] * gi;
+        std::memcpy(row, &r, 8);
+      }
+    }
+    return;
+  }
   for (int i = 0; i < nb; ++i) {
     float gi[F];
     for (int f = 0; f < F; ++f) gi[f] = g[i * g_stride + f];
@@ -116,39 +133,45 @@ inline void scatter_level(float* grad, int nb, const Corners<D>& c, const float*
   }
 }
 
-// Levels `lv[0..n_lv)` over points [begin, end).
+// Levels `lv[0..n_lv)` over points [begin, end), level after level: one level's table (4 MB for
+// T = 19, F = 2) stays cached while all points visit it, where a sweep of every level per block
+// of points has all tables (~45 MB at the instant-ngp config) compete for the caches (measured
+// 1.8-2.5x faster on 2^18 points; the output rows are written 8 bytes at a time instead, which
+// costs less than the table misses it saves).
 template <int D, int F>
 void forward_range(const float* x, int64_t begin, int64_t end, const float* params, const LevelView* lv, int n_lv,
                    float* y, int n_out) {
   Corners<D> c;
-  for (int64_t b = begin; b < end; b += kBlock) {
-    const int nb = static_cast<int>(std::min<int64_t>(kBlock, end - b));
-    for (int l = 0; l < n_lv; ++l) {
+  for (int l = 0; l < n_lv; ++l) {
+    for (int64_t b = begin; b < end; b += kBlock) {
+      const int nb = static_cast<int>(std::min<int64_t>(kBlock, end - b));
       compute_corners<D>(x + b * D, nb, lv[l], c);
       gather_level<D, F>(params + lv[l].offset, nb, c, y + b * n_out + l * F, n_out);
     }
   }
 }
 
-// d_params for the levels in `mine` (indices into lv), all points in ascending order.
+// d_params for the levels in `mine` (indices into lv), level after level (as forward_range),
+// all points in ascending order.
 template <int D, int F>
 void backward_levels(const float* x, int64_t n, const LevelView* lv, const std::vector<int>& mine, const float* d_y,
                      int n_out, float* d_params) {
   if (mine.empty()) return;
   Corners<D> buf[2];
   const int m = static_cast<int>(mine.size());
-  for (int64_t b = 0; b < n; b += kBlock) {
-    const int nb = static_cast<int>(std::min<int64_t>(kBlock, n - b));
-    const float* xb = x + b * D;
-    compute_corners<D>(xb, nb, lv[mine[0]], buf[0]);
-    for (int t = 0; t < m; ++t) {
-      if (t + 1 < m) {
-        const LevelView& nx = lv[mine[t + 1]];
-        compute_corners<D>(xb, nb, nx, buf[(t + 1) & 1]);
-        if (nx.hashed) prefetch_rows_for_write<D, F>(d_params + nx.offset, nb, buf[(t + 1) & 1]);
+  for (int t = 0; t < m; ++t) {
+    const LevelView& L = lv[mine[t]];
+    const int l = mine[t];
+    compute_corners<D>(x, int(std::min<int64_t>(kBlock, n)), L, buf[0]);
+    for (int64_t b = 0; b < n; b += kBlock) {
+      const int nb = static_cast<int>(std::min<int64_t>(kBlock, n - b));
+      const int cur = int((b / kBlock) & 1);
+      if (b + kBlock < n) {
+        const int nb2 = static_cast<int>(std::min<int64_t>(kBlock, n - b - kBlock));
+        compute_corners<D>(x + (b + kBlock) * D, nb2, L, buf[cur ^ 1]);
+        if (L.hashed) prefetch_rows_for_write<D, F>(d_params + L.offset, nb2, buf[cur ^ 1]);
       }
-      const int l = mine[t];
-      scatter_level<D, F>(d_params + lv[l].offset, nb, buf[t & 1], d_y + b * n_out + l * F, n_out);
+      scatter_level<D, F>(d_params + L.offset, nb, buf[cur], d_y + b * n_out + l * F, n_out);
     }
   }
 }
