@@ -103,15 +103,49 @@ void RenderWorker::publish(bool force) {
   m_published = std::move(f);
 }
 
-void RenderWorker::render_band(const RenderRequest& req, const Intrinsics& level, int y0, int y1) {
+namespace {
+
+// Sub-pixel offset of accumulation pass `pass` (0: the pixel centre), in [-0.5, 0.5)^2: the
+// Halton sequence in bases 2 and 3, which covers the pixel evenly for any number of passes.
+Eigen::Vector2f pass_jitter(int pass) {
+  auto halton = [](int i, int base) {
+    float f = 1, r = 0;
+    for (; i > 0; i /= base) {
+      f /= float(base);
+      r += f * float(i % base);
+    }
+    return r;
+  };
+  if (pass <= 0) return Eigen::Vector2f::Zero();
+  return {halton(pass, 2) - 0.5f, halton(pass, 3) - 0.5f};
+}
+
+}  // namespace
+
+void RenderWorker::render_band(const RenderRequest& req, const Intrinsics& level, int y0, int y1, int pass) {
   Intrinsics band = level;
   band.height = y1 - y0;
   band.cy = level.cy - y0;  // the lens model acts after subtracting the principal point
+  // Shifting the principal point by -j moves every pixel's sample point by +j pixels.
+  const Eigen::Vector2f j = pass_jitter(pass);
+  band.cx -= j.x();
+  band.cy -= j.y();
   RenderOptions opts;
   opts.background = req.background;
   opts.max_samples_per_ray = req.max_samples_per_ray;
   const RenderedImage img = req.model->render(band, req.c2w, opts);
   const int w = level.width;
+  if (pass > 0) {
+    // Running mean over the passes.
+    const float a = 1.0f / float(pass + 1);
+    for (int y = y0; y < y1; ++y)
+      for (int x = 0; x < w; ++x) {
+        const size_t src = size_t(y - y0) * w + x, dst = size_t(y) * w + x;
+        for (int c = 0; c < 3; ++c) m_work.rgba[dst * 4 + c] += a * (img.rgb.data[src * 3 + c] - m_work.rgba[dst * 4 + c]);
+        m_work.rgba[dst * 4 + 3] += a * (img.opacity[src] - m_work.rgba[dst * 4 + 3]);
+      }
+    return;
+  }
   for (int y = y0; y < y1; ++y)
     for (int x = 0; x < w; ++x) {
       const size_t src = size_t(y - y0) * w + x, dst = size_t(y) * w + x;
@@ -159,7 +193,8 @@ void RenderWorker::run() {
       std::unique_lock<std::mutex> lock(m_mutex);
       m_running_job.clear();
       auto idle = [&] {
-        return m_request_camera == work_camera && m_request_model == work_model && have_work && m_work.refined;
+        return m_request_camera == work_camera && m_request_model == work_model && have_work && m_work.refined &&
+               m_work.passes >= std::max(1, m_request.accumulate);
       };
       m_cv.wait(lock, [&] {
         return m_stop || !m_jobs.empty() || (m_request.model && (!idle() || !have_work));
@@ -216,6 +251,7 @@ void RenderWorker::run() {
       m_work.downscale = double(full.width) / w;
       m_work.complete = false;
       m_work.refined = false;
+      m_work.passes = 0;
       band_y = 0;
       pass_clean = true;
       pass_model = mod;
@@ -240,6 +276,7 @@ void RenderWorker::run() {
         // Same level again, band by band over the old pixels.
         m_work.complete = false;
         m_work.refined = false;
+        m_work.passes = 0;
         band_y = 0;
         pass_clean = true;
         pass_model = mod;
@@ -249,17 +286,26 @@ void RenderWorker::run() {
       }
     } else if (m_work.complete) {
       if (m_work.downscale <= 1.0) {
-        m_work.refined = true;
-        m_work.full_res_once = true;
-        m_work.seconds_to_refined = now_seconds() - sequence_start;
-        {
-          std::lock_guard<std::mutex> lock(m_mutex);
-          m_stats.last_refine_seconds = m_work.seconds_to_refined;
+        if (!m_work.refined) {
+          m_work.refined = true;
+          m_work.full_res_once = true;
+          m_work.seconds_to_refined = now_seconds() - sequence_start;
+          {
+            std::lock_guard<std::mutex> lock(m_mutex);
+            m_stats.last_refine_seconds = m_work.seconds_to_refined;
+          }
+          publish(true);
         }
-        publish(true);
-        continue;
+        if (m_work.passes >= std::max(1, req.accumulate)) continue;
+        // Another jittered pass over the refined picture.
+        m_work.complete = false;
+        band_y = 0;
+        pass_clean = true;
+        pass_model = mod;
+        level_start = now_seconds();
+      } else {
+        start_level(std::max(1.0, m_work.downscale / 2.0 < 1.4 ? 1.0 : m_work.downscale / 2.0));
       }
-      start_level(std::max(1.0, m_work.downscale / 2.0 < 1.4 ? 1.0 : m_work.downscale / 2.0));
     }
 
     // Render bands. A moving camera's preview frame is rendered whole (it is small by
@@ -273,7 +319,7 @@ void RenderWorker::run() {
     do {
       const int y1 = std::min(level.height, band_y + rows);
       try {
-        render_band(req, level, band_y, y1);
+        render_band(req, level, band_y, y1, m_work.downscale <= 1.0 ? m_work.passes : 0);
       } catch (const std::exception& e) {
         log_warn(std::string("viewer render failed: ") + e.what());
         have_work = false;
@@ -310,6 +356,7 @@ void RenderWorker::run() {
       if (m_work.downscale <= 1.0 && (!pass_clean || pass_model != work_model)) {
         // The model changed during this full-resolution pass: wipe again with the current one.
         // (A coarser level just moves on: the next level re-renders every pixel anyway.)
+        m_work.passes = 0;
         band_y = 0;
         pass_clean = true;
         pass_model = work_model;
@@ -318,6 +365,7 @@ void RenderWorker::run() {
         continue;
       }
       m_work.complete = true;
+      if (m_work.downscale <= 1.0) ++m_work.passes;
       {
         std::lock_guard<std::mutex> lock(m_mutex);
         m_stats.downscale = m_work.downscale;

@@ -7,7 +7,9 @@
 // takes about the target time; when it stops, levels of halving downscale, each rendered in
 // row bands, down to full resolution. A camera change interrupts between two bands (a few
 // milliseconds); a new model (training published one) re-renders the current level band by band
-// over the old pixels, so the picture updates without dropping resolution.
+// over the old pixels, so the picture updates without dropping resolution. At full resolution
+// it then keeps going while nothing changes: passes with sub-pixel jitter (a Halton sequence)
+// averaged into the picture, anti-aliasing edges and thin structures, up to `accumulate` passes.
 #include <Eigen/Core>
 #include <atomic>
 #include <condition_variable>
@@ -36,6 +38,7 @@ struct RenderRequest {
   double target_seconds = 1.0 / 15.0;      // per preview frame while moving
   int max_downscale = 16;
   int max_samples_per_ray = 256;
+  int accumulate = 8;                      // full-resolution passes averaged when still (1: none)
   // Fraction of the CPU training should get while the camera is still (0 when it is paused):
   // the render thread sleeps after each band so that it uses about (1 - share) of a core's time.
   // A moving camera is not throttled (the user is waiting for it).
@@ -55,6 +58,7 @@ struct RenderFrame {
   bool complete = false;       // this level finished
   bool refined = false;        // full resolution finished for the current model
   bool full_res_once = false;  // a full-resolution pass finished since the camera last changed
+  int passes = 0;              // full-resolution passes averaged into rgba (for the current model)
   double seconds_to_refined = 0;  // from the camera stopping to `refined`
 };
 
@@ -86,7 +90,9 @@ class RenderWorker {
  private:
   void run();
   void publish(bool force);
-  void render_band(const RenderRequest& req, const Intrinsics& level, int y0, int y1);
+  // Renders rows [y0, y1) of the level; pass > 0 renders with that pass's sub-pixel jitter and
+  // averages it into rgba (depth, samples and normals stay those of pass 0).
+  void render_band(const RenderRequest& req, const Intrinsics& level, int y0, int y1, int pass);
 
   mutable std::mutex m_mutex;
   std::condition_variable m_cv;
