@@ -22,6 +22,7 @@ namespace {
 
 struct FitImageArgs {
   std::string image, out_dir = "fit_image_out", encoding = "pe", loss = "l2";
+  std::string precision = precision_name(ImageFitConfig().precision);
   int pe = 6, hidden = 0, layers = -1, width = -1, threads = 0;
   int64_t iters = 10000, batch = -1, log_every = 0;
   double seconds = 0, lr = 0, huber_delta = 0.1;
@@ -70,6 +71,7 @@ RunResult run_one(const FitImageArgs& a, FitEncoding enc, const ImageF& target, 
   cfg.lr = float(a.lr);
   cfg.batch = a.batch;
   cfg.seed = a.seed;
+  cfg.precision = precision_from_string(a.precision, "precision");
   if (a.loss == "huber") {
     cfg.loss.type = LossType::kHuber;
     cfg.loss.huber_delta = float(a.huber_delta);
@@ -78,8 +80,9 @@ RunResult run_one(const FitImageArgs& a, FitEncoding enc, const ImageF& target, 
   const ImageFitConfig& c = fit.config();
   const bool full = c.batch == 0;
   if (!a.quiet)
-    std::printf("fit-image: %s, %dx%d px, MLP %d x %d (%zu params), lr %g, %s, up to %lld iterations%s\n",
-                fit_encoding_name(enc), target.width, target.height, c.layers, c.hidden, fit.n_params(), c.lr,
+    std::printf("fit-image: %s, %dx%d px, MLP %d x %d (%zu params, %s), lr %g, %s, up to %lld iterations%s\n",
+                fit_encoding_name(enc), target.width, target.height, c.layers, c.hidden, fit.n_params(),
+                precision_name(fit.mlp_precision()), c.lr,
                 full ? "full batch" : strprintf("batch %lld", (long long)c.batch).c_str(), (long long)a.iters,
                 a.seconds > 0 ? strprintf(", at most %.1f s", a.seconds).c_str() : "");
   std::filesystem::create_directories(dir);
@@ -168,6 +171,11 @@ Action add_fit_image_command(CLI::App& root) {
       ->check(CLI::Range(0, 1 << 15));
   sub->add_option("--out", a->out_dir, "Output folder")->capture_default_str();
   sub->add_option("--seed", a->seed, "Seed of the initialisation and the batch sampling")->capture_default_str();
+  sub->add_option("--precision", a->precision,
+                  "MLP matrix products: fp32, or bf16 (bf16 dot products with fp32 accumulation; needs avx512_bf16, "
+                  "else runs fp32)")
+      ->check(CLI::IsMember({"fp32", "bf16"}))
+      ->capture_default_str();
   sub->add_option("--loss", a->loss, "l2 | huber")->check(CLI::IsMember({"l2", "huber"}))->capture_default_str();
   sub->add_option("--huber-delta", a->huber_delta, "Huber delta")->check(CLI::PositiveNumber)->capture_default_str();
   sub->add_option("--log-every", a->log_every, "Iterations between metrics.csv rows (default: iters/200, 25 for mini-batch)")

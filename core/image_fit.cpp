@@ -61,6 +61,7 @@ nlohmann::json ImageFitConfig::to_json() const {
           {"lr", lr},
           {"batch", batch},
           {"seed", seed},
+          {"precision", precision_name(precision)},
           {"loss", pleno::to_json(loss)},
           {"hash", {{"levels", hash_levels}, {"features", hash_features}, {"log2_size", hash_log2_size},
                     {"base", hash_base}, {"finest", hash_finest}}}};
@@ -122,7 +123,8 @@ ImageFitter::ImageFitter(const ImageF& target, const ImageFitConfig& config)
                        {"n_output_dims", 3},
                        {"n_neurons", m_cfg.hidden},
                        {"n_hidden_layers", m_cfg.layers},
-                       {"output_activation", "sigmoid"}});
+                       {"output_activation", "sigmoid"},
+                       {"precision", precision_name(m_cfg.precision)}});
   const size_t ne = m_encoding ? m_encoding->n_params() : 0;
   m_params.assign(ne + m_mlp->n_params(), 0.0f);
   m_grads.assign(m_params.size(), 0.0f);
@@ -158,6 +160,8 @@ double ImageFitter::flops_per_pixel_step() const {
   const auto* mlp = dynamic_cast<const Mlp*>(m_mlp.get());
   return mlp->flops_per_point_forward() + mlp->flops_per_point_backward(m_cfg.encoding == FitEncoding::kHashGrid);
 }
+
+Precision ImageFitter::mlp_precision() const { return dynamic_cast<const Mlp*>(m_mlp.get())->precision(); }
 
 void ImageFitter::mlp_input(const uint32_t*, int64_t n, float* out, std::unique_ptr<ModuleContext>* enc_ctx,
                             const float* coords) const {

@@ -24,6 +24,7 @@
 
 #include "core/image.h"
 #include "core/loss.h"
+#include "core/mlp.h"
 #include "core/module.h"
 #include "core/optimizer.h"
 
@@ -41,6 +42,9 @@ struct ImageFitConfig {
   float lr = 0;               // 0 = default: 1e-3 for none/pe, 1e-2 for hash
   int64_t batch = -1;         // 0 = full batch, -1 = default: full for none/pe, 2^16 for hash
   uint64_t seed = 0;
+  // MLP matrix products (core/mlp.h): bf16 runs them as bf16 dot products with fp32
+  // accumulation where the CPU has avx512_bf16 (else fp32).
+  Precision precision = Precision::kFp32;
   LossConfig loss;
   // Hash grid (encoding hash).
   int hash_levels = 16, hash_features = 2, hash_log2_size = 20, hash_base = 16;
@@ -79,6 +83,7 @@ class ImageFitter {
   size_t n_params() const { return m_params.size(); }
   nlohmann::json model_config() const;  // {"encoding": ..., "mlp": ...}
   double flops_per_pixel_step() const;  // forward + backward FLOPs of the MLP per pixel
+  Precision mlp_precision() const;      // the precision the MLP runs in (bf16 only where available)
 
  private:
   // MLP input rows for pixel indices (or all pixels when idx is null): [n, m_mlp_in].
