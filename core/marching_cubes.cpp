@@ -258,6 +258,7 @@ class Extractor {
     if (m_stats) {
       m_stats->cells = int64_t(m_E[0] - 1) * (m_E[1] - 1) * (m_E[2] - 1);
       m_stats->samples_evaluated = m_evaluated;
+      m_stats->max_value = m_max;
       m_stats->seconds_field = m_field_seconds;
       m_stats->seconds_total = now_seconds() - t0;
     }
@@ -304,6 +305,7 @@ class Extractor {
       for (size_t q = 0; q < m_idx.size(); ++q) {
         const int i = int(m_idx[q] % uint32_t(nx)), j = int(m_idx[q] / uint32_t(nx));
         const float v = m_val[q];
+        if (v > m_max) m_max = v;
         // NaN counts as outside.
         at(s, i - m_lo, j - m_lo) = std::isnan(v) ? m_o.outside_value : v;
       }
@@ -518,6 +520,7 @@ class Extractor {
   Mesh m_mesh;
   int64_t m_evaluated = 0;
   double m_field_seconds = 0;
+  float m_max = -INFINITY;
 };
 
 }  // namespace

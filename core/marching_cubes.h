@@ -8,6 +8,7 @@
 // with close_boundary every mesh edge is shared by exactly two triangles, consistently oriented
 // (counter-clockwise seen from the outside, the side of smaller values). Vertices on a grid edge
 // are created once and shared by the four cubes around it (an indexed, welded mesh).
+#include <cmath>
 #include <cstdint>
 #include <functional>
 
@@ -50,6 +51,7 @@ struct MarchingCubesOptions {
 struct MarchingCubesStats {
   int64_t cells = 0;              // cubes marched (including the boundary layer)
   int64_t samples_evaluated = 0;  // values the field computed (after the mask)
+  float max_value = -INFINITY;    // largest of them (e.g. to suggest an iso-value when the mesh is empty)
   double seconds_field = 0;       // in the ScalarFn
   double seconds_total = 0;
 };

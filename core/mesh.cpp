@@ -4,6 +4,7 @@
 #include <cctype>
 #include <cerrno>
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <cstring>
 #include <sstream>
@@ -111,6 +112,83 @@ double mesh_signed_volume(const Mesh& m) {
            6.0;
   }
   return sum;
+}
+
+// ---- components ----
+
+namespace {
+uint32_t find_root(std::vector<uint32_t>& parent, uint32_t x) {
+  while (parent[x] != x) x = parent[x] = parent[parent[x]];
+  return x;
+}
+}  // namespace
+
+MeshComponents mesh_components(const Mesh& m) {
+  const int64_t nv = m.vertex_count(), nt = m.triangle_count();
+  std::vector<uint32_t> parent(static_cast<size_t>(nv));
+  for (int64_t i = 0; i < nv; ++i) parent[size_t(i)] = uint32_t(i);
+  for (int64_t f = 0; f < nt; ++f) {
+    const uint32_t a = find_root(parent, m.indices[size_t(f) * 3]);
+    for (int k = 1; k < 3; ++k) {
+      const uint32_t b = find_root(parent, m.indices[size_t(f) * 3 + k]);
+      if (b != a) parent[b] = a;
+    }
+  }
+  // Root -> provisional id in order of first appearance, then renumber by size.
+  std::vector<int32_t> id_of_root(static_cast<size_t>(nv), -1);
+  MeshComponents c;
+  c.of_triangle.resize(size_t(nt));
+  std::vector<int64_t> sizes;
+  for (int64_t f = 0; f < nt; ++f) {
+    const uint32_t r = find_root(parent, m.indices[size_t(f) * 3]);
+    if (id_of_root[r] < 0) {
+      id_of_root[r] = int32_t(sizes.size());
+      sizes.push_back(0);
+    }
+    c.of_triangle[size_t(f)] = id_of_root[r];
+    ++sizes[size_t(id_of_root[r])];
+  }
+  std::vector<int32_t> order(sizes.size());
+  for (size_t i = 0; i < order.size(); ++i) order[i] = int32_t(i);
+  std::stable_sort(order.begin(), order.end(),
+                   [&](int32_t a, int32_t b) { return sizes[size_t(a)] > sizes[size_t(b)]; });
+  std::vector<int32_t> rank(sizes.size());
+  c.triangles.resize(sizes.size());
+  for (size_t i = 0; i < order.size(); ++i) {
+    rank[size_t(order[i])] = int32_t(i);
+    c.triangles[i] = sizes[size_t(order[i])];
+  }
+  for (int32_t& id : c.of_triangle) id = rank[size_t(id)];
+  return c;
+}
+
+int64_t remove_small_components(Mesh* m, int64_t min_triangles) {
+  const MeshComponents c = mesh_components(*m);
+  int64_t removed = 0;
+  for (int64_t t : c.triangles) removed += t < min_triangles;
+  if (removed == 0) return 0;
+  std::vector<uint32_t> indices;
+  indices.reserve(m->indices.size());
+  for (int64_t f = 0; f < m->triangle_count(); ++f)
+    if (c.triangles[size_t(c.of_triangle[size_t(f)])] >= min_triangles)
+      indices.insert(indices.end(), &m->indices[size_t(f) * 3], &m->indices[size_t(f) * 3] + 3);
+  // Keep the vertices still referenced, in their order.
+  std::vector<uint32_t> remap(static_cast<size_t>(m->vertex_count()), UINT32_MAX);
+  for (uint32_t v : indices) remap[v] = 0;
+  uint32_t next = 0;
+  for (size_t v = 0; v < remap.size(); ++v)
+    if (remap[v] == 0) {
+      remap[v] = next;
+      for (auto* arr : {&m->positions, &m->normals, &m->colours})
+        if (!arr->empty())
+          for (int a = 0; a < 3; ++a) (*arr)[size_t(next) * 3 + size_t(a)] = (*arr)[v * 3 + size_t(a)];
+      ++next;
+    }
+  for (auto* arr : {&m->positions, &m->normals, &m->colours})
+    if (!arr->empty()) arr->resize(size_t(next) * 3);
+  for (uint32_t& v : indices) v = remap[v];
+  m->indices = std::move(indices);
+  return removed;
 }
 
 // ---- PLY writing ----

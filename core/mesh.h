@@ -43,6 +43,17 @@ MeshTopology mesh_topology(const Mesh& mesh);
 double mesh_area(const Mesh& mesh);
 double mesh_signed_volume(const Mesh& mesh);
 
+// Connected components: triangles sharing a vertex belong together. Components are numbered by
+// size, largest first.
+struct MeshComponents {
+  std::vector<int32_t> of_triangle;  // [n_triangles] component id
+  std::vector<int64_t> triangles;    // [n_components] triangle count
+};
+MeshComponents mesh_components(const Mesh& mesh);
+// Drops components with fewer than min_triangles triangles and the vertices only they used
+// (order of the rest kept). Returns the number of components removed.
+int64_t remove_small_components(Mesh* mesh, int64_t min_triangles);
+
 // Throws pleno::Error naming `name` unless the arrays agree (sizes, indices in range).
 void validate_mesh(const Mesh& mesh, const std::string& name);
 

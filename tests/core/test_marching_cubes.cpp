@@ -129,6 +129,31 @@ TEST(MarchingCubes, TwoSpheresGiveTwoComponents) {
   EXPECT_EQ(t.euler_characteristic, 4);
 }
 
+TEST(MarchingCubes, SmallComponentsAreRemoved) {
+  // A big sphere and a small one (a "floater").
+  ScalarFn two = pointwise([](float x, float y, float z) {
+    const float d1 = std::sqrt((x - 0.3f) * (x - 0.3f) + y * y + z * z);
+    const float d2 = std::sqrt((x + 0.7f) * (x + 0.7f) + y * y + z * z);
+    return std::max(0.5f - d1, 0.12f - d2);
+  });
+  Mesh m = marching_cubes(two, cube_grid(1.0, 48), sdf_options());
+  const MeshComponents c = mesh_components(m);
+  ASSERT_EQ(c.triangles.size(), 2u);
+  EXPECT_GT(c.triangles[0], 10 * c.triangles[1]);  // largest first
+  const Mesh before = m;
+  EXPECT_EQ(remove_small_components(&m, c.triangles[1]), 0);  // nothing below the small one's size
+  EXPECT_EQ(m.indices, before.indices);
+  EXPECT_EQ(remove_small_components(&m, c.triangles[1] + 1), 1);
+  EXPECT_EQ(m.triangle_count(), c.triangles[0]);
+  const MeshTopology t = mesh_topology(m);
+  EXPECT_TRUE(t.closed());
+  EXPECT_EQ(t.euler_characteristic, 2);
+  EXPECT_EQ(t.vertices, m.vertex_count());  // unused vertices dropped
+  EXPECT_EQ(m.normals.size(), m.positions.size());
+  for (int64_t i = 0; i < m.vertex_count(); ++i)
+    ASSERT_GT(m.positions[size_t(i) * 3], -0.25f);  // the big sphere's side
+}
+
 TEST(MarchingCubes, EmptyFieldGivesEmptyMesh) {
   Mesh m =
       marching_cubes(pointwise([](float, float, float) { return 0.0f; }), cube_grid(1.0, 16), MarchingCubesOptions{});
