@@ -230,6 +230,7 @@ class Extractor {
     m_sx = m_E[0] + 2;
     const size_t slice = size_t(m_sx) * size_t(m_E[1] + 2);
     for (auto& s : m_slices) s.assign(slice, o.outside_value);
+    for (auto& f : m_inside) f.assign(size_t(m_E[0]) * size_t(m_E[1]), 0);
     const size_t plane = size_t(m_E[0]) * size_t(m_E[1]);
     for (int i = 0; i < 2; ++i) {
       m_vx[i].assign(plane, kNone);
@@ -267,11 +268,21 @@ class Extractor {
 
  private:
   std::vector<float>& slice(int ez) { return m_slices[size_t((ez + 1) & 3)]; }
+  // Inside flags of slice ez's effective samples [Ey * Ex].
+  std::vector<uint8_t>& inside(int ez) { return m_inside[size_t((ez + 1) & 3)]; }
   float& at(std::vector<float>& s, int ex, int ey) { return s[size_t(ey + 1) * size_t(m_sx) + size_t(ex + 1)]; }
 
   // Fills the ring slot of effective slice ez in [-1, Ez]; slices are loaded in increasing order
   // (after 0 comes -1).
   void load(int ez) {
+    fill_slice(ez);
+    std::vector<float>& s = slice(ez);
+    std::vector<uint8_t>& flags = inside(ez);
+    for (int ey = 0; ey < m_E[1]; ++ey)
+      for (int ex = 0; ex < m_E[0]; ++ex) flags[size_t(ey) * size_t(m_E[0]) + size_t(ex)] = in(at(s, ex, ey));
+  }
+
+  void fill_slice(int ez) {
     std::vector<float>& s = slice(ez);
     const int Ez = m_E[2];
     if (ez < 0 || ez >= Ez) {
@@ -295,7 +306,8 @@ class Extractor {
           m_pos.push_back(float(m_g.origin[0] + i * m_g.spacing[0]));
           m_pos.push_back(float(m_g.origin[1] + j * m_g.spacing[1]));
           m_pos.push_back(z);
-          m_idx.push_back(uint32_t(j) * uint32_t(nx) + uint32_t(i));
+          // Offset of the sample in the padded slice storage (see at()).
+          m_idx.push_back(uint32_t(j - m_lo + 1) * uint32_t(m_sx) + uint32_t(i - m_lo + 1));
         }
       m_val.resize(m_idx.size());
       const double t = now_seconds();
@@ -303,11 +315,10 @@ class Extractor {
       m_field_seconds += now_seconds() - t;
       m_evaluated += int64_t(m_idx.size());
       for (size_t q = 0; q < m_idx.size(); ++q) {
-        const int i = int(m_idx[q] % uint32_t(nx)), j = int(m_idx[q] / uint32_t(nx));
         const float v = m_val[q];
         if (v > m_max) m_max = v;
         // NaN counts as outside.
-        at(s, i - m_lo, j - m_lo) = std::isnan(v) ? m_o.outside_value : v;
+        s[m_idx[q]] = std::isnan(v) ? m_o.outside_value : v;
       }
     }
     if (!m_o.close_boundary) {
@@ -368,42 +379,29 @@ class Extractor {
     const int Ex = m_E[0], Ey = m_E[1];
     std::vector<uint32_t>& vx = m_vx[xy ? (ez == 0 ? 0 : 1) : 0];
     std::vector<uint32_t>& vy = m_vy[xy ? (ez == 0 ? 0 : 1) : 0];
-    std::vector<float>& s = slice(ez);
-    std::vector<float>* s1 = z ? &slice(ez + 1) : nullptr;
+    const uint8_t* f0 = inside(ez).data();
+    const uint8_t* f1 = z ? inside(ez + 1).data() : nullptr;
     std::vector<uint32_t> row_count(size_t(Ey) + 1, 0);
     ThreadPool& pool = ThreadPool::global();
+    // Slots of uncut edges keep stale values: the table only ever reads cut edges.
     auto row = [&](int ey, bool write, uint32_t next) {
       uint32_t count = 0;
+      const size_t r = size_t(ey) * size_t(Ex);
       for (int ex = 0; ex < Ex; ++ex) {
-        const bool i0 = in(at(s, ex, ey));
+        const uint8_t i0 = f0[r + size_t(ex)];
         if (xy) {
-          if (ex + 1 < Ex) {
-            uint32_t& slot = vx[size_t(ey) * size_t(Ex) + size_t(ex)];
-            if (i0 != in(at(s, ex + 1, ey))) {
-              if (write) emit_vertex(ex, ey, ez, 0, slot = next++);
-              ++count;
-            } else if (write) {
-              slot = kNone;
-            }
+          if (ex + 1 < Ex && i0 != f0[r + size_t(ex) + 1]) {
+            if (write) emit_vertex(ex, ey, ez, 0, vx[r + size_t(ex)] = next++);
+            ++count;
           }
-          if (ey + 1 < Ey) {
-            uint32_t& slot = vy[size_t(ey) * size_t(Ex) + size_t(ex)];
-            if (i0 != in(at(s, ex, ey + 1))) {
-              if (write) emit_vertex(ex, ey, ez, 1, slot = next++);
-              ++count;
-            } else if (write) {
-              slot = kNone;
-            }
+          if (ey + 1 < Ey && i0 != f0[r + size_t(Ex) + size_t(ex)]) {
+            if (write) emit_vertex(ex, ey, ez, 1, vy[r + size_t(ex)] = next++);
+            ++count;
           }
         }
-        if (z) {
-          uint32_t& slot = m_vz[size_t(ey) * size_t(Ex) + size_t(ex)];
-          if (i0 != in(at(*s1, ex, ey))) {
-            if (write) emit_vertex(ex, ey, ez, 2, slot = next++);
-            ++count;
-          } else if (write) {
-            slot = kNone;
-          }
+        if (z && i0 != f1[r + size_t(ex)]) {
+          if (write) emit_vertex(ex, ey, ez, 2, m_vz[r + size_t(ex)] = next++);
+          ++count;
         }
       }
       return count;
@@ -432,8 +430,8 @@ class Extractor {
   void make_triangles(int ez) {
     const int Ex = m_E[0], Ey = m_E[1];
     const Table& tab = table();
-    std::vector<float>& s0 = slice(ez);
-    std::vector<float>& s1 = slice(ez + 1);
+    const uint8_t* f0 = inside(ez).data();
+    const uint8_t* f1 = inside(ez + 1).data();
     ThreadPool& pool = ThreadPool::global();
     std::vector<std::vector<uint32_t>> local(size_t(pool.size()));
     pool.parallel_for(
@@ -442,12 +440,12 @@ class Extractor {
           std::vector<uint32_t>& out = local[size_t(tid)];
           for (int64_t ey64 = b; ey64 < e; ++ey64) {
             const int ey = int(ey64);
+            // Corner c = (dx, dy, dz) reads row dy of slice dz.
+            const uint8_t* row[4] = {f0 + size_t(ey) * size_t(Ex), f0 + size_t(ey + 1) * size_t(Ex),
+                                     f1 + size_t(ey) * size_t(Ex), f1 + size_t(ey + 1) * size_t(Ex)};
             for (int ex = 0; ex + 1 < Ex; ++ex) {
               int config = 0;
-              for (int c = 0; c < 8; ++c) {
-                std::vector<float>& s = (c & 4) ? s1 : s0;
-                if (in(at(s, ex + (c & 1), ey + ((c >> 1) & 1)))) config |= 1 << c;
-              }
+              for (int c = 0; c < 8; ++c) config |= row[c >> 1][ex + (c & 1)] << c;
               if (config == 0 || config == 255) continue;
               for (uint8_t edge : tab.tris[size_t(config)]) {
                 const EdgeDef& d = kEdges[edge];
@@ -513,6 +511,7 @@ class Extractor {
   int m_E[3] = {0, 0, 0};
   int m_sx = 0;
   std::array<std::vector<float>, 4> m_slices;    // ring of padded slices ez - 1 .. ez + 2
+  std::array<std::vector<uint8_t>, 4> m_inside;  // their inside flags, unpadded
   std::vector<uint32_t> m_vx[2], m_vy[2], m_vz;  // vertex of each edge: [0] bottom slice, [1] top
   std::vector<uint8_t> m_mask;
   std::vector<float> m_pos, m_val;
