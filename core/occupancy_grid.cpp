@@ -66,7 +66,6 @@ void OccupancyGrid::cell_of(float x, float y, float z, int c, int* cell) const {
 
 void OccupancyGrid::update(const DensityFn& density, float step, uint64_t seed, float decay, float fraction) {
   const int64_t n = cell_count();
-  const int64_t per = cells_per_cascade();
   // Which cells get a fresh density sample this time: all used cells, or a deterministic
   // random subset of them.
   std::vector<int64_t> cells;
@@ -74,9 +73,7 @@ void OccupancyGrid::update(const DensityFn& density, float step, uint64_t seed, 
   std::uniform_real_distribution<float> u01(0.0f, 1.0f);
   cells.reserve(size_t(fraction >= 1.0f ? n : n * fraction * 1.1 + 64));
   for (int64_t i = 0; i < n; ++i) {
-    const int64_t j = i % per;
-    const int c = int(i / per), x = int(j % m_res), y = int((j / m_res) % m_res), z = int(j / (int64_t(m_res) * m_res));
-    if (hidden(x, y, z, c)) continue;
+    if (hidden(i)) continue;
     if (fraction >= 1.0f || u01(pick) < fraction) cells.push_back(i);
   }
   std::vector<float> fresh(size_t(n), 0.0f);
@@ -89,9 +86,8 @@ void OccupancyGrid::update(const DensityFn& density, float step, uint64_t seed, 
     std::mt19937 rng(static_cast<uint32_t>(seed * 2654435761u + uint64_t(begin / chunk)));
     std::uniform_real_distribution<float> u(0.0f, 1.0f);
     for (int64_t k = 0; k < count; ++k) {
-      const int64_t i = cells[size_t(begin + k)];
-      const int64_t j = i % per;
-      const int c = int(i / per), x = int(j % m_res), y = int((j / m_res) % m_res), z = int(j / (int64_t(m_res) * m_res));
+      int c, x, y, z;
+      coords(cells[size_t(begin + k)], &c, &x, &y, &z);
       // Cell-local point in cascade c, mapped into the box: 0.5 + (q - 0.5) * 2^-c.
       const float inv = 1.0f / (float(m_res) * float(1 << c)), half = 0.5f - 0.5f / float(1 << c);
       pos[k * 3 + 0] = half + (x + u(rng)) * inv;
@@ -111,15 +107,10 @@ void OccupancyGrid::update(const DensityFn& density, float step, uint64_t seed, 
 }
 
 void OccupancyGrid::rebuild_bits() {
-  const int64_t per = cells_per_cascade();
-  auto used = [&](int64_t i) {
-    const int64_t j = i % per;
-    return !hidden(int(j % m_res), int((j / m_res) % m_res), int(j / (int64_t(m_res) * m_res)), int(i / per));
-  };
   double sum = 0;
   int64_t n_used = 0;
   for (int64_t i = 0; i < cell_count(); ++i)
-    if (m_cascades == 1 || used(i)) {
+    if (m_cascades == 1 || !hidden(i)) {
       sum += m_values[size_t(i)];
       ++n_used;
     }
@@ -128,7 +119,7 @@ void OccupancyGrid::rebuild_bits() {
   std::fill(m_bits.begin(), m_bits.end(), 0);
   bool any = false;
   for (int64_t i = 0; i < cell_count(); ++i)
-    if (m_values[size_t(i)] > m_threshold && (m_cascades == 1 || used(i))) {
+    if (m_values[size_t(i)] > m_threshold && (m_cascades == 1 || !hidden(i))) {
       m_bits[size_t(i >> 6)] |= uint64_t(1) << (i & 63);
       any = true;
     }

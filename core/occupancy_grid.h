@@ -69,8 +69,21 @@ class OccupancyGrid {
 
  private:
   int64_t index(int x, int y, int z, int c) const { return ((int64_t(c) * m_res + z) * m_res + y) * m_res + x; }
+  // Cell i of values(): cascade and coordinates.
+  void coords(int64_t i, int* c, int* x, int* y, int* z) const {
+    const int64_t per = cells_per_cascade(), j = i % per;
+    *c = int(i / per);
+    *x = int(j % m_res);
+    *y = int((j / m_res) % m_res);
+    *z = int(j / (int64_t(m_res) * m_res));
+  }
   // Whether a cell of cascade c lies under cascade c + 1 (never looked up).
   bool hidden(int x, int y, int z, int c) const;
+  bool hidden(int64_t i) const {
+    int c, x, y, z;
+    coords(i, &c, &x, &y, &z);
+    return hidden(x, y, z, c);
+  }
   void cell_of(float x, float y, float z, int c, int* cell) const;
   void rebuild_bits();
 
