@@ -36,7 +36,8 @@ class Reader {
   std::vector<float> floats(uint64_t count, const char* field) {
     if (count > (m_n - m_pos) / sizeof(float)) fail(field, "truncated: the file ends inside this section");
     std::vector<float> v(static_cast<size_t>(count));
-    std::memcpy(v.data(), m_d + m_pos, size_t(count) * sizeof(float));
+    // An empty section has no destination (memcpy to null is undefined even for 0 bytes).
+    if (count > 0) std::memcpy(v.data(), m_d + m_pos, size_t(count) * sizeof(float));
     m_pos += size_t(count) * sizeof(float);
     return v;
   }
