@@ -22,7 +22,7 @@ namespace {
 
 struct FitImageArgs {
   std::string image, out_dir = "fit_image_out", encoding = "pe", loss = "l2";
-  std::string precision = precision_name(ImageFitConfig().precision);
+  std::string precision;  // empty: the per-encoding default
   int pe = 6, hidden = 0, layers = -1, width = -1, threads = 0;
   int64_t iters = 10000, batch = -1, log_every = 0;
   double seconds = 0, lr = 0, huber_delta = 0.1;
@@ -71,7 +71,7 @@ RunResult run_one(const FitImageArgs& a, FitEncoding enc, const ImageF& target, 
   cfg.lr = float(a.lr);
   cfg.batch = a.batch;
   cfg.seed = a.seed;
-  cfg.precision = precision_from_string(a.precision, "precision");
+  if (!a.precision.empty()) cfg.precision = precision_from_string(a.precision, "precision");
   if (a.loss == "huber") {
     cfg.loss.type = LossType::kHuber;
     cfg.loss.huber_delta = float(a.huber_delta);
@@ -150,8 +150,9 @@ Action add_fit_image_command(CLI::App& root) {
   CLI::App* sub = root.add_subcommand(
       "fit-image",
       "The 2D image-fitting exercise: fit IMAGE with a coordinate MLP, pixel (x, y) -> RGB. Defaults: none/pe on the "
-      "image resized to 128 px wide, MLP 3 hidden layers x 128, lr 1e-3, full batch; hash on the full image, "
-      "16 levels x 2 features, 2^20 rows, MLP 2 x 64, lr 1e-2, batches of 2^16 random pixels. EXR input is linear: "
+      "image resized to 128 px wide, MLP 3 hidden layers x 128 with bf16 products (where the CPU has avx512_bf16), "
+      "lr 1e-3, full batch; hash on the full image, 16 levels x 2 features, 2^20 rows, MLP 2 x 64 in fp32, lr 1e-2, "
+      "batches of 2^16 random pixels. EXR input is linear: "
       "divided by its maximum when that exceeds 1, PSNR reported on that [0, 1] scale, PNGs shown with gamma 1/2.2.");
   auto a = std::make_shared<FitImageArgs>();
   sub->add_option("IMAGE", a->image, "PNG, JPEG or EXR image")->required();
@@ -173,9 +174,8 @@ Action add_fit_image_command(CLI::App& root) {
   sub->add_option("--seed", a->seed, "Seed of the initialisation and the batch sampling")->capture_default_str();
   sub->add_option("--precision", a->precision,
                   "MLP matrix products: fp32, or bf16 (bf16 dot products with fp32 accumulation; needs avx512_bf16, "
-                  "else runs fp32)")
-      ->check(CLI::IsMember({"fp32", "bf16"}))
-      ->capture_default_str();
+                  "else runs fp32). Default: bf16 for none/pe, fp32 for hash")
+      ->check(CLI::IsMember({"fp32", "bf16"}));
   sub->add_option("--loss", a->loss, "l2 | huber")->check(CLI::IsMember({"l2", "huber"}))->capture_default_str();
   sub->add_option("--huber-delta", a->huber_delta, "Huber delta")->check(CLI::PositiveNumber)->capture_default_str();
   sub->add_option("--log-every", a->log_every, "Iterations between metrics.csv rows (default: iters/200, 25 for mini-batch)")

@@ -30,6 +30,7 @@ ImageFitConfig with_defaults(ImageFitConfig c) {
   if (c.layers < 0) c.layers = hash ? 2 : 3;
   if (c.lr <= 0) c.lr = hash ? 1e-2f : 1e-3f;
   if (c.batch < 0) c.batch = hash ? (int64_t(1) << 16) : 0;
+  if (!c.precision) c.precision = hash ? Precision::kFp32 : Precision::kBf16;
   return c;
 }
 
@@ -61,7 +62,7 @@ nlohmann::json ImageFitConfig::to_json() const {
           {"lr", lr},
           {"batch", batch},
           {"seed", seed},
-          {"precision", precision_name(precision)},
+          {"precision", precision ? precision_name(*precision) : "default"},
           {"loss", pleno::to_json(loss)},
           {"hash", {{"levels", hash_levels}, {"features", hash_features}, {"log2_size", hash_log2_size},
                     {"base", hash_base}, {"finest", hash_finest}}}};
@@ -124,7 +125,7 @@ ImageFitter::ImageFitter(const ImageF& target, const ImageFitConfig& config)
                        {"n_neurons", m_cfg.hidden},
                        {"n_hidden_layers", m_cfg.layers},
                        {"output_activation", "sigmoid"},
-                       {"precision", precision_name(m_cfg.precision)}});
+                       {"precision", precision_name(*m_cfg.precision)}});
   const size_t ne = m_encoding ? m_encoding->n_params() : 0;
   m_params.assign(ne + m_mlp->n_params(), 0.0f);
   m_grads.assign(m_params.size(), 0.0f);

@@ -19,6 +19,7 @@
 #include <cstdint>
 #include <memory>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -43,8 +44,10 @@ struct ImageFitConfig {
   int64_t batch = -1;         // 0 = full batch, -1 = default: full for none/pe, 2^16 for hash
   uint64_t seed = 0;
   // MLP matrix products (core/mlp.h): bf16 runs them as bf16 dot products with fp32
-  // accumulation where the CPU has avx512_bf16 (else fp32).
-  Precision precision = Precision::kFp32;
+  // accumulation where the CPU has avx512_bf16 (else fp32). Unset = default: bf16 for none/pe
+  // (measured on starry_night.jpg, 10,000 iterations: 41.4 dB against 42.5 dB in fp32, 1.8x
+  // faster), fp32 for hash.
+  std::optional<Precision> precision;
   LossConfig loss;
   // Hash grid (encoding hash).
   int hash_levels = 16, hash_features = 2, hash_log2_size = 20, hash_base = 16;

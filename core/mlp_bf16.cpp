@@ -29,7 +29,8 @@ float from_bf16(uint16_t h) {
 bool available() {
 #if defined(PLENO_MLP_BF16_KERNELS)
   static const bool ok = __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512bw") &&
-                         __builtin_cpu_supports("avx512vl") && __builtin_cpu_supports("avx512bf16");
+                         __builtin_cpu_supports("avx512vl") && __builtin_cpu_supports("avx512bf16") &&
+                         __builtin_cpu_supports("bmi2");
   return ok;
 #else
   return false;
@@ -115,11 +116,11 @@ void backward_tile(const Shape&, const PackedWeights&, const float*, const float
 // available() said so. Only raw pointers and intrinsics are used in this region, so no inline
 // library function is instantiated with the wider target.
 #if defined(__clang__)
-#pragma clang attribute push(__attribute__((target("avx2,fma,avx512f,avx512bw,avx512vl,avx512dq,avx512bf16"))), \
+#pragma clang attribute push(__attribute__((target("avx2,fma,bmi2,avx512f,avx512bw,avx512vl,avx512dq,avx512bf16"))), \
                              apply_to = function)
 #else
 #pragma GCC push_options
-#pragma GCC target("avx2,fma,avx512f,avx512bw,avx512vl,avx512dq,avx512bf16")
+#pragma GCC target("avx2,fma,bmi2,avx512f,avx512bw,avx512vl,avx512dq,avx512bf16")
 #endif
 
 namespace {

@@ -34,7 +34,7 @@ constexpr int kTileRows = 96;
 inline int even(int n) { return n + (n & 1); }
 
 // True when this binary has the kernels (x86-64 GCC/Clang) and the CPU reports avx512f,
-// avx512bw, avx512vl and avx512_bf16 (checked once, at run time: a portable build works too).
+// avx512bw, avx512vl, avx512_bf16 and bmi2 (checked once, at run time: a portable build works too).
 bool available();
 
 // Round to nearest even, NaN kept NaN (the scalar conversion used for weights).

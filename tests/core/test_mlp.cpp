@@ -13,6 +13,7 @@
 #include <random>
 
 #include "core/error.h"
+#include "core/image_fit.h"
 #include "core/mlp_bf16.h"
 #include "core/thread_pool.h"
 
@@ -436,6 +437,32 @@ TEST(MlpBf16, DiffersFromFp32ByRoundingOnlyAndIsDeterministic) {
     EXPECT_EQ(0, std::memcmp(c.y.data(), d.y.data(), sizeof(float) * c.y.size())) << threads;
   }
   ThreadPool::set_global_threads(0);
+}
+
+// Mixed precision has to train as well as fp32, not just compute close values: fit a pattern
+// of a few pixels' period (positional encoding, 2 x 64 MLP, Adam) both ways.
+TEST(MlpBf16, TrainsAsWellAsFp32) {
+  PLENO_REQUIRE_BF16();
+  ImageF target(48, 40, 3);
+  for (int y = 0; y < target.height; ++y)
+    for (int x = 0; x < target.width; ++x)
+      for (int c = 0; c < 3; ++c)
+        target.at(x, y, c) = 0.5f + 0.4f * std::sin(0.9f * x * (c + 1) * 0.3f + 0.7f * y + 0.05f * x * y);
+  double psnr[2], start = 0;
+  for (int b = 0; b < 2; ++b) {
+    ImageFitConfig c;
+    c.hidden = 64;
+    c.layers = 2;
+    c.lr = 5e-3f;
+    c.precision = b ? Precision::kBf16 : Precision::kFp32;
+    ImageFitter f(target, c);
+    ASSERT_EQ(f.mlp_precision(), c.precision);
+    start = f.evaluate_psnr();
+    for (int i = 0; i < 300; ++i) f.step();
+    psnr[b] = f.evaluate_psnr();
+  }
+  EXPECT_GT(psnr[0], start + 8.0) << "fp32 " << psnr[0] << " from " << start;
+  EXPECT_NEAR(psnr[1], psnr[0], 1.5) << "bf16 " << psnr[1] << " fp32 " << psnr[0];
 }
 
 TEST(MlpBf16, PrecisionConfigIsValidatedAndDefaultsToFp32) {
