@@ -7,6 +7,7 @@
 #include <benchmark/benchmark.h>
 
 #include <cmath>
+#include <ctime>
 #include <random>
 #include <vector>
 
@@ -22,10 +23,19 @@ constexpr int64_t kBatch = 1 << 18;
 using bench::ray_points;
 using bench::uniform_points;
 
+double process_cpu_seconds() {
+  timespec ts;
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+  return ts.tv_sec + 1e-9 * ts.tv_nsec;
+}
+
+// points/s_cpu: points per CPU-second of this process x threads, what the run reaches with the
+// cores to itself (the machine is shared; equal to points/s on a quiet one).
 void set_counters(benchmark::State& state, const Module& m, int64_t lookups_per_point, int bytes_per_lookup,
-                  bool read_write) {
+                  bool read_write, double cpu0) {
   const double pts = double(state.iterations()) * kBatch;
   state.counters["points/s"] = benchmark::Counter(pts, benchmark::Counter::kIsRate);
+  state.counters["points/s_cpu"] = pts / (process_cpu_seconds() - cpu0) * ThreadPool::global().size();
   if (lookups_per_point > 0) {
     state.counters["lookups/s"] = benchmark::Counter(pts * lookups_per_point, benchmark::Counter::kIsRate);
     state.counters["table_bytes/s"] =
@@ -53,43 +63,47 @@ struct HashSetup {
 void BM_HashGridForward(benchmark::State& state, bool rays) {
   ThreadPool::set_global_threads(int(state.range(0)));
   HashSetup s(rays);
+  const double cpu0 = process_cpu_seconds();
   for (auto _ : state) {
     s.m->forward(s.x.data(), kBatch, s.params.data(), s.y.data(), false);
     benchmark::DoNotOptimize(s.y.data());
   }
-  set_counters(state, *s.m, s.lookups(), 2 * 4, false);
+  set_counters(state, *s.m, s.lookups(), 2 * 4, false, cpu0);
 }
 
 void BM_HashGridBackward(benchmark::State& state, bool rays) {
   ThreadPool::set_global_threads(int(state.range(0)));
   HashSetup s(rays);
+  const double cpu0 = process_cpu_seconds();
   for (auto _ : state) {
     s.m->backward(nullptr, s.x.data(), kBatch, s.params.data(), s.dy.data(), s.grad.data(), nullptr);
     benchmark::DoNotOptimize(s.grad.data());
   }
-  set_counters(state, *s.m, s.lookups(), 2 * 4, true);
+  set_counters(state, *s.m, s.lookups(), 2 * 4, true, cpu0);
 }
 
 void BM_HashGridForwardBackward(benchmark::State& state, bool rays) {
   ThreadPool::set_global_threads(int(state.range(0)));
   HashSetup s(rays);
+  const double cpu0 = process_cpu_seconds();
   for (auto _ : state) {
     auto ctx = s.m->forward(s.x.data(), kBatch, s.params.data(), s.y.data(), true);
     s.m->backward(ctx.get(), s.x.data(), kBatch, s.params.data(), s.dy.data(), s.grad.data(), nullptr);
     benchmark::DoNotOptimize(s.grad.data());
   }
-  set_counters(state, *s.m, 2 * s.lookups(), 2 * 4, false);
+  set_counters(state, *s.m, 2 * s.lookups(), 2 * 4, false, cpu0);
 }
 
 void BM_HashGridInputGradient(benchmark::State& state) {
   ThreadPool::set_global_threads(int(state.range(0)));
   HashSetup s(false);
   std::vector<float> dx(size_t(kBatch) * 3);
+  const double cpu0 = process_cpu_seconds();
   for (auto _ : state) {
     s.m->backward(nullptr, s.x.data(), kBatch, s.params.data(), s.dy.data(), nullptr, dx.data());
     benchmark::DoNotOptimize(dx.data());
   }
-  set_counters(state, *s.m, s.lookups(), 2 * 4, false);
+  set_counters(state, *s.m, s.lookups(), 2 * 4, false, cpu0);
 }
 
 void BM_Paramless(benchmark::State& state, nlohmann::json cfg, bool backward) {
@@ -99,6 +113,7 @@ void BM_Paramless(benchmark::State& state, nlohmann::json cfg, bool backward) {
   m->random_inputs(xd.data(), kBatch, 5);
   std::vector<float> x(xd.begin(), xd.end()), y(size_t(kBatch) * m->n_outputs()), dx(x.size());
   std::vector<float> dy = uniform_points(kBatch, m->n_outputs(), 6);
+  const double cpu0 = process_cpu_seconds();
   for (auto _ : state) {
     if (backward)
       m->backward(nullptr, x.data(), kBatch, nullptr, dy.data(), nullptr, dx.data());
@@ -106,7 +121,7 @@ void BM_Paramless(benchmark::State& state, nlohmann::json cfg, bool backward) {
       m->forward(x.data(), kBatch, nullptr, y.data(), false);
     benchmark::ClobberMemory();
   }
-  set_counters(state, *m, 0, 0, false);
+  set_counters(state, *m, 0, 0, false, cpu0);
   state.counters["out_floats/s"] =
       benchmark::Counter(double(state.iterations()) * kBatch * m->n_outputs(), benchmark::Counter::kIsRate);
 }
