@@ -101,6 +101,7 @@ std::vector<GltfCamera> dataset_cameras(const Dataset& data) {
       c.yfov = 2.0 * std::atan(0.5 * v.height() / v.intrinsics.fy);
       c.aspect = double(v.width()) / v.height();
       c.znear = 0.01 * data.aabb.sizes().maxCoeff();
+      c.zfar = 100 * data.aabb.sizes().maxCoeff();
       cams.push_back(c);
     }
   return cams;

@@ -75,6 +75,7 @@ struct GltfCamera {
   double yfov = 0.6911;         // vertical field of view, radians
   double aspect = 1.0;          // width / height
   double znear = 0.01;          // world units
+  double zfar = 1000.0;         // world units, > znear (glTF requires a finite far plane > znear when given)
 };
 
 struct GlbOptions {

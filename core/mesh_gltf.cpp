@@ -142,6 +142,9 @@ void write_glb(const std::string& path, const Mesh& mesh, const GlbOptions& opti
     cam.perspective.yfov = gc.yfov;
     cam.perspective.aspectRatio = gc.aspect;
     cam.perspective.znear = gc.znear;
+    if (!(gc.znear > 0) || !(gc.zfar > gc.znear) || !(gc.yfov > 0) || !(gc.aspect > 0))
+      throw_error(path, "camera " + gc.name, "expected yfov > 0, aspect > 0 and 0 < znear < zfar");
+    cam.perspective.zfar = gc.zfar;
     model.cameras.push_back(cam);
     tinygltf::Node n;
     n.name = gc.name.empty() ? "camera_" + std::to_string(c) : gc.name;
@@ -316,6 +319,7 @@ GlbContents read_glb(const std::string& path) {
       gc.yfov = c.perspective.yfov;
       gc.aspect = c.perspective.aspectRatio;
       gc.znear = c.perspective.znear;
+      gc.zfar = c.perspective.zfar;
       out.cameras.push_back(gc);
     }
     for (int ch : n.children) visit(ch, t, depth + 1);

@@ -158,6 +158,8 @@ TEST(MeshIo, GlbRoundTripWithCameras) {
     EXPECT_EQ(r.cameras[i].name, o.cameras[i].name);
     EXPECT_NEAR(r.cameras[i].yfov, o.cameras[i].yfov, 1e-12);
     EXPECT_NEAR(r.cameras[i].aspect, 1.5, 1e-12);
+    EXPECT_NEAR(r.cameras[i].znear, o.cameras[i].znear, 1e-12);
+    EXPECT_NEAR(r.cameras[i].zfar, o.cameras[i].zfar, 1e-9);
     EXPECT_LT((r.cameras[i].c2w - o.cameras[i].c2w).cwiseAbs().maxCoeff(), 1e-9) << i;
   }
 }
@@ -184,7 +186,10 @@ TEST(MeshIo, GlbIsValidForTinygltfAndYUp) {
   EXPECT_EQ(model.accessors[size_t(prim.indices)].count, size_t(m.indices.size()));
   EXPECT_EQ(model.accessors[size_t(prim.attributes.at("POSITION"))].minValues.size(), 3u);
   EXPECT_EQ(model.cameras.size(), 3u);
-  for (const auto& c : model.cameras) EXPECT_EQ(c.type, "perspective");
+  for (const auto& c : model.cameras) {
+    EXPECT_EQ(c.type, "perspective");
+    EXPECT_GT(c.perspective.zfar, c.perspective.znear);  // the glTF spec's rule for a given zfar
+  }
   // The root node turns Pleno's z-up world into glTF's y-up one: world +z becomes +y.
   ASSERT_EQ(model.scenes.at(0).nodes.size(), 1u);
   const tinygltf::Node& root = model.nodes[size_t(model.scenes[0].nodes[0])];
