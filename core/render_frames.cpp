@@ -126,7 +126,7 @@ bool is_frame_file(const std::string& name) {
 }
 
 // Prepares the frame folder: checks or writes the manifest; removes old frames on overwrite.
-void prepare_folder(const std::string& dir, const json& manifest, bool overwrite) {
+void prepare_folder(const std::string& dir, const json& manifest, bool overwrite, bool restart_if_different) {
   std::error_code ec;
   if (fs::exists(dir, ec) && !fs::is_directory(dir, ec))
     throw_error(dir, "", "exists and is not a folder; expected a folder for the frames (or an .mp4 name)");
@@ -136,21 +136,31 @@ void prepare_folder(const std::string& dir, const json& manifest, bool overwrite
   int existing = 0;
   for (const auto& e : fs::directory_iterator(dir, ec))
     if (is_frame_file(e.path().filename().string())) ++existing;
-  if (overwrite) {
+  auto remove_frames = [&] {
     for (const auto& e : fs::directory_iterator(dir, ec))
       if (is_frame_file(e.path().filename().string())) fs::remove(e.path(), ec);
+  };
+  if (overwrite) {
+    remove_frames();
   } else if (fs::exists(mpath, ec)) {
     json have;
     try {
       have = json::parse(read_file_text(mpath));
     } catch (const json::exception& e) {
-      throw_error(mpath, "", std::string("invalid JSON: ") + e.what() + "; pass --overwrite to start again");
+      if (!restart_if_different)
+        throw_error(mpath, "", std::string("invalid JSON: ") + e.what() + "; pass --overwrite to start again");
     }
     const std::string diff = manifest_difference(have, manifest);
-    if (!diff.empty())
+    if (!diff.empty() && restart_if_different) {
+      log_info(dir + ": holds frames of a different render (" + diff + "); starting over");
+      remove_frames();
+    } else if (!diff.empty()) {
       throw_error(dir, "",
                   "holds frames of a different render (" + diff +
                       "); pass --overwrite to replace them or choose another output");
+    }
+  } else if (existing > 0 && restart_if_different) {
+    remove_frames();
   } else if (existing > 0) {
     throw_error(dir, "",
                 std::to_string(existing) +
@@ -282,13 +292,23 @@ const char* frame_mode_name(FrameMode mode) {
 std::vector<Eigen::Vector2d> subpixel_offsets(int spp) {
   std::vector<Eigen::Vector2d> out;
   if (spp <= 1) return {Eigen::Vector2d(0, 0)};
-  // R2 sequence (Roberts): the plastic constant's powers give a low-discrepancy 2D pattern.
+  const int m = int(std::lround(std::sqrt(double(spp))));
+  if (m * m == spp) {
+    // A square count: the centres of an m x m grid of sub-pixels.
+    for (int j = 0; j < m; ++j)
+      for (int i = 0; i < m; ++i) out.emplace_back((i + 0.5) / m - 0.5, (j + 0.5) / m - 0.5);
+    return out;
+  }
+  // Otherwise the R2 sequence (Roberts; the plastic constant's powers give a low-discrepancy 2D
+  // pattern), moved so its mean is the pixel centre: an uncentred set would shift the picture.
   const double g = 1.32471795724474602596;
   const double a1 = 1.0 / g, a2 = 1.0 / (g * g);
+  Eigen::Vector2d mean(0, 0);
   for (int k = 0; k < spp; ++k) {
-    const double x = std::fmod(0.5 + a1 * k, 1.0), y = std::fmod(0.5 + a2 * k, 1.0);
-    out.emplace_back(x - 0.5, y - 0.5);
+    out.emplace_back(std::fmod(0.5 + a1 * k, 1.0) - 0.5, std::fmod(0.5 + a2 * k, 1.0) - 0.5);
+    mean += out.back() / spp;
   }
+  for (Eigen::Vector2d& o : out) o = (o - mean).cwiseMax(-0.5).cwiseMin(0.4999999);
   return out;
 }
 
@@ -389,7 +409,7 @@ RenderResult run_render_job(const NerfModel& model, const RenderJob& job,
   const FrameFileFormat format = video ? FrameFileFormat::kPng : job.format;
   const std::vector<FrameMode> modes = written_modes(job);
   const int total = job.frames > 0 ? job.frames : path_frame_count(job.path, job.fps);
-  prepare_folder(dir, manifest_of(model, job, total, video), job.overwrite);
+  prepare_folder(dir, manifest_of(model, job, total, video), job.overwrite, job.restart_if_different);
 
   const PathSpline spline(job.path);
   FrameOptions fo;

@@ -3,7 +3,8 @@
 // `pleno render` and the viewer's Render-video button.
 //
 // One frame = spp renders of NerfModel::render with the principal point shifted by a sub-pixel
-// offset (a deterministic R2 low-discrepancy pattern; spp 1 renders the pixel centres), averaged.
+// offset, averaged: the centres of an m x m sub-pixel grid when spp = m^2, else a deterministic
+// R2 low-discrepancy pattern centred on the pixel; spp 1 renders the pixel centres.
 // Frames are rendered on black (premultiplied colour) and composited on the background after,
 // so one render gives both the PNG/video colour and the EXR channels.
 //
@@ -21,7 +22,8 @@
 // Resume: frames are written atomically, and a folder holds a manifest (render.json: size,
 // frame count, spp, modes, format, background, checksums of the path and of the model). A job
 // whose manifest matches skips every frame whose files all exist; a different manifest (or
-// frame files without one) is refused unless `overwrite`. A video renders its frames into the
+// frame files without one) is refused unless `overwrite` or `restart_if_different` (the viewer:
+// a changed path starts over, an unchanged one resumes). A video renders its frames into the
 // sibling cache folder OUT.mp4.frames/ (PNG, resumable the same way), encodes them when all are
 // there, and removes the cache unless keep_frames.
 #include <Eigen/Core>
@@ -45,7 +47,7 @@ enum class FrameMode { kRgb, kDepth, kOpacity, kNormals };
 std::vector<FrameMode> parse_frame_modes(const std::string& list);
 const char* frame_mode_name(FrameMode mode);
 
-// Sub-pixel offsets in [-0.5, 0.5)^2 of spp samples; spp 1 -> {(0, 0)}.
+// Sub-pixel offsets in [-0.5, 0.5)^2 of spp samples, mean (0, 0); spp 1 -> {(0, 0)}.
 std::vector<Eigen::Vector2d> subpixel_offsets(int spp);
 
 struct FrameOptions {
@@ -82,10 +84,11 @@ struct RenderJob {
   FrameFileFormat format = FrameFileFormat::kPng;
   bool half = false;  // EXR half floats
   Eigen::Vector3f background{1, 1, 1};
-  double depth_scale = 1000;  // PNG depth value per world unit
-  bool overwrite = false;     // re-render everything (removes earlier frames of this folder)
-  bool keep_frames = false;   // video: keep the frame cache after encoding
-  VideoOptions video;         // fps is taken from the job
+  double depth_scale = 1000;          // PNG depth value per world unit
+  bool overwrite = false;             // re-render everything (removes earlier frames of this folder)
+  bool restart_if_different = false;  // a folder of another render is cleared instead of refused
+  bool keep_frames = false;           // video: keep the frame cache after encoding
+  VideoOptions video;                 // fps is taken from the job
 };
 
 struct RenderProgress {
