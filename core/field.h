@@ -17,6 +17,20 @@ struct FieldContext {
   virtual ~FieldContext() = default;
 };
 
+// How a model places the samples of a ray for this field (read from the field's config).
+struct FieldSampling {
+  // n_coarse == 0: march the occupancy grid with a fixed step (ngp).
+  // n_coarse > 0: hierarchical sampling (NeRF): n_coarse stratified samples over the ray's
+  // interval in the scene box, evaluated by a second, coarse copy of the network; then n_fine
+  // samples drawn by inverse CDF from the coarse weights, merged with the coarse boundaries and
+  // evaluated by the (fine) network. No occupancy grid.
+  int n_coarse = 0, n_fine = 0;
+  float pdf_epsilon = 0;  // added to every coarse weight before the inverse CDF (NeRF: 1e-5)
+
+  bool hierarchical() const { return n_coarse > 0; }
+  int evaluations_per_ray() const { return hierarchical() ? 2 * n_coarse + n_fine : 0; }  // coarse + fine nets
+};
+
 class Field {
  public:
   virtual ~Field() = default;
@@ -26,6 +40,7 @@ class Field {
   virtual void init_params(float* params, uint64_t seed) const = 0;
   // Whether colour depends on the direction (false when the config turns it off).
   virtual bool view_dependent() const = 0;
+  virtual FieldSampling sampling() const { return {}; }
 
   // pos [n, 3] in [0, 1]^3, dir [n, 3] unit; writes sigma [n] (>= 0, finite) and rgb [n, 3].
   virtual std::unique_ptr<FieldContext> forward(const float* pos, const float* dir, int64_t n, const float* params,
@@ -35,14 +50,27 @@ class Field {
                         const float* d_sigma, const float* d_rgb, float* d_params) const = 0;
   // Density only (occupancy-grid updates, density slices, meshing): pos [n, 3] -> sigma [n].
   virtual void density(const float* pos, int64_t n, const float* params, float* sigma) const = 0;
+  // Plain double-precision forward from the modules' references: what the fp32 forward and
+  // the finite-difference gradient check (tests/core/test_gradients.cpp) are measured against.
+  virtual void forward_reference(const double* pos, const double* dir, int64_t n, const double* params, double* sigma,
+                                 double* rgb) const = 0;
 };
 
-// {"type": "ngp", ...} (hash grid + SH + two small MLPs, instant-ngp's recipe). Throws pleno::Error
-// naming the field on bad config.
+// {"type": "ngp" | "nerf", ...}: ngp is the hash grid + SH + two small MLPs (instant-ngp's
+// recipe, core/ngp_field.cpp); nerf the original positional-encoding MLP (core/nerf_field.cpp).
+// Throws pleno::Error naming the field on bad config.
 std::unique_ptr<Field> make_field(const nlohmann::json& config);
 // The default config of a model name (one of field_models()).
 nlohmann::json default_field_config(const std::string& model);
 // The model names make_field/default_field_config know, for the CLI and the viewer.
 std::vector<std::string> field_models();
+// Small configurations of every field type for the gradient check.
+std::vector<nlohmann::json> registered_field_configs();
+
+// The field files' factories and defaults; the registry (core/field.cpp) dispatches to them.
+std::unique_ptr<Field> make_ngp_field(const nlohmann::json& config);
+nlohmann::json ngp_default_config();
+std::unique_ptr<Field> make_nerf_field(const nlohmann::json& config);
+nlohmann::json nerf_default_config();
 
 }  // namespace pleno

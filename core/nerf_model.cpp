@@ -6,6 +6,7 @@
 
 #include "core/error.h"
 #include "core/rays.h"
+#include "core/sampler.h"
 #include "core/thread_pool.h"
 #include "core/volume_renderer.h"
 
@@ -13,7 +14,10 @@ namespace pleno {
 
 NerfModel::NerfModel(const nlohmann::json& field_config, const Eigen::AlignedBox3d& aabb, int occupancy_resolution,
                      int occupancy_cascades)
-    : m_field(make_field(field_config)), m_aabb(aabb), m_grid(occupancy_resolution, occupancy_cascades) {
+    : m_field(make_field(field_config)),
+      m_sampling(m_field->sampling()),
+      m_aabb(aabb),
+      m_grid(m_sampling.hierarchical() ? 1 : occupancy_resolution, m_sampling.hierarchical() ? 1 : occupancy_cascades) {
   if (aabb.isEmpty() || !(aabb.sizes().minCoeff() > 0)) throw Error(error_text("", "aabb", "expected a non-empty scene box"));
   m_box = aabb.cast<float>();
   m_min = aabb.min().cast<float>();
@@ -21,12 +25,13 @@ NerfModel::NerfModel(const nlohmann::json& field_config, const Eigen::AlignedBox
   // sqrt(3) / 1024 of the inner cube's side (the whole box with one cascade), as instant-ngp.
   m_step = float(std::sqrt(3.0) / 1024.0 * aabb.sizes().maxCoeff() / double(1 << (m_grid.cascades() - 1)));
   m_cone = m_grid.cascades() > 1 ? 1.0f / 256.0f : 0.0f;
-  m_params.assign(m_field->n_params(), 0.0f);
-  m_field->init_params(m_params.data(), 1);
+  m_params.assign(m_field->n_params() * (hierarchical() ? 2 : 1), 0.0f);
+  init_params(1);
 }
 
 NerfModel::NerfModel(const NerfModel& o)
     : m_field(make_field(o.m_field->config())),
+      m_sampling(o.m_sampling),
       m_aabb(o.m_aabb),
       m_box(o.m_box),
       m_min(o.m_min),
@@ -35,6 +40,25 @@ NerfModel::NerfModel(const NerfModel& o)
       m_cone(o.m_cone),
       m_params(o.m_params),
       m_grid(o.m_grid) {}
+
+std::vector<ParamGroup> NerfModel::param_groups() const {
+  std::vector<ParamGroup> out = m_field->param_groups();
+  if (hierarchical()) {
+    const size_t n = out.size();
+    for (size_t i = 0; i < n; ++i) {
+      ParamGroup g = out[i];
+      g.offset += m_field->n_params();
+      g.name = "coarse." + g.name;
+      out.push_back(g);
+    }
+  }
+  return out;
+}
+
+void NerfModel::init_params(uint64_t seed) {
+  m_field->init_params(m_params.data(), seed);
+  if (hierarchical()) m_field->init_params(m_params.data() + m_field->n_params(), seed + 1000);
+}
 
 Eigen::Vector3f NerfModel::to_unit(const Eigen::Vector3f& p) const { return (p - m_min).cwiseProduct(m_inv_size); }
 
@@ -57,6 +81,7 @@ void NerfModel::density_world(const float* pos_world, int64_t n, float* sigma) c
 }
 
 void NerfModel::update_grid(uint64_t seed, float decay, float fraction) {
+  if (hierarchical()) return;
   m_grid.update([&](const float* pos, int64_t n, float* sigma) { m_field->density(pos, n, m_params.data(), sigma); },
                 m_step, seed, decay, fraction);
 }
@@ -122,6 +147,7 @@ void NerfModel::sample_inputs(const MarchedRays& m, const Eigen::Vector3f* origi
 }
 
 RenderedImage NerfModel::render(const Intrinsics& intr, const Pose& c2w, const RenderOptions& opts) const {
+  if (hierarchical()) return render_hierarchical(intr, c2w, opts);
   const int w = intr.width, h = intr.height;
   RenderedImage out;
   out.rgb = ImageF(w, h, 3);
@@ -162,6 +188,120 @@ RenderedImage NerfModel::render(const Intrinsics& intr, const Pose& c2w, const R
       // Mean hit distance (the composited depth is unnormalised).
       if (out.opacity[size_t(p)] > 0) out.depth[size_t(p)] /= out.opacity[size_t(p)];
       out.samples[size_t(p)] = float(m.count(r));
+    }
+  }
+  return out;
+}
+
+SampleBuffer NerfModel::coarse_samples(const Eigen::Vector3f* origins, const Eigen::Vector3f* dirs, int64_t n,
+                                       float near, bool jitter, uint64_t seed) const {
+  std::vector<RayInterval> iv(static_cast<size_t>(n));
+  ThreadPool::global().parallel_for(
+      n,
+      [&](int64_t b, int64_t e, int) {
+        for (int64_t r = b; r < e; ++r) iv[size_t(r)] = intersect_aabb(origins[r], dirs[r], m_box, near);
+      },
+      256);
+  StratifiedOptions so;
+  so.n_samples = m_sampling.n_coarse;
+  so.jitter = jitter;
+  so.seed = seed;
+  return sample_stratified(iv, so);
+}
+
+SampleBuffer NerfModel::fine_samples(const SampleBuffer& coarse, const float* coarse_weights, bool jitter,
+                                     uint64_t seed) const {
+  // NeRF's pdf: weights + epsilon, normalised per ray (a ray that sees nothing samples uniformly).
+  std::vector<float> w(coarse_weights, coarse_weights + coarse.n_samples());
+  for (float& v : w) v = std::max(0.0f, v) + m_sampling.pdf_epsilon;
+  ImportanceOptions io;
+  io.n_samples = m_sampling.n_fine;
+  io.jitter = jitter;
+  io.seed = seed;
+  io.uniform_mix = 0.0f;
+  return sample_importance(coarse.view(), w.data(), io);
+}
+
+void NerfModel::sample_inputs(const SampleBuffer& sb, const Eigen::Vector3f* origins, const Eigen::Vector3f* dirs,
+                              std::vector<float>* pos, std::vector<float>* sample_dirs) const {
+  const int64_t ns = sb.n_samples();
+  pos->resize(size_t(ns) * 3);
+  sample_dirs->resize(size_t(ns) * 3);
+  float* p_out = pos->data();
+  float* d_out = sample_dirs->data();
+  ThreadPool::global().parallel_for(
+      sb.n_rays(),
+      [&](int64_t b, int64_t e, int) {
+        for (int64_t r = b; r < e; ++r)
+          for (int64_t s = sb.offsets[size_t(r)]; s < sb.offsets[size_t(r) + 1]; ++s) {
+            const Eigen::Vector3f p = to_unit(origins[r] + dirs[r] * sb.t[size_t(s)]);
+            for (int a = 0; a < 3; ++a) {
+              p_out[s * 3 + a] = std::clamp(p[a], 0.0f, 1.0f);
+              d_out[s * 3 + a] = dirs[r][a];
+            }
+          }
+      },
+      64);
+}
+
+RenderedImage NerfModel::render_hierarchical(const Intrinsics& intr, const Pose& c2w, const RenderOptions& opts) const {
+  const int w = intr.width, h = intr.height;
+  RenderedImage out;
+  out.rgb = ImageF(w, h, 3);
+  out.opacity.assign(size_t(w) * h, 0.0f);
+  out.depth.assign(size_t(w) * h, std::numeric_limits<float>::infinity());
+  out.samples.assign(size_t(w) * h, 0.0f);
+  const int64_t n_pixels = int64_t(w) * h;
+  // Each ray costs 2 n_coarse + n_fine network evaluations: batches of rays small enough that
+  // their samples' buffers stay a few tens of MB.
+  const int64_t batch = std::clamp<int64_t>((int64_t(1) << 18) / std::max(1, m_sampling.evaluations_per_ray()), 1,
+                                            std::max(1, opts.rays_per_batch));
+  CompositeOptions copts;
+  copts.t_stop = opts.transmittance_stop;
+  copts.background = opts.background;
+  std::vector<float> pos, dirs, sigma, rgb, weights, ray_rgb(size_t(batch) * 3);
+  for (int64_t begin = 0; begin < n_pixels; begin += batch) {
+    const int64_t nr = std::min<int64_t>(batch, n_pixels - begin);
+    std::vector<Eigen::Vector3f> origins(static_cast<size_t>(nr)), ray_dirs(static_cast<size_t>(nr));
+    ThreadPool::global().parallel_for(
+        nr,
+        [&](int64_t b, int64_t e, int) {
+          for (int64_t r = b; r < e; ++r) {
+            const int64_t p = begin + r;
+            const Ray ray = pixel_center_ray(intr, c2w, int(p % w), int(p / w));
+            origins[size_t(r)] = ray.origin;
+            ray_dirs[size_t(r)] = ray.direction;
+          }
+        },
+        256);
+    // Coarse pass: only its weights are used (they place the fine samples).
+    const SampleBuffer coarse = coarse_samples(origins.data(), ray_dirs.data(), nr, 0.0f, false, 0);
+    const int64_t nc = coarse.n_samples();
+    sample_inputs(coarse, origins.data(), ray_dirs.data(), &pos, &dirs);
+    sigma.resize(size_t(nc));
+    rgb.resize(size_t(nc) * 3);
+    weights.resize(size_t(nc));
+    if (nc > 0) m_field->forward(pos.data(), dirs.data(), nc, coarse_params(), sigma.data(), rgb.data(), false);
+    CompositeOutputs cw;
+    cw.rgb = ray_rgb.data();
+    cw.weights = weights.data();
+    composite_forward(coarse.view(), sigma.data(), rgb.data(), copts, cw);
+    // Fine pass: the image.
+    const SampleBuffer fine = fine_samples(coarse, weights.data(), false, 0);
+    const int64_t nf = fine.n_samples();
+    sample_inputs(fine, origins.data(), ray_dirs.data(), &pos, &dirs);
+    sigma.resize(size_t(nf));
+    rgb.resize(size_t(nf) * 3);
+    if (nf > 0) m_field->forward(pos.data(), dirs.data(), nf, m_params.data(), sigma.data(), rgb.data(), false);
+    CompositeOutputs couts;
+    couts.rgb = &out.rgb.data[size_t(begin) * 3];
+    couts.opacity = &out.opacity[size_t(begin)];
+    couts.depth = &out.depth[size_t(begin)];
+    composite_forward(fine.view(), sigma.data(), rgb.data(), copts, couts);
+    for (int64_t r = 0; r < nr; ++r) {
+      const int64_t p = begin + r;
+      if (out.opacity[size_t(p)] > 0) out.depth[size_t(p)] /= out.opacity[size_t(p)];
+      out.samples[size_t(p)] = float(coarse.count(r) + fine.count(r));
     }
   }
   return out;

@@ -2,6 +2,14 @@
 // A trained (or training) radiance field with everything needed to render it: the field
 // network and its parameters, the occupancy grid that says where to sample, and the scene box
 // that maps world space onto the field's [0, 1]^3.
+//
+// Two ways of placing samples, chosen by the field (Field::sampling()):
+//  - occupancy marching (ngp): fixed steps through the occupied cells of the grid;
+//  - hierarchical sampling (nerf): n_coarse stratified samples over the ray's interval in the
+//    scene box, evaluated by a coarse copy of the network; n_fine samples drawn by inverse CDF
+//    from the coarse weights (+ pdf_epsilon each) split the coarse segments, and the fine
+//    network is evaluated at the midpoints of all of them (core/sampler.h). The grid is unused
+//    (kept at one always-occupied cell) and never updated.
 #include <Eigen/Geometry>
 #include <memory>
 #include <nlohmann/json.hpp>
@@ -11,6 +19,7 @@
 #include "core/field.h"
 #include "core/image.h"
 #include "core/occupancy_grid.h"
+#include "core/volume_renderer.h"
 
 namespace pleno {
 
@@ -48,10 +57,21 @@ class NerfModel {
             int occupancy_cascades = 1);
   NerfModel(const NerfModel& other);
 
+  // The field (for hierarchical models the fine network; the coarse one is the same Field
+  // evaluated with coarse_params()).
   const Field& field() const { return *m_field; }
+  const FieldSampling& sampling() const { return m_sampling; }
+  bool hierarchical() const { return m_sampling.hierarchical(); }
+  // Parameters: the field's [field().n_params()], followed for hierarchical models by the
+  // coarse copy's [field().n_params()]. params().data() is always the field's (fine) network.
   const Eigen::AlignedBox3d& aabb() const { return m_aabb; }
   std::vector<float>& params() { return m_params; }
   const std::vector<float>& params() const { return m_params; }
+  const float* coarse_params() const { return hierarchical() ? m_params.data() + m_field->n_params() : nullptr; }
+  // Groups of params() for the optimiser (the coarse copy's prefixed "coarse.").
+  std::vector<ParamGroup> param_groups() const;
+  // Deterministic initialisation of every network from seed (the coarse copy from seed + 1000).
+  void init_params(uint64_t seed);
   OccupancyGrid& grid() { return m_grid; }
   const OccupancyGrid& grid() const { return m_grid; }
 
@@ -75,15 +95,32 @@ class NerfModel {
   void sample_inputs(const MarchedRays& marched, const Eigen::Vector3f* origins, const Eigen::Vector3f* dirs,
                      std::vector<float>* pos, std::vector<float>* sample_dirs) const;
 
+  // Hierarchical sampling (hierarchical() only). Coarse: n_coarse stratified segments over each
+  // ray's interval in the box (from `near`), evaluated at a uniform point of each stratum when
+  // jitter (training), else at the midpoints; rays that miss the box get none. Fine: n_fine
+  // inverse-CDF positions from the coarse weights [coarse.n_samples()] (plus pdf_epsilon each)
+  // split the coarse segments (stratified when jitter, else at (j + 0.5) / n_fine), evaluated at
+  // the midpoints; at most n_coarse + n_fine per ray. Pure functions of (seed, ray index).
+  SampleBuffer coarse_samples(const Eigen::Vector3f* origins, const Eigen::Vector3f* dirs, int64_t n, float near,
+                              bool jitter, uint64_t seed) const;
+  SampleBuffer fine_samples(const SampleBuffer& coarse, const float* coarse_weights, bool jitter, uint64_t seed) const;
+  // Field inputs of sampled segments (evaluated at s.t): box positions [n_samples, 3] and
+  // directions [n_samples, 3].
+  void sample_inputs(const SampleBuffer& s, const Eigen::Vector3f* origins, const Eigen::Vector3f* dirs,
+                     std::vector<float>* pos, std::vector<float>* sample_dirs) const;
+
   RenderedImage render(const Intrinsics& intr, const Pose& c2w, const RenderOptions& opts = {}) const;
 
   // Density at world points (for slices, meshing, the grid update).
   void density_world(const float* pos_world, int64_t n, float* sigma) const;
-  // Refreshes the occupancy grid from the field.
+  // Refreshes the occupancy grid from the field (no-op for hierarchical models).
   void update_grid(uint64_t seed, float decay, float fraction);
 
  private:
+  RenderedImage render_hierarchical(const Intrinsics& intr, const Pose& c2w, const RenderOptions& opts) const;
+
   std::unique_ptr<Field> m_field;
+  FieldSampling m_sampling;
   Eigen::AlignedBox3d m_aabb;
   Eigen::AlignedBox3f m_box;
   Eigen::Vector3f m_min, m_inv_size;

@@ -4,7 +4,9 @@
 //   rgb      = colour_mlp(concat(h, sh(dir)))      [n, 3], sigmoid
 // With "view_dependent": false the SH part is left out and the colour net sees h alone.
 #include <algorithm>
+#include <cmath>
 #include <cstring>
+#include <limits>
 
 #include "core/error.h"
 #include "core/field.h"
@@ -22,7 +24,7 @@ struct NgpContext : FieldContext {
 class NgpField final : public Field {
  public:
   explicit NgpField(const nlohmann::json& cfg) {
-    m_config = default_field_config("ngp");
+    m_config = ngp_default_config();
     for (auto it = cfg.begin(); it != cfg.end(); ++it) m_config[it.key()] = it.value();
     m_view_dependent = m_config.value("view_dependent", true);
     m_grid = make_module(m_config["grid"]);
@@ -133,6 +135,22 @@ class NgpField final : public Field {
     for (int64_t i = 0; i < n; ++i) sigma[i] = density_activation(h[size_t(i) * m_geo]);
   }
 
+  void forward_reference(const double* pos, const double* dir, int64_t n, const double* params, double* sigma,
+                         double* rgb) const override {
+    std::vector<double> features(size_t(n) * m_grid->n_outputs()), h(size_t(n) * m_geo);
+    m_grid->forward_reference(pos, n, params, features.data());
+    m_density->forward_reference(features.data(), n, params + m_off_density, h.data());
+    const int nc = m_colour->n_inputs(), ns = m_sh ? m_sh->n_outputs() : 0;
+    std::vector<double> sh(size_t(n) * ns), colour_in(size_t(n) * nc);
+    if (m_sh) m_sh->forward_reference(dir, n, nullptr, sh.data());
+    for (int64_t i = 0; i < n; ++i) {
+      sigma[i] = std::min(std::exp(h[size_t(i) * m_geo]), double(std::numeric_limits<float>::max()));
+      std::copy_n(&h[size_t(i) * m_geo], m_geo, &colour_in[size_t(i) * nc]);
+      std::copy_n(sh.data() + size_t(i) * ns, ns, &colour_in[size_t(i) * nc + m_geo]);
+    }
+    m_colour->forward_reference(colour_in.data(), n, params + m_off_colour, rgb);
+  }
+
  private:
   nlohmann::json m_config;
   bool m_view_dependent = true;
@@ -143,10 +161,7 @@ class NgpField final : public Field {
 
 }  // namespace
 
-std::vector<std::string> field_models() { return {"ngp"}; }
-
-nlohmann::json default_field_config(const std::string& model) {
-  if (model != "ngp") throw Error(error_text("", "model", "unknown model \"" + model + "\"; expected ngp"));
+nlohmann::json ngp_default_config() {
   return {
       {"type", "ngp"},
       {"view_dependent", true},
@@ -164,10 +179,8 @@ nlohmann::json default_field_config(const std::string& model) {
   };
 }
 
-std::unique_ptr<Field> make_field(const nlohmann::json& config) {
-  const std::string type = config.value("type", std::string("ngp"));
-  if (type == "ngp") return std::make_unique<NgpField>(config);
-  throw Error(error_text("", "model.type", "unknown field type \"" + type + "\"; expected ngp"));
+std::unique_ptr<Field> make_ngp_field(const nlohmann::json& config) {
+  return std::make_unique<NgpField>(config);
 }
 
 }  // namespace pleno

@@ -2,14 +2,15 @@
 
 #include <algorithm>
 #include <chrono>
-#include <cstring>
 #include <cmath>
+#include <cstring>
 #include <random>
 
 #include "core/error.h"
 #include "core/log.h"
 #include "core/metrics.h"
 #include "core/rays.h"
+#include "core/sampler.h"
 #include "core/thread_pool.h"
 #include "core/volume_renderer.h"
 
@@ -20,6 +21,7 @@ nlohmann::json TrainerOptions::to_json() const {
           {"field_overrides", field_overrides},
           {"target_samples", target_samples},
           {"max_rays", max_rays},
+          {"hierarchical_max_rays", hierarchical_max_rays},
           {"max_samples_per_ray", max_samples_per_ray},
           {"occupancy_resolution", occupancy_resolution},
           {"occupancy_every", occupancy_every},
@@ -41,11 +43,13 @@ TrainerOptions TrainerOptions::from_json(const nlohmann::json& j) {
   o.field_overrides = j.value("field_overrides", o.field_overrides);
   o.target_samples = j.value("target_samples", o.target_samples);
   o.max_rays = j.value("max_rays", o.max_rays);
+  o.hierarchical_max_rays = j.value("hierarchical_max_rays", o.hierarchical_max_rays);
   o.max_samples_per_ray = j.value("max_samples_per_ray", o.max_samples_per_ray);
   o.occupancy_resolution = j.value("occupancy_resolution", o.occupancy_resolution);
   o.occupancy_every = j.value("occupancy_every", o.occupancy_every);
   o.occupancy_warmup = j.value("occupancy_warmup", o.occupancy_warmup);
   o.occupancy_decay = j.value("occupancy_decay", o.occupancy_decay);
+  // Snapshots from before the per-model default stored the learning rate they trained with.
   o.lr = j.value("lr", o.lr);
   o.beta1 = j.value("beta1", o.beta1);
   o.beta2 = j.value("beta2", o.beta2);
@@ -121,22 +125,66 @@ void unpack_adam_state(const std::vector<float>& in, Adam* adam) {
   adam->set_state(steps, skipped, std::move(m), std::move(v), std::move(e));
 }
 
+// One step's training rays: random pixels of random training views, jittered within the pixel,
+// with their targets composited on the background (random per ray for RGBA data when asked).
+struct TrainingRays {
+  std::vector<Eigen::Vector3f> origins, dirs, target, background;  // [n], world space
+  std::vector<float> jitter;                                       // [n], in [0, 1)
+};
+
+TrainingRays sample_training_rays(const Dataset& data, const TrainerOptions& options, int n, uint64_t step_seed) {
+  TrainingRays t;
+  t.origins.resize(size_t(n));
+  t.dirs.resize(size_t(n));
+  t.target.resize(size_t(n));
+  t.background.resize(size_t(n));
+  t.jitter.resize(size_t(n));
+  ThreadPool::global().parallel_for(
+      n,
+      [&](int64_t b, int64_t e, int) {
+        for (int64_t r = b; r < e; ++r) {
+          std::mt19937_64 rng(mix(step_seed, uint64_t(r)));
+          std::uniform_real_distribution<float> u(0.0f, 1.0f);
+          const View& v = data.train[size_t(rng() % data.train.size())];
+          const int x = int(rng() % uint64_t(v.width())), y = int(rng() % uint64_t(v.height()));
+          const Ray ray = pixel_ray(v.intrinsics, v.c2w, x + u(rng), y + u(rng));
+          t.origins[r] = ray.origin;
+          t.dirs[r] = ray.direction;
+          Eigen::Vector3f bg = data.background;
+          if (options.random_background && v.channels() == 4) bg = Eigen::Vector3f(u(rng), u(rng), u(rng));
+          const float alpha = v.channels() == 4 ? v.value(x, y, 3) : 1.0f;
+          for (int c = 0; c < 3; ++c) t.target[r][c] = v.value(x, y, c) * alpha + bg[c] * (1.0f - alpha);
+          t.background[r] = bg;
+          t.jitter[r] = u(rng);
+        }
+      },
+      64);
+  return t;
+}
+
 }  // namespace
+
+// nerf: the paper's 5e-4 is tuned for 300k steps of 4096 rays; within minutes on two cores (tens
+// to hundreds of steps of 256 rays) 2e-3 learns faster (lego_half, 40 steps: 15.7 dB training
+// PSNR against 13.0 at 5e-4), and 1e-2 collapses (5.5 dB).
+float default_learning_rate(const std::string& model) { return model == "nerf" ? 2e-3f : 1e-2f; }
 
 Trainer::Trainer(std::shared_ptr<const Dataset> dataset, const TrainerOptions& options)
     : m_dataset(std::move(dataset)), m_options(options) {
   if (!m_dataset || m_dataset->train.empty()) throw Error("trainer: the dataset has no training views");
+  if (!(m_options.lr > 0)) m_options.lr = default_learning_rate(m_options.model);
   // One occupancy cascade per doubling of the box over the scene's content (instant-ngp).
   const int cascades = std::clamp(1 + int(std::ceil(std::log2(std::max(1.0, m_dataset->aabb_scale)) - 1e-9)), 1, 8);
   m_model = std::make_unique<NerfModel>(field_config_for(m_options), m_dataset->aabb, m_options.occupancy_resolution,
                                         cascades);
-  m_model->field().init_params(m_model->params().data(), m_options.seed + 1);
+  m_model->init_params(m_options.seed + 1);
   init();
 }
 
 Trainer::Trainer(std::shared_ptr<const Dataset> dataset, const Snapshot& snap) : m_dataset(std::move(dataset)) {
   if (!m_dataset || m_dataset->train.empty()) throw Error("trainer: the dataset has no training views");
   m_options = TrainerOptions::from_json(snap.config.value("trainer", nlohmann::json::object()));
+  if (!(m_options.lr > 0)) m_options.lr = default_learning_rate(m_options.model);
   m_model = model_from_snapshot(snap);
   m_step = snap.config.value("step", int64_t(0));
   m_samples_per_ray = snap.config.value("samples_per_ray", 16.0);
@@ -145,7 +193,7 @@ Trainer::Trainer(std::shared_ptr<const Dataset> dataset, const Snapshot& snap) :
 }
 
 void Trainer::init() {
-  m_adam = std::make_unique<Adam>(m_model->params().size(), m_model->field().param_groups(), adam_options(m_options));
+  m_adam = std::make_unique<Adam>(m_model->params().size(), m_model->param_groups(), adam_options(m_options));
   m_grads.assign(m_model->params().size(), 0.0f);
 }
 
@@ -185,6 +233,7 @@ std::unique_ptr<NerfModel> model_from_snapshot(const Snapshot& snap) {
 }
 
 StepStats Trainer::step() {
+  if (m_model->hierarchical()) return step_hierarchical();
   const auto t_start = std::chrono::steady_clock::now();
   StepStats stats;
   NerfModel& model = *m_model;
@@ -195,26 +244,10 @@ StepStats Trainer::step() {
   const uint64_t step_seed = mix(m_options.seed, uint64_t(m_step));
 
   // 1. Rays: random pixels of random training views, jittered within the pixel; targets.
-  std::vector<Eigen::Vector3f> origins(n_rays_marched), dirs(n_rays_marched), target(n_rays_marched),
-      background(n_rays_marched);
-  std::vector<float> jitter(n_rays_marched);
-  ThreadPool::global().parallel_for(n_rays_marched, [&](int64_t b, int64_t e, int) {
-    for (int64_t r = b; r < e; ++r) {
-      std::mt19937_64 rng(mix(step_seed, uint64_t(r)));
-      std::uniform_real_distribution<float> u(0.0f, 1.0f);
-      const View& v = data.train[size_t(rng() % data.train.size())];
-      const int x = int(rng() % uint64_t(v.width())), y = int(rng() % uint64_t(v.height()));
-      const Ray ray = pixel_ray(v.intrinsics, v.c2w, x + u(rng), y + u(rng));
-      origins[r] = ray.origin;
-      dirs[r] = ray.direction;
-      Eigen::Vector3f bg = data.background;
-      if (m_options.random_background && v.channels() == 4) bg = Eigen::Vector3f(u(rng), u(rng), u(rng));
-      const float alpha = v.channels() == 4 ? v.value(x, y, 3) : 1.0f;
-      for (int c = 0; c < 3; ++c) target[r][c] = v.value(x, y, c) * alpha + bg[c] * (1.0f - alpha);
-      background[r] = bg;
-      jitter[r] = u(rng);
-    }
-  }, 64);
+  TrainingRays rays = sample_training_rays(data, m_options, n_rays_marched, step_seed);
+  const std::vector<Eigen::Vector3f>&origins = rays.origins, &dirs = rays.dirs, &target = rays.target,
+        &background = rays.background;
+  const std::vector<float>& jitter = rays.jitter;
   MarchedRays marched = model.march_rays(origins.data(), dirs.data(), jitter.data(), n_rays_marched, float(data.near), max_s);
   const double marched_per_ray = double(marched.n_samples()) / n_rays_marched;
 
@@ -302,6 +335,107 @@ StepStats Trainer::step() {
     const float fraction = m_step < m_options.occupancy_warmup ? 1.0f : 0.25f;
     model.update_grid(mix(step_seed, 0xC0FFEE), m_options.occupancy_decay, fraction);
   }
+  stats.step = m_step;
+  stats.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
+  return stats;
+}
+
+StepStats Trainer::step_hierarchical() {
+  const auto t_start = std::chrono::steady_clock::now();
+  StepStats stats;
+  NerfModel& model = *m_model;
+  const Field& field = model.field();
+  const FieldSampling& fs = model.sampling();
+  const int n_rays = int(std::clamp<int64_t>(m_options.target_samples / (fs.n_coarse + fs.n_fine), 1,
+                                             std::max(1, m_options.hierarchical_max_rays)));
+  const uint64_t step_seed = mix(m_options.seed, uint64_t(m_step));
+  const TrainingRays rays = sample_training_rays(*m_dataset, m_options, n_rays, step_seed);
+  const SampleBuffer coarse_all = model.coarse_samples(rays.origins.data(), rays.dirs.data(), n_rays,
+                                                       float(m_dataset->near), true, mix(step_seed, 0xC0A25Eull));
+
+  // In chunks of whole rays (about kChunkEvaluations network evaluations each: the fine pass's
+  // forward context is ~13 kB per sample at the default width): coarse forward, composite,
+  // loss, backward into the coarse copy's gradient; fine samples from the coarse weights (no
+  // gradient flows through their placement, as in the paper); fine forward, composite, loss,
+  // backward into the field's gradient.
+  constexpr int kChunkEvaluations = 1 << 13;
+  const int chunk_rays = std::max(1, kChunkEvaluations / fs.evaluations_per_ray());
+  std::fill(m_grads.begin(), m_grads.end(), 0.0f);
+  float* grads_fine = m_grads.data();
+  float* grads_coarse = m_grads.data() + field.n_params();
+  const float loss_scale = 2.0f / (3.0f * float(n_rays));  // d/dpred of the mean over rays and channels
+  double loss_coarse = 0, loss_fine = 0;
+  int64_t n_evaluations = 0;
+  CompositeOptions copts;
+  copts.t_stop = m_options.transmittance_stop;
+  std::vector<float> pos, sdir, sigma, rgb, d_sigma, d_rgb, weights, bg_flat, pred, d_pred;
+  // The pass of one network over `s` (rays r0 ..): forward, composite, loss (added to *loss),
+  // backward (added to d_params). Writes the composited weights when asked.
+  auto pass = [&](const SampleBuffer& s, int r0, const float* params, float* d_params, double* loss, float* w_out) {
+    const int64_t nr = s.n_rays(), ns = s.n_samples();
+    model.sample_inputs(s, rays.origins.data() + r0, rays.dirs.data() + r0, &pos, &sdir);
+    sigma.resize(size_t(ns));
+    rgb.resize(size_t(ns) * 3);
+    d_sigma.resize(size_t(ns));
+    d_rgb.resize(size_t(ns) * 3);
+    std::unique_ptr<FieldContext> ctx;
+    if (ns > 0) ctx = field.forward(pos.data(), sdir.data(), ns, params, sigma.data(), rgb.data(), true);
+    CompositeOutputs couts;
+    couts.rgb = pred.data();
+    couts.weights = w_out;
+    composite_forward(s.view(), sigma.data(), rgb.data(), copts, couts);
+    for (int64_t k = 0; k < nr; ++k)
+      for (int c = 0; c < 3; ++c) {
+        const float diff = pred[size_t(k) * 3 + c] - rays.target[size_t(r0 + k)][c];
+        *loss += double(diff) * diff;
+        d_pred[size_t(k) * 3 + c] = loss_scale * diff;
+      }
+    if (ns > 0) {
+      composite_backward(s.view(), sigma.data(), rgb.data(), copts, d_pred.data(), nullptr, nullptr, d_sigma.data(),
+                         d_rgb.data());
+      field.backward(ctx.get(), pos.data(), sdir.data(), ns, params, d_sigma.data(), d_rgb.data(), d_params);
+    }
+    n_evaluations += ns;
+  };
+  for (int r0 = 0; r0 < n_rays; r0 += chunk_rays) {
+    const int r1 = std::min(n_rays, r0 + chunk_rays), nr = r1 - r0;
+    // This chunk's coarse samples as their own buffer (offsets from 0).
+    SampleBuffer coarse;
+    const int64_t s0 = coarse_all.offsets[size_t(r0)], s1 = coarse_all.offsets[size_t(r1)];
+    coarse.offsets.resize(size_t(nr) + 1);
+    for (int k = 0; k <= nr; ++k) coarse.offsets[size_t(k)] = coarse_all.offsets[size_t(r0 + k)] - s0;
+    coarse.t0.assign(coarse_all.t0.begin() + s0, coarse_all.t0.begin() + s1);
+    coarse.t1.assign(coarse_all.t1.begin() + s0, coarse_all.t1.begin() + s1);
+    coarse.t.assign(coarse_all.t.begin() + s0, coarse_all.t.begin() + s1);
+    bg_flat.resize(size_t(nr) * 3);
+    for (int k = 0; k < nr; ++k)
+      for (int c = 0; c < 3; ++c) bg_flat[size_t(k) * 3 + c] = rays.background[size_t(r0 + k)][c];
+    copts.background_per_ray = bg_flat.data();
+    pred.resize(size_t(nr) * 3);
+    d_pred.resize(size_t(nr) * 3);
+    weights.resize(size_t(coarse.n_samples()));
+    pass(coarse, r0, model.coarse_params(), grads_coarse, &loss_coarse, weights.data());
+    const SampleBuffer fine =
+        model.fine_samples(coarse, weights.data(), true, mix(step_seed ^ 0xF12Eull, uint64_t(r0)));
+    pass(fine, r0, model.params().data(), grads_fine, &loss_fine, nullptr);
+  }
+  loss_coarse /= 3.0 * n_rays;
+  loss_fine /= 3.0 * n_rays;
+
+  // The fine render is the model's image: its error is what the step reports.
+  stats.rays = n_rays;
+  stats.samples = n_evaluations;
+  stats.loss = loss_fine;
+  stats.psnr = psnr_from_mse(loss_fine);
+  bool applied = false;
+  if (n_evaluations > 0 && std::isfinite(loss_coarse + loss_fine))
+    applied = m_adam->step(model.params().data(), m_grads.data());
+  if (!applied) {
+    ++m_skipped;
+    stats.skipped = true;
+  }
+  ++m_step;
+  m_samples_per_ray = double(n_evaluations) / n_rays;
   stats.step = m_step;
   stats.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
   return stats;

@@ -4,6 +4,11 @@
 // compares with the photo (on a random background for RGBA data, so the background is not
 // baked into density), backpropagates and takes one Adam step. The occupancy grid is refreshed
 // from the field every few steps.
+//
+// Hierarchical models (nerf, FieldSampling::hierarchical()) instead sample each ray's interval
+// in the scene box: the coarse network on stratified samples, the fine network on the coarse
+// and inverse-CDF samples; the loss is the sum of both renders' squared errors, as the paper.
+// No occupancy grid.
 #include <cstdint>
 #include <memory>
 #include <nlohmann/json.hpp>
@@ -23,14 +28,20 @@ struct TrainerOptions {
   // train and bench commands ask for 2^18 (instant-ngp's value), where the fixed per-step costs
   // (Adam over every hash entry, the gradient reset) are amortised: measured under equal load,
   // 0.60 M samples/s at 2^18 against 0.32 M at 2^16.
+  // Hierarchical models: rays per step = target_samples / (n_coarse + n_fine) (the samples one
+  // ray places), at most hierarchical_max_rays. A ray costs 2 n_coarse + n_fine = 256 evaluations
+  // of an 8 x 256 MLP (~3.6 MFLOP each with the backward pass; measured ~20 k evaluations per
+  // CPU-second): the train command's 2^18 would be 1365 rays, ~17 CPU-s per step; 256 rays take
+  // ~3.3 CPU-s and learned faster per second than 128 or 512 (lego_half, equal compute).
   int64_t target_samples = 1 << 16;
   int max_rays = 1 << 15;
+  int hierarchical_max_rays = 256;
   int max_samples_per_ray = 1024;
   int occupancy_resolution = 128;
   int occupancy_every = 16;     // steps between grid updates
   int occupancy_warmup = 256;   // steps during which every cell is refreshed
   float occupancy_decay = 0.95f;
-  float lr = 1e-2f;
+  float lr = 0;  // Adam learning rate; 0 = the model's (default_learning_rate), resolved by the Trainer
   float beta1 = 0.9f, beta2 = 0.99f, eps = 1e-15f;
   float weight_decay = 1e-6f;
   bool random_background = true;
@@ -50,8 +61,13 @@ struct StepStats {
   bool skipped = false;      // non-finite loss or gradient: no update applied
 };
 
+// The learning rate a model trains with unless told otherwise: ngp 1e-2 (instant-ngp), nerf 2e-3
+// (measured for short budgets; the paper's 5e-4 is for 300k steps).
+float default_learning_rate(const std::string& model);
+
 class Trainer {
  public:
+  // options.lr <= 0 takes default_learning_rate(options.model); options() reports the value used.
   Trainer(std::shared_ptr<const Dataset> dataset, const TrainerOptions& options);
   // Resumes from a snapshot (config, parameters, optimiser and grid state).
   Trainer(std::shared_ptr<const Dataset> dataset, const Snapshot& snapshot);
@@ -69,6 +85,7 @@ class Trainer {
 
  private:
   void init();
+  StepStats step_hierarchical();
 
   std::shared_ptr<const Dataset> m_dataset;
   TrainerOptions m_options;

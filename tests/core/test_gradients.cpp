@@ -13,6 +13,7 @@
 #include <random>
 #include <vector>
 
+#include "core/field.h"
 #include "core/module.h"
 
 namespace pleno {
@@ -128,6 +129,92 @@ std::vector<nlohmann::json> configs_or_placeholder() {
 
 INSTANTIATE_TEST_SUITE_P(Registered, GradientCheck, ::testing::ValuesIn(configs_or_placeholder()), case_name);
 GTEST_ALLOW_UNINSTANTIATED_PARAMETERIZED_TEST(GradientCheck);
+
+// The same check one level up, over every registered field configuration (small widths): the
+// fields' fp32 forward against their double reference, and their backward (sigma and rgb
+// gradients through every module and the glue between them: skips, heads, activations) against
+// central differences of L = sum(g_sigma sigma + g_rgb . rgb).
+class FieldGradientCheck : public ::testing::TestWithParam<nlohmann::json> {};
+
+std::string field_case_name(const ::testing::TestParamInfo<nlohmann::json>& info) {
+  return info.param.value("type", std::string("field")) + "_" + std::to_string(info.index);
+}
+
+double field_loss_ref(const Field& f, const std::vector<double>& pos, const std::vector<double>& dir, int64_t n,
+                      const std::vector<double>& p, const std::vector<double>& gs, const std::vector<double>& gc) {
+  std::vector<double> sigma(static_cast<size_t>(n)), rgb(size_t(n) * 3);
+  f.forward_reference(pos.data(), dir.data(), n, p.data(), sigma.data(), rgb.data());
+  double l = 0;
+  for (int64_t i = 0; i < n; ++i) l += gs[size_t(i)] * sigma[size_t(i)];
+  for (size_t i = 0; i < rgb.size(); ++i) l += gc[i] * rgb[i];
+  return l;
+}
+
+TEST_P(FieldGradientCheck, ForwardMatchesReferenceAndBackwardMatchesFiniteDifferences) {
+  const nlohmann::json& cfg = GetParam();
+  SCOPED_TRACE(cfg.dump());
+  std::unique_ptr<Field> f = make_field(cfg);
+  const int64_t n = 37;
+  const size_t np = f->n_params();
+  std::vector<float> pf(np);
+  f->init_params(pf.data(), 4321);
+  std::mt19937_64 rng(5);
+  std::normal_distribution<float> noise(0.0f, 1.0f);
+  std::uniform_real_distribution<float> u01(0.0f, 1.0f);
+  for (auto& v : pf) v += 0.05f * noise(rng);
+  std::vector<float> posf(size_t(n) * 3), dirf(size_t(n) * 3);
+  for (auto& v : posf) v = u01(rng);
+  for (int64_t i = 0; i < n; ++i) {
+    float d[3] = {noise(rng), noise(rng), noise(rng)};
+    const float len = std::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+    for (int a = 0; a < 3; ++a) dirf[size_t(i) * 3 + a] = d[a] / len;
+  }
+  const std::vector<double> pd(pf.begin(), pf.end()), posd(posf.begin(), posf.end()), dird(dirf.begin(), dirf.end());
+
+  std::vector<float> sigma(static_cast<size_t>(n)), rgb(size_t(n) * 3);
+  auto ctx = f->forward(posf.data(), dirf.data(), n, pf.data(), sigma.data(), rgb.data(), true);
+  std::vector<double> sigma_ref(static_cast<size_t>(n)), rgb_ref(size_t(n) * 3);
+  f->forward_reference(posd.data(), dird.data(), n, pd.data(), sigma_ref.data(), rgb_ref.data());
+  for (int64_t i = 0; i < n; ++i)
+    ASSERT_NEAR(sigma[size_t(i)], sigma_ref[size_t(i)], 1e-4 * (1 + std::abs(sigma_ref[size_t(i)]))) << i;
+  for (size_t i = 0; i < rgb.size(); ++i) ASSERT_NEAR(rgb[i], rgb_ref[i], 1e-4 * (1 + std::abs(rgb_ref[i]))) << i;
+
+  std::vector<double> gs(static_cast<size_t>(n)), gc(size_t(n) * 3);
+  for (auto& v : gs) v = double(noise(rng));
+  for (auto& v : gc) v = double(noise(rng));
+  const std::vector<float> gsf(gs.begin(), gs.end()), gcf(gc.begin(), gc.end());
+  std::vector<float> dp(np, 0.0f);
+  f->backward(ctx.get(), posf.data(), dirf.data(), n, pf.data(), gsf.data(), gcf.data(), dp.data());
+
+  // Every group gets checked: a random subset of each parameter group. Dense groups (MLP
+  // weights) must mostly influence the loss, or the check would pass vacuously.
+  std::vector<std::pair<size_t, bool>> idx;
+  for (const ParamGroup& g : f->param_groups()) {
+    std::uniform_int_distribution<size_t> pick(g.offset, g.offset + g.size - 1);
+    for (int k = 0; k < 40; ++k) idx.emplace_back(pick(rng), g.sparse);
+  }
+  double err2 = 0, ref2 = 0, dense = 0, dense_nonzero = 0;
+  for (auto [i, sparse] : idx) {
+    const double h = 1e-6 * std::max(1.0, std::abs(pd[i]));
+    std::vector<double> pp = pd;
+    pp[i] = pd[i] + h;
+    const double lp = field_loss_ref(*f, posd, dird, n, pp, gs, gc);
+    pp[i] = pd[i] - h;
+    const double lm = field_loss_ref(*f, posd, dird, n, pp, gs, gc);
+    const double fd = (lp - lm) / (2 * h);
+    ASSERT_TRUE(std::isfinite(dp[i]));
+    EXPECT_NEAR(dp[i], fd, 2e-3 * (1 + std::abs(fd))) << "param " << i;
+    err2 += (dp[i] - fd) * (dp[i] - fd);
+    ref2 += fd * fd;
+    dense += !sparse;
+    dense_nonzero += !sparse && fd != 0.0;
+  }
+  EXPECT_LE(std::sqrt(err2), 2e-3 * (1 + std::sqrt(ref2)));
+  EXPECT_GT(dense_nonzero, 0.5 * dense) << "most sampled MLP weights should influence the loss";
+}
+
+INSTANTIATE_TEST_SUITE_P(Registered, FieldGradientCheck, ::testing::ValuesIn(registered_field_configs()),
+                         field_case_name);
 
 TEST(ModuleFactory, UnknownTypeNamesTheField) {
   try {
