@@ -30,6 +30,7 @@ struct BenchArgs {
   int max_views = 0, downscale = 1, threads = 0;
   uint64_t seed = 0;
   bool json = false;
+  bool skip_missing = false;
 };
 
 struct BenchRow {
@@ -90,6 +91,7 @@ int run_bench(const BenchArgs& a) {
   if (a.threads > 0) ThreadPool::set_global_threads(a.threads);
   DatasetOptions dopts;
   dopts.downscale = a.downscale;
+  dopts.skip_missing_images = a.skip_missing;
   auto data = std::make_shared<const Dataset>(load_dataset(a.data, dopts));
   const std::vector<View>& views = data->test.empty() ? data->val : data->test;
   if (views.empty()) throw Error(error_text(a.data, "test", "the dataset has no test or val views to evaluate"));
@@ -172,6 +174,8 @@ Action add_bench_command(CLI::App& root) {
   sub->add_option("--threads", a->threads, "Worker threads (0: all cores)");
   sub->add_option("--seed", a->seed, "Random seed");
   sub->add_flag("--json", a->json, "Last stdout line: a JSON object with the results");
+  sub->add_flag("--skip-missing", a->skip_missing,
+                "Skip frames whose image file does not exist (instant-ngp / nerfstudio; default: an error)");
   return [a] { return run_bench(*a); };
 }
 

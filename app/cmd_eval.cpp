@@ -16,6 +16,7 @@ struct EvalArgs {
   int max_views = 0;
   int downscale = 1;
   bool json = false;
+  bool skip_missing = false;
 };
 
 int run_eval(const EvalArgs& a) {
@@ -23,6 +24,7 @@ int run_eval(const EvalArgs& a) {
   std::unique_ptr<NerfModel> model = model_from_snapshot(snap);
   DatasetOptions dopts;
   dopts.downscale = a.downscale;
+  dopts.skip_missing_images = a.skip_missing;
   Dataset data = load_dataset(a.data, dopts);
   const std::vector<View>& views = a.split == "train" ? data.train : a.split == "val" ? data.val : data.test;
   if (views.empty()) throw Error(error_text(a.data, a.split, "the dataset has no views in this split"));
@@ -52,6 +54,8 @@ Action add_eval_command(CLI::App& root) {
   sub->add_option("--max-views", a->max_views, "Evaluate at most this many views (0: all)");
   sub->add_option("--downscale", a->downscale, "Downscale images by this factor")->check(CLI::Range(1, 64));
   sub->add_flag("--json", a->json, "Last stdout line: {\"psnr\", \"ssim\", \"views\"}");
+  sub->add_flag("--skip-missing", a->skip_missing,
+                "Skip frames whose image file does not exist (instant-ngp / nerfstudio; default: an error)");
   return [a] { return run_eval(*a); };
 }
 

@@ -65,6 +65,7 @@ int run_training(const TrainArgs& a) {
   if (a.threads > 0) ThreadPool::set_global_threads(a.threads);
   DatasetOptions dopts;
   dopts.downscale = a.downscale;
+  dopts.skip_missing_images = a.skip_missing;
   auto t_load = std::chrono::steady_clock::now();
   auto data = std::make_shared<Dataset>(load_dataset(a.data, dopts));
   log_info(strprintf("loaded %s: %zu train, %zu test views of %dx%d in %.1f s", a.data.c_str(), data->train.size(),
@@ -93,6 +94,8 @@ int run_training(const TrainArgs& a) {
   config_file["trainer"] = trainer->options().to_json();
   write_file_atomic(a.out + "/config.json", config_file.dump(2) + "\n");
 
+  const std::string snap_path = a.out + "/snapshot.pleno";
+  auto last_save = std::chrono::steady_clock::now();
   const bool tty = ::isatty(STDERR_FILENO);
   const double budget = a.seconds > 0 ? a.seconds : (a.steps > 0 ? 0 : 60.0);
   std::vector<LogRow> rows;
@@ -132,10 +135,15 @@ int run_training(const TrainArgs& a) {
       std::fprintf(stderr, tty ? "\r%s\x1b[K" : "%s\n", line.c_str());
       last_print = train_seconds;
     }
+    // Periodic snapshots (atomic: a crash or kill during a save leaves the previous one).
+    if (a.save_every > 0 && !done() &&
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - last_save).count() >= a.save_every) {
+      save_snapshot(snap_path, trainer->snapshot());
+      last_save = std::chrono::steady_clock::now();
+    }
   }
   if (tty) std::fprintf(stderr, "\n");
 
-  const std::string snap_path = a.out + "/snapshot.pleno";
   save_snapshot(snap_path, trainer->snapshot());
   EvalOptions eo;
   eo.image_dir = a.out + "/renders";
@@ -178,6 +186,11 @@ Action add_train_command(CLI::App& root) {
   sub->add_option("--downscale", args->downscale, "Downscale images by this factor")->check(CLI::Range(1, 64));
   sub->add_option("--resume", args->resume, "Resume from a snapshot");
   sub->add_flag("--json", args->json, "Last stdout line: a JSON summary");
+  sub->add_flag("--skip-missing", args->skip_missing,
+                "Skip frames whose image file does not exist (instant-ngp / nerfstudio; default: an error)");
+  sub->add_option("--save-every", args->save_every,
+                  "Also save OUT/snapshot.pleno every this many wall-clock seconds while training (0: only at the end)")
+      ->check(CLI::NonNegativeNumber);
   return [args] { return run_training(*args); };
 }
 

@@ -20,6 +20,8 @@ struct TrainArgs {
   int downscale = 1;
   bool json = false;
   std::string resume;      // snapshot to resume from
+  bool skip_missing = false;  // skip frames whose image file is missing (DatasetOptions::skip_missing_images)
+  double save_every = 0;   // wall-clock seconds between snapshot saves while training (0 = only at the end)
 };
 
 int run_training(const TrainArgs& args);

@@ -160,12 +160,18 @@ std::vector<View> load_split(const SplitSpec& split, const DatasetOptions& optio
     v.intrinsics = frame_intrinsics(file, frames[i], specs[i].field, specs[i].image_path, w, h);
   });
 
-  for (size_t i = 1; i < views.size(); ++i)
-    if (views[i].width() != views[0].width() || views[i].height() != views[0].height())
+  // One size per split, except for frames that declare their own "w" and "h" (their intrinsics
+  // are their own, as write_blender_dataset writes views of different sizes).
+  auto own_size = [&](size_t i) { return frames[i].contains("w") && frames[i].contains("h"); };
+  size_t ref = 0;
+  while (ref < views.size() && own_size(ref)) ++ref;
+  for (size_t i = ref + 1; i < views.size(); ++i)
+    if (!own_size(i) && (views[i].width() != views[ref].width() || views[i].height() != views[ref].height()))
       throw_error(specs[i].image_path, "size",
-                  strprintf("image is %dx%d but %s, the first frame of %s, is %dx%d; expected one size per split",
-                            views[i].width(), views[i].height(), specs[0].image_path.c_str(), file.path.c_str(),
-                            views[0].width(), views[0].height()));
+                  strprintf("image is %dx%d but %s, the first frame of %s, is %dx%d; expected one size per split "
+                            "(or per-frame w and h keys)",
+                            views[i].width(), views[i].height(), specs[ref].image_path.c_str(), file.path.c_str(),
+                            views[ref].width(), views[ref].height()));
 
   if (options.downscale != 1) {
     ThreadPool::global().parallel_for(int64_t(views.size()), [&](int64_t b, int64_t e, int) {

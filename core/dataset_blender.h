@@ -10,7 +10,8 @@
 //   Optional keys, top level or per frame (per frame wins): "w", "h" (pixels, must match the
 //   image), "camera_angle_y", "fl_x", "fl_y", "cx", "cy" (pixels; instant-ngp's names).
 //
-// Only transforms_train.json is required; val and test splits are loaded when present.
+// Only transforms_train.json is required; val and test splits are loaded when present. The
+// images of a split share one size, except frames with their own "w" and "h" keys.
 // Images: 8-bit PNG/JPEG stay 8-bit (View::image_u8), 16-bit PNG and EXR become float
 // (View::image_f); grey and grey+alpha expand to RGB and RGBA.
 // Bounds: the usual NeRF-synthetic box, aabb = [-1.5, 1.5]^3, near = 0.

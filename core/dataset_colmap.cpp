@@ -101,6 +101,32 @@ bool is_blank_or_comment(const std::string& line) {
   return i == std::string::npos || line[i] == '#';
 }
 
+// COLMAP's text writer states the record count in a header comment ("# Number of cameras: 3",
+// "# Number of images: 2, mean observations per image: 0"); -1 when the file has none.
+int64_t declared_count(const std::vector<std::string>& lines, const std::string& what) {
+  const std::string key = "# Number of " + what + ":";
+  for (const std::string& line : lines) {
+    if (!is_blank_or_comment(line)) break;
+    const size_t at = line.find(key);
+    if (at == std::string::npos) continue;
+    const size_t b = line.find_first_not_of(" \t", at + key.size());
+    if (b == std::string::npos) return -1;
+    int64_t n = -1;
+    std::from_chars(line.data() + b, line.data() + line.size(), n);
+    return n;
+  }
+  return -1;
+}
+
+void check_declared_count(const std::string& path, const std::vector<std::string>& lines, const std::string& what,
+                          size_t found) {
+  const int64_t n = declared_count(lines, what);
+  if (n >= 0 && uint64_t(n) != found)
+    throw_error(path, "header",
+                strprintf("declares %lld %s but lists %zu (truncated?); expected as many as the header says",
+                          (long long)n, what.c_str(), found));
+}
+
 // ---- binary (COLMAP writes little-endian; so does every machine Pleno targets) ----
 
 class ByteReader {
@@ -245,6 +271,7 @@ std::map<uint32_t, ColmapCamera> read_colmap_cameras_text(const std::string& pat
     for (int i = 0; i < n; ++i) c.params.push_back(parse_double(path, field, t[size_t(4 + i)]));
     if (!cams.emplace(c.id, c).second) throw_error(path, field, "duplicate camera id " + t[0]);
   }
+  check_declared_count(path, lines, "cameras", cams.size());
   return cams;
 }
 
@@ -307,6 +334,7 @@ std::vector<ColmapImage> read_colmap_images_text(const std::string& path) {
     images.push_back(std::move(im));
     ++ln;  // the POINTS2D line that follows (possibly empty) is not used
   }
+  check_declared_count(path, lines, "images", images.size());
   return images;
 }
 

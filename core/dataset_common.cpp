@@ -31,18 +31,20 @@ JsonFile read_json(const std::string& path) {
 }
 
 std::optional<double> number_key(const JsonFile& file, const json& frame, const std::string& frame_field,
-                                 const char* key) {
+                                 const char* key, std::string* where) {
   for (int level = 0; level < 2; ++level) {
     const json& obj = level == 0 ? frame : file.doc;
     if (!obj.is_object()) continue;
     auto it = obj.find(key);
     if (it == obj.end()) continue;
-    const std::string field = level == 0 ? frame_field + "." + key : std::string(key);
+    const std::string field = level == 0 && !frame_field.empty() ? frame_field + "." + key : std::string(key);
     if (!it->is_number()) throw_error(file.path, field, "expected a number, got " + it->dump());
     const double v = it->get<double>();
     if (!std::isfinite(v)) throw_error(file.path, field, "expected a finite number");
+    if (where) *where = field;
     return v;
   }
+  if (where) *where = key;
   return std::nullopt;
 }
 
@@ -74,11 +76,17 @@ Pose parse_transform(const JsonFile& file, const std::string& field, const json&
   }
   const Eigen::Vector4d last = mat.row(3);
   if ((last - Eigen::Vector4d(0, 0, 0, 1)).cwiseAbs().maxCoeff() > 1e-6)
-    throw_error(file.path, field, "expected the last row to be [0, 0, 0, 1]");
-  const Eigen::Matrix3d rot = mat.topLeftCorner<3, 3>();
-  if ((rot.transpose() * rot - Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff() > 1e-3 || rot.determinant() < 0)
     throw_error(file.path, field,
-                "expected a rigid camera-to-world transform (orthonormal rotation, no scale or mirror)");
+                strprintf("last row is [%g, %g, %g, %g]; expected [0, 0, 0, 1]", last[0], last[1], last[2], last[3]));
+  const Eigen::Matrix3d rot = mat.topLeftCorner<3, 3>();
+  const double det = rot.determinant();
+  const double off = (rot.transpose() * rot - Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff();
+  const char* expected = "; expected a rigid camera-to-world transform (orthonormal rotation, no scale or mirror)";
+  if (std::abs(det) < 1e-6) throw_error(file.path, field, strprintf("rotation is singular (determinant %g)%s", det, expected));
+  if (det < 0) throw_error(file.path, field, strprintf("rotation is a reflection (determinant %g)%s", det, expected));
+  if (off > 1e-3)
+    throw_error(file.path, field,
+                strprintf("rotation is not orthonormal (|R^T R - I| up to %g, determinant %g)%s", off, det, expected));
   return mat.topRows<3>();
 }
 
@@ -87,6 +95,9 @@ Pose parse_transform(const JsonFile& file, const std::string& field, const json&
 fs::path checked_relative_path(const std::string& file, const std::string& field, const std::string& s,
                                const std::string& dir) {
   if (s.empty()) throw_error(file, field, "expected a non-empty path");
+  for (const char c : s)
+    if (static_cast<unsigned char>(c) < 0x20)
+      throw_error(file, field, strprintf("contains the control character 0x%02x; expected a plain path", unsigned(c)));
   const fs::path p(s);
   if (p.is_absolute() || p.has_root_name() || p.has_root_directory())
     throw_error(file, field, "\"" + s + "\" is absolute; expected a path relative to the dataset folder");
@@ -238,35 +249,47 @@ void load_pixels(const FrameSpec& spec, bool load_depth, View* v) {
 Intrinsics frame_intrinsics(const JsonFile& file, const json& frame, const std::string& field,
                             const std::string& image_path, int w, int h) {
   for (const char* key : {"w", "h"}) {
-    std::optional<double> s = number_key(file, frame, field, key);
+    std::string at;
+    const std::optional<double> s = number_key(file, frame, field, key, &at);
+    if (!s) continue;
+    if (!(*s >= 1) || *s != std::floor(*s))
+      throw_error(file.path, at, strprintf("expected a positive whole number of pixels, got %g", *s));
     const int actual = key[0] == 'w' ? w : h;
-    if (s && *s != actual)
-      throw_error(file.path, std::string(key),
-                  strprintf("says %g pixels but %s is %dx%d", *s, image_path.c_str(), w, h));
+    if (*s != actual)
+      throw_error(file.path, at,
+                  strprintf("says %g pixels but %s is %dx%d; expected the image's size", *s, image_path.c_str(), w, h));
   }
+  auto positive_focal = [&](const std::optional<double>& v, const std::string& at) {
+    if (v && !(*v > 0)) throw_error(file.path, at, strprintf("expected a positive focal length in pixels, got %g", *v));
+  };
+  auto field_of_view = [&](const std::optional<double>& v, const std::string& at) {
+    if (v && !(*v > 0 && *v < std::numbers::pi))
+      throw_error(file.path, at, strprintf("expected a field of view in (0, pi) radians, got %g", *v));
+  };
   Intrinsics k;
   k.width = w;
   k.height = h;
-  std::optional<double> fl_x = number_key(file, frame, field, "fl_x");
-  std::optional<double> angle_x = number_key(file, frame, field, "camera_angle_x");
-  if (angle_x && !(*angle_x > 0 && *angle_x < std::numbers::pi))
-    throw_error(file.path, "camera_angle_x",
-                strprintf("expected a field of view in (0, pi) radians, got %g", *angle_x));
+  std::string fl_x_at, angle_x_at, fl_y_at, angle_y_at;
+  const std::optional<double> fl_x = number_key(file, frame, field, "fl_x", &fl_x_at);
+  const std::optional<double> angle_x = number_key(file, frame, field, "camera_angle_x", &angle_x_at);
+  const std::optional<double> fl_y = number_key(file, frame, field, "fl_y", &fl_y_at);
+  const std::optional<double> angle_y = number_key(file, frame, field, "camera_angle_y", &angle_y_at);
+  positive_focal(fl_x, fl_x_at);
+  positive_focal(fl_y, fl_y_at);
+  field_of_view(angle_x, angle_x_at);
+  field_of_view(angle_y, angle_y_at);
   if (fl_x)
     k.fx = *fl_x;
   else if (angle_x)
     k.fx = focal_from_fov(*angle_x, w);
   else
     throw_error(file.path, "camera_angle_x",
-                "missing; expected the horizontal field of view in radians (or fl_x in pixels)");
-  std::optional<double> fl_y = number_key(file, frame, field, "fl_y");
-  std::optional<double> angle_y = number_key(file, frame, field, "camera_angle_y");
-  if (angle_y && !(*angle_y > 0 && *angle_y < std::numbers::pi))
-    throw_error(file.path, "camera_angle_y",
-                strprintf("expected a field of view in (0, pi) radians, got %g", *angle_y));
+                "missing (neither " + field + " nor the top level has it, nor fl_x); expected the horizontal field of "
+                "view in radians (or fl_x in pixels)");
   k.fy = fl_y ? *fl_y : angle_y ? focal_from_fov(*angle_y, h) : k.fx;
-  if (!(k.fx > 0) || !(k.fy > 0))
-    throw_error(file.path, fl_x ? "fl_x" : "fl_y", "expected a positive focal length in pixels");
+  if (!(k.fx > 0) || !(k.fy > 0) || !std::isfinite(k.fx) || !std::isfinite(k.fy))
+    throw_error(file.path, fl_x ? fl_x_at : angle_x_at,
+                strprintf("gives focal lengths %g, %g; expected positive finite focal lengths", k.fx, k.fy));
   k.cx = number_key(file, frame, field, "cx").value_or(0.5 * w);
   k.cy = number_key(file, frame, field, "cy").value_or(0.5 * h);
   return k;

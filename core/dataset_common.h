@@ -33,21 +33,24 @@ struct JsonFile {
 JsonFile read_json(const std::string& path);
 
 // Optional finite number: the frame's key wins over the top-level key. frame_field names the
-// frame in errors ("frames[3]"). Errors name the field and what was expected.
+// frame in errors ("frames[3]"). Errors name the field and what was expected. where (optional)
+// receives the field the value came from ("frames[3].fl_x" or "fl_x"; the key when absent).
 std::optional<double> number_key(const JsonFile& file, const nlohmann::json& frame, const std::string& frame_field,
-                                 const char* key);
+                                 const char* key, std::string* where = nullptr);
 
 // The frames array of a transforms file: present, an array, not empty.
 const nlohmann::json& frames_array(const JsonFile& file);
 
 // A 4x4 camera-to-world matrix: finite numbers, last row [0, 0, 0, 1], orthonormal rotation with
-// determinant +1 (tolerance 1e-3). Returns the top 3 rows, as stored (no convention change).
+// determinant +1 (tolerance 1e-3); the error says which (singular, reflection, scaled or sheared).
+// Returns the top 3 rows, as stored (no convention change).
 Pose parse_transform(const JsonFile& file, const std::string& field, const nlohmann::json& m);
 
 // ---- paths ----
 
 // `relative` (as written in `file` at `field`) resolved against dir. Refuses absolute paths and
-// paths whose normal form starts with "..", so a dataset can never name a file outside its folder.
+// paths whose normal form starts with "..", so a dataset can never name a file outside its folder,
+// and control characters (a NUL would cut the name short; a newline would split the error line).
 std::filesystem::path checked_relative_path(const std::string& file, const std::string& field,
                                             const std::string& relative, const std::string& dir);
 // Same for a JSON value, which must be a non-empty string.

@@ -12,6 +12,7 @@
 #include "core/dataset_colmap.h"
 #include "core/dataset_transforms.h"
 #include "core/error.h"
+#include "core/log.h"
 
 namespace fs = std::filesystem;
 
@@ -62,9 +63,23 @@ Dataset load_builtin(const std::string& spec, const DatasetOptions& options) {
         throw_error(spec, key, "unknown option; expected size, views, test_views or supersample");
     }
   }
+  auto in_range = [&](const char* key, int v, int lo, int hi) {
+    if (v < lo || v > hi) throw_error(spec, key, strprintf("expected %d to %d, got %d", lo, hi, v));
+  };
+  in_range("size", o.size, 1, 1 << 14);
+  in_range("views", o.train_views, 1, 100000);
+  in_range("test_views", o.test_views, 0, 100000);
+  in_range("supersample", o.supersample, 1, 16);
   if (options.downscale < 1)
     throw_error(spec, "downscale", "expected an integer factor >= 1, got " + std::to_string(options.downscale));
   o.size = std::max(1, o.size / options.downscale);
+  // RGBA 8-bit + a float depth per pixel, checked before anything is rendered.
+  const uint64_t bytes = uint64_t(o.size) * uint64_t(o.size) * 8u * uint64_t(o.train_views + o.test_views);
+  if (bytes > options.max_image_bytes)
+    throw_error(spec, "size",
+                strprintf("%d views of %dx%d need %.2f GiB, over the budget of %.2f GiB (DatasetOptions::max_image_bytes)",
+                          o.train_views + o.test_views, o.size, o.size, double(bytes) / double(uint64_t(1) << 30),
+                          double(options.max_image_bytes) / double(uint64_t(1) << 30)));
   Dataset ds = make_builtin_scene(o);
   ds.source = spec;
   ds.background = options.background;

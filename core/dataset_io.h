@@ -4,8 +4,9 @@
 // Accepted specs:
 //   builtin:default[?key=value&...]   the generated scene (core/builtin_scene.h). Keys:
 //       size=S (pixels, default 128), views=N (train views, default 100),
-//       test_views=M (default 20), supersample=K (per pixel axis, default 3).
-//       e.g. "builtin:default?size=64&views=40".
+//       test_views=M (default 20), supersample=K (per pixel axis, default 3); refused outside
+//       size 1..16384, views 1..100000, test_views 0..100000, supersample 1..16, or when the
+//       images would exceed DatasetOptions::max_image_bytes. e.g. "builtin:default?size=64&views=40".
 //   DIR or DIR/transforms_train.json  a Blender / NeRF-synthetic folder (core/dataset_blender.h).
 //   DIR/transforms.json, DIR or FILE.json  an instant-ngp or nerfstudio transforms file
 //       (core/dataset_transforms.h; the flavour is told apart by its keys).
@@ -35,9 +36,10 @@ struct DatasetOptions {
   int holdout_every = 8;
   // instant-ngp / nerfstudio: skip frames whose image file does not exist (captures pruned by
   // deleting blurry images but not their frames, as the instant-ngp fox), with one warning giving
-  // the count and the first missing file; an error when no frame's image exists. false: any
-  // missing image is an error. Blender and COLMAP always treat a missing image as an error.
-  bool skip_missing_images = true;
+  // the count and the first missing file; still an error when no frame's image exists. false
+  // (the default, `--skip-missing` on the CLI sets it): a missing image is an error naming the
+  // first one and the count. Blender and COLMAP always treat a missing image as an error.
+  bool skip_missing_images = false;
   // Refuse a dataset whose decoded images (after downscale; 1 byte per channel for 8-bit sources,
   // 4 for float) would exceed this, checked from the image headers before any pixel is decoded.
   // Decoding briefly needs one more full-size image per worker thread on top.

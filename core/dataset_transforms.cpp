@@ -179,31 +179,36 @@ Dataset load_transforms_dataset(const std::string& spec, const DatasetOptions& o
   std::vector<FrameSpec> specs(frames.size());
   std::vector<size_t> frame_of;  // index into frames of each kept spec
   size_t missing = 0;
-  std::string first_missing;
+  std::string first_missing_field, first_missing;
   for (size_t i = 0; i < frames.size(); ++i) {
     const json& f = frames[i];
     FrameSpec& s = specs[frame_of.size()];
     const FrameEntry entry = parse_frame_entry(file, f, i, dir, &s);
-    if (options.skip_missing_images) {
-      s.image_path = find_image_if_exists(entry.path);
-      if (s.image_path.empty()) {
-        if (missing++ == 0) first_missing = s.field + ".file_path = " + entry.file_path->dump();
-        continue;
+    s.image_path = find_image_if_exists(entry.path);
+    if (s.image_path.empty()) {
+      if (missing++ == 0) {
+        first_missing_field = s.field + ".file_path";
+        first_missing = entry.path.string();
       }
-    } else {
-      s.image_path = find_image(file.path, s.field + ".file_path", entry.path);
+      continue;
     }
     s.name = frame_name(*entry.file_path);
     frame_of.push_back(i);
   }
   specs.resize(frame_of.size());
+  if (missing > 0 && !options.skip_missing_images)
+    throw_error(file.path, first_missing_field,
+                strprintf("image not found: %s (%zu of the %zu frames' images are missing); expected every frame's "
+                          "image beside the JSON, or --skip-missing (DatasetOptions::skip_missing_images) to use only "
+                          "the frames whose image exists",
+                          first_missing.c_str(), missing, frames.size()));
   if (specs.empty())
     throw_error(file.path, "frames",
-                strprintf("none of the %zu frames' images exists (first: %s); expected image files beside the JSON",
-                          frames.size(), first_missing.c_str()));
+                strprintf("none of the %zu frames' images exists (first: %s = %s); expected image files beside the JSON",
+                          frames.size(), first_missing_field.c_str(), first_missing.c_str()));
   if (missing > 0)
-    log_warn(strprintf("%s: skipped %zu of %zu frames whose image does not exist (first: %s)", path.c_str(), missing,
-                       frames.size(), first_missing.c_str()));
+    log_warn(strprintf("%s: skipped %zu of %zu frames whose image does not exist (first: %s = %s)", path.c_str(), missing,
+                       frames.size(), first_missing_field.c_str(), first_missing.c_str()));
   probe_frames(path, specs, options);
 
   // Intrinsics from the headers, so size and lens errors come before any decoding.

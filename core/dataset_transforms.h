@@ -7,9 +7,10 @@
 // .png/.jpg/.jpeg/.exr. Frames: {"file_path", "transform_matrix": 4x4 camera-to-world, OpenGL
 // axes (as NeRF), last row 0 0 0 1}. Images: 8-bit PNG/JPEG stay 8-bit, 16-bit PNG / EXR become
 // float. Images may differ in size from frame to frame when each frame's intrinsics are its own.
-// A frame whose image file does not exist is skipped with a warning (DatasetOptions::
-// skip_missing_images, default on: captures are pruned by deleting blurry images, e.g. the
-// instant-ngp fox lists 67 frames for 50 images); empty, truncated or undecodable images are errors.
+// A frame whose image file does not exist is an error naming the first such frame and how many
+// there are, unless DatasetOptions::skip_missing_images (`--skip-missing` on the CLI) skips them
+// with one warning: captures are pruned by deleting blurry images but not their frames, e.g. the
+// instant-ngp fox lists 67 frames for 50 images. Empty, truncated or undecodable images are errors.
 //
 // Flavour, told apart by keys: a top-level "camera_model" or "applied_transform" means
 // nerfstudio, anything else is read as instant-ngp.

@@ -1,16 +1,19 @@
 #include "core/file_util.h"
 
 #include <fcntl.h>
+#include <signal.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
 #include <atomic>
+#include <charconv>
 #include <cerrno>
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
 
 #include "core/error.h"
+#include "core/fault_injection.h"
 
 namespace fs = std::filesystem;
 
@@ -25,6 +28,33 @@ struct Fd {
 };
 
 std::string errno_text() { return std::strerror(errno); }
+
+const std::string kInjectedDiskFull = std::string(std::strerror(ENOSPC)) + " (injected fault)";
+
+// fsync, rename, fsync the directory; removes tmp on failure.
+void commit(const std::string& tmp, const std::string& path) {
+  {
+    Fd f;
+    f.fd = ::open(tmp.c_str(), O_RDONLY | O_CLOEXEC);
+    if (f.fd < 0 || ::fsync(f.fd) != 0) {
+      std::string why = errno_text();
+      std::remove(tmp.c_str());
+      throw_error(path, "", "cannot flush temporary file: " + why);
+    }
+  }
+  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
+    std::string why = errno_text();
+    std::remove(tmp.c_str());
+    throw_error(path, "", "cannot replace file: " + why);
+  }
+  fs::path parent = fs::path(path).parent_path();
+  Fd d;
+  d.fd = ::open(parent.empty() ? "." : parent.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+  if (d.fd >= 0) ::fsync(d.fd);
+}
+
+// ".NAME.tmp-" : the prefix of temp_path_for's names for a file NAME.
+std::string temp_prefix(const fs::path& p) { return "." + p.filename().string() + ".tmp-"; }
 
 }  // namespace
 
@@ -83,36 +113,25 @@ void ensure_parent_dir(const std::string& path) {
   if (parent.empty()) return;
   std::error_code ec;
   fs::create_directories(parent, ec);
-  if (ec) throw_error(parent.string(), "", "cannot create directory: " + ec.message());
+  if (ec) throw_error(path, "", "cannot create its directory " + parent.string() + ": " + ec.message());
 }
 
 std::string temp_path_for(const std::string& path) {
   static std::atomic<uint64_t> counter{0};
   fs::path p(path);
-  std::string name = "." + p.filename().string() + ".tmp-" + std::to_string(::getpid()) + "-" +
-                     std::to_string(counter.fetch_add(1));
+  std::string name = temp_prefix(p) + std::to_string(::getpid()) + "-" + std::to_string(counter.fetch_add(1));
   return (p.parent_path() / name).string();
 }
 
 void commit_temp_file(const std::string& tmp, const std::string& path) {
-  {
-    Fd f;
-    f.fd = ::open(tmp.c_str(), O_RDONLY | O_CLOEXEC);
-    if (f.fd < 0 || ::fsync(f.fd) != 0) {
-      std::string why = errno_text();
-      std::remove(tmp.c_str());
-      throw_error(path, "", "cannot flush temporary file: " + why);
-    }
-  }
-  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
-    std::string why = errno_text();
+  // Files written by other libraries (OpenEXR, stb) are charged to an injected disk-full fault
+  // here, as a whole, before they replace anything.
+  struct stat st {};
+  if (::stat(tmp.c_str(), &st) == 0 && injected_write_allowance(uint64_t(st.st_size)) < uint64_t(st.st_size)) {
     std::remove(tmp.c_str());
-    throw_error(path, "", "cannot replace file: " + why);
+    throw_error(path, "", "write failed: " + kInjectedDiskFull);
   }
-  fs::path parent = fs::path(path).parent_path();
-  Fd d;
-  d.fd = ::open(parent.empty() ? "." : parent.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
-  if (d.fd >= 0) ::fsync(d.fd);
+  commit(tmp, path);
 }
 
 void write_file_atomic(const std::string& path, const void* data, size_t size) {
@@ -125,7 +144,12 @@ void write_file_atomic(const std::string& path, const void* data, size_t size) {
     const auto* p = static_cast<const uint8_t*>(data);
     size_t done = 0;
     while (done < size) {
-      ssize_t w = ::write(f.fd, p + done, size - done);
+      const size_t allowed = size_t(injected_write_allowance(size - done));
+      if (allowed == 0) {
+        std::remove(tmp.c_str());
+        throw_error(path, "", "write failed: " + kInjectedDiskFull);
+      }
+      ssize_t w = ::write(f.fd, p + done, allowed);
       if (w < 0) {
         if (errno == EINTR) continue;
         std::string why = errno_text();
@@ -135,7 +159,29 @@ void write_file_atomic(const std::string& path, const void* data, size_t size) {
       done += static_cast<size_t>(w);
     }
   }
-  commit_temp_file(tmp, path);
+  commit(tmp, path);
+}
+
+void remove_stale_temp_files(const std::string& path) {
+  const fs::path p(path);
+  const fs::path dir = p.parent_path().empty() ? fs::path(".") : p.parent_path();
+  const std::string prefix = temp_prefix(p);
+  std::error_code ec;
+  for (fs::directory_iterator it(dir, ec), end; !ec && it != end; it.increment(ec)) {
+    const std::string name = it->path().filename().string();
+    if (name.rfind(prefix, 0) != 0) continue;
+    // ".NAME.tmp-<pid>-<counter>": only files of processes that no longer exist.
+    const std::string rest = name.substr(prefix.size());
+    const size_t dash = rest.find('-');
+    if (dash == std::string::npos || dash == 0) continue;
+    long pid = 0;
+    if (std::from_chars(rest.data(), rest.data() + dash, pid).ptr != rest.data() + dash) continue;
+    if (pid <= 0 || pid == long(::getpid())) continue;
+    if (::kill(pid_t(pid), 0) != 0 && errno == ESRCH) {
+      std::error_code rec;
+      fs::remove(it->path(), rec);
+    }
+  }
 }
 
 }  // namespace pleno

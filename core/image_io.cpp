@@ -9,13 +9,16 @@
 #include <Imath/half.h>
 
 #include <algorithm>
+#include <cctype>
 #include <cerrno>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <memory>
+#include <mutex>
 
 #include "core/crc32.h"
 #include "core/error.h"
@@ -45,6 +48,137 @@ void check_size(const std::string& path, int64_t w, int64_t h, const ImageLimits
                     " pixels");
 }
 
+// OpenEXR checks these in every header it reads (Header::sanityCheck), before it allocates
+// anything sized by the data window; set once, to the default limits.
+void set_exr_header_limits() {
+  static std::once_flag once;
+  std::call_once(once, [] {
+    const ImageLimits l;
+    Imf::Header::setMaxImageSize(l.max_dimension, l.max_dimension);
+    Imf::Header::setMaxTileSize(l.max_dimension, l.max_dimension);
+  });
+}
+
+uint32_t read_u32_be(const uint8_t* p) {
+  return (uint32_t(p[0]) << 24) | (uint32_t(p[1]) << 16) | (uint32_t(p[2]) << 8) | uint32_t(p[3]);
+}
+
+// A PNG is complete when its chunks, each within the file, lead to IEND. Empty when complete,
+// else what is wrong.
+std::string png_truncation(const std::vector<uint8_t>& b) {
+  size_t pos = 8;
+  while (pos + 8 <= b.size()) {
+    const uint64_t len = read_u32_be(&b[pos]);
+    std::string type(reinterpret_cast<const char*>(&b[pos + 4]), 4);
+    if (!std::all_of(type.begin(), type.end(), [](char ch) { return std::isalpha(static_cast<unsigned char>(ch)); }))
+      type = "next";  // not a chunk name: never copy raw bytes into a message
+    if (len + 12 > b.size() - pos) return "truncated: the file ends inside its " + type + " chunk";
+    if (type == "IEND") return "";
+    pos += size_t(len) + 12;
+  }
+  return "truncated: the file ends before its IEND chunk";
+}
+
+// A JPEG is complete when an end-of-image marker follows the first start-of-scan. Marker
+// segments before it are skipped by their lengths (so an EXIF thumbnail's own markers do not
+// count); in entropy-coded data 0xFF is always followed by 0x00 or a marker, so FF D9 there is EOI.
+std::string jpeg_truncation(const std::vector<uint8_t>& b) {
+  size_t pos = 2;
+  bool scan = false;
+  while (pos + 4 <= b.size()) {
+    if (b[pos] != 0xFF) return "";  // malformed: left to the decoder to report
+    const uint8_t m = b[pos + 1];
+    if (m == 0xFF) {  // fill byte
+      ++pos;
+      continue;
+    }
+    if (m == 0x01 || (m >= 0xD0 && m <= 0xD8)) {  // standalone markers
+      pos += 2;
+      continue;
+    }
+    if (m == 0xD9) return "";
+    const size_t len = (size_t(b[pos + 2]) << 8) | b[pos + 3];
+    pos += 2 + len;
+    if (m == 0xDA) {
+      scan = true;
+      break;
+    }
+  }
+  if (!scan) return "truncated: the file ends before its image data (no start-of-scan marker)";
+  for (size_t i = pos; i + 1 < b.size(); ++i)
+    if (b[i] == 0xFF && b[i + 1] == 0xD9) return "";
+  return "truncated: no end-of-image marker after the image data";
+}
+
+// Big-endian samples of one row (8- or 16-bit) for the PNG encoder.
+template <class T>
+void png_row_bytes(const Image<T>& img, int y, uint8_t* out) {
+  const T* src = img.pixel(0, y);
+  const size_t n = size_t(img.width) * size_t(img.channels);
+  for (size_t i = 0; i < n; ++i) {
+    if constexpr (sizeof(T) == 1) {
+      out[i] = src[i];
+    } else {
+      out[2 * i] = uint8_t(src[i] >> 8);
+      out[2 * i + 1] = uint8_t(src[i] & 0xFF);
+    }
+  }
+}
+
+uint8_t paeth(int a, int b, int c) {
+  const int p = a + b - c, pa = std::abs(p - a), pb = std::abs(p - b), pc = std::abs(p - c);
+  return uint8_t(pa <= pb && pa <= pc ? a : pb <= pc ? b : c);
+}
+
+// Filtered scanlines (filter byte + row) ready for zlib. Each row takes the PNG filter whose
+// output has the smallest sum of absolute signed bytes (the heuristic the PNG spec suggests).
+template <class T>
+std::vector<uint8_t> png_filtered_rows(const Image<T>& img) {
+  const size_t bpp = size_t(img.channels) * sizeof(T);
+  const size_t row = size_t(img.width) * bpp;
+  std::vector<uint8_t> prev(row, 0), cur(row), trial(row), best(row);
+  std::vector<uint8_t> out;
+  out.reserve((row + 1) * size_t(img.height));
+  for (int y = 0; y < img.height; ++y) {
+    png_row_bytes(img, y, cur.data());
+    uint64_t best_cost = UINT64_MAX;
+    uint8_t best_filter = 0;
+    for (uint8_t f = 0; f < 5; ++f) {
+      uint64_t cost = 0;
+      for (size_t i = 0; i < row; ++i) {
+        const int a = i >= bpp ? cur[i - bpp] : 0, b = prev[i], c = i >= bpp ? prev[i - bpp] : 0;
+        const int pred = f == 0 ? 0 : f == 1 ? a : f == 2 ? b : f == 3 ? (a + b) / 2 : paeth(a, b, c);
+        trial[i] = uint8_t(cur[i] - pred);
+        cost += uint64_t(std::abs(int(int8_t(trial[i]))));
+      }
+      if (cost < best_cost) {
+        best_cost = cost;
+        best_filter = f;
+        best.swap(trial);
+      }
+    }
+    out.push_back(best_filter);
+    out.insert(out.end(), best.begin(), best.end());
+    prev.swap(cur);
+  }
+  return out;
+}
+
+[[noreturn]] void stb_failure(const std::string& path, const char* field) {
+  throw_error(path, field, std::string("cannot decode (") + stb::failure_reason() + "); expected a valid PNG or JPEG file");
+}
+
+// A PNG's size straight from its IHDR chunk, so an oversized image is reported as such (stb's
+// own limit only says "too large").
+void check_png_header_size(const std::string& path, const std::vector<uint8_t>& b, const ImageLimits& limits) {
+  if (b.size() >= 24 && sniff_bytes(b.data(), b.size()) == ImageFormat::kPng && std::memcmp(&b[12], "IHDR", 4) == 0)
+    check_size(path, read_u32_be(&b[16]), read_u32_be(&b[20]), limits);
+}
+
+// Chooses which channels of an EXR to read from the header's channel names (throws to refuse).
+using ExrChannelChooser = std::function<std::vector<std::string>(const std::vector<std::string>& names)>;
+ExrImage read_exr_channels(const std::string& path, const ImageLimits& limits, const ExrChannelChooser& choose);
+
 struct StbDeleter {
   void operator()(void* p) const { stb::free_pixels(p); }
 };
@@ -54,27 +188,35 @@ template <class T>
 Image<T> decode_stb(const std::string& path, const std::vector<uint8_t>& bytes, const ImageLimits& limits) {
   ImageFormat f = sniff_bytes(bytes.data(), bytes.size());
   if (f == ImageFormat::kExr) throw_error(path, "", "is an EXR file; expected PNG or JPEG here");
-  if (f == ImageFormat::kUnknown) throw_error(path, "", "not a PNG, JPEG or EXR file (unrecognised signature)");
+  if (f == ImageFormat::kUnknown)
+    throw_error(path, "", bytes.empty() ? "empty file: not a PNG, JPEG or EXR image"
+                                        : "not a PNG, JPEG or EXR file (unrecognised signature)");
   stb::Info info = stb::info_from_memory(bytes.data(), bytes.size());
-  if (!info.ok) throw_error(path, "header", std::string("cannot decode: ") + stb::failure_reason());
+  check_png_header_size(path, bytes, limits);
+  if (!info.ok) stb_failure(path, "header");
   check_size(path, info.width, info.height, limits);
+  // Incomplete files are refused with a message that says so: stb accepts a PNG cut inside or
+  // before its IEND chunk, and reports a cut-off JPEG only as a decoding error ("bad huffman
+  // code" and the like).
+  const std::string cut = f == ImageFormat::kPng ? png_truncation(bytes) : jpeg_truncation(bytes);
+  if (!cut.empty()) throw_error(path, "pixels", cut + "; expected a complete file");
   int w = 0, h = 0, c = 0;
   Image<T> img;
   if constexpr (sizeof(T) == 1) {
     std::unique_ptr<uint8_t, StbDeleter> px(stb::load_8(bytes.data(), bytes.size(), &w, &h, &c));
-    if (!px) throw_error(path, "pixels", std::string("cannot decode: ") + stb::failure_reason());
+    if (!px) stb_failure(path, "pixels");
     img = Image<T>(w, h, c);
     std::memcpy(img.data.data(), px.get(), img.data.size());
   } else {
     std::unique_ptr<uint16_t, StbDeleter> px(stb::load_16(bytes.data(), bytes.size(), &w, &h, &c));
-    if (!px) throw_error(path, "pixels", std::string("cannot decode: ") + stb::failure_reason());
+    if (!px) stb_failure(path, "pixels");
     img = Image<T>(w, h, c);
     std::memcpy(img.data.data(), px.get(), img.data.size() * 2);
   }
   return img;
 }
 
-void write_u16_be(std::vector<uint8_t>& out, uint32_t v) {
+void put_u32_be(std::vector<uint8_t>& out, uint32_t v) {
   out.push_back(uint8_t(v >> 24));
   out.push_back(uint8_t(v >> 16));
   out.push_back(uint8_t(v >> 8));
@@ -82,11 +224,11 @@ void write_u16_be(std::vector<uint8_t>& out, uint32_t v) {
 }
 
 void png_chunk(std::vector<uint8_t>& out, const char type[4], const uint8_t* data, size_t n) {
-  write_u16_be(out, static_cast<uint32_t>(n));
+  put_u32_be(out, static_cast<uint32_t>(n));
   size_t start = out.size();
   out.insert(out.end(), type, type + 4);
   out.insert(out.end(), data, data + n);
-  write_u16_be(out, crc32(out.data() + start, n + 4));
+  put_u32_be(out, crc32(out.data() + start, n + 4));
 }
 
 const char* channel_name_for(int c, int channels) {
@@ -103,16 +245,33 @@ ImageFormat sniff_image_format(const std::string& path) {
   return sniff_bytes(head.data(), head.size());
 }
 
-ImageInfo probe_image(const std::string& path) {
+namespace {
+
+// Multi-part and deep files are refused from the version field, before OpenEXR parses anything.
+void check_exr_kind(const std::string& path, const std::vector<uint8_t>& head) {
+  if (head.size() < 8 || sniff_bytes(head.data(), head.size()) != ImageFormat::kExr)
+    throw_error(path, "", "not an OpenEXR file (bad magic number)");
+  const int version = int(head[4]) | (int(head[5]) << 8) | (int(head[6]) << 16) | (int(head[7]) << 24);
+  if (Imf::isMultiPart(version))
+    throw_error(path, "", "multi-part EXR files are not supported; expected a single-part image");
+  if (Imf::isNonImage(version)) throw_error(path, "", "deep EXR files are not supported; expected a flat image");
+}
+
+}  // namespace
+
+ImageInfo probe_image(const std::string& path, const ImageLimits& limits) {
   ImageInfo info;
   std::vector<uint8_t> head = read_file_prefix(path, 8);
   info.format = sniff_bytes(head.data(), head.size());
   if (info.format == ImageFormat::kExr) {
+    check_exr_kind(path, head);
+    set_exr_header_limits();
+    int64_t w = 0, h = 0;
     try {
       Imf::InputFile file(path.c_str());
       const Imath::Box2i dw = file.header().dataWindow();
-      info.width = dw.max.x - dw.min.x + 1;
-      info.height = dw.max.y - dw.min.y + 1;
+      w = int64_t(dw.max.x) - dw.min.x + 1;
+      h = int64_t(dw.max.y) - dw.min.y + 1;
       int n = 0;
       bool half = true;
       for (auto it = file.header().channels().begin(); it != file.header().channels().end(); ++it, ++n)
@@ -122,12 +281,19 @@ ImageInfo probe_image(const std::string& path) {
     } catch (const std::exception& e) {
       throw_error(path, "header", std::string("cannot read EXR header: ") + e.what());
     }
+    check_size(path, w, h, limits);
+    info.width = int(w);
+    info.height = int(h);
     return info;
   }
-  if (info.format == ImageFormat::kUnknown) throw_error(path, "", "not a PNG, JPEG or EXR file (unrecognised signature)");
+  if (info.format == ImageFormat::kUnknown)
+    throw_error(path, "", head.empty() ? "empty file: not a PNG, JPEG or EXR image"
+                                       : "not a PNG, JPEG or EXR file (unrecognised signature)");
   std::vector<uint8_t> bytes = read_file_bytes(path);
   stb::Info si = stb::info_from_memory(bytes.data(), bytes.size());
-  if (!si.ok) throw_error(path, "header", std::string("cannot decode: ") + stb::failure_reason());
+  check_png_header_size(path, bytes, limits);
+  if (!si.ok) stb_failure(path, "header");
+  check_size(path, si.width, si.height, limits);
   info.width = si.width;
   info.height = si.height;
   info.channels = si.channels;
@@ -149,21 +315,28 @@ ImageF read_image(const std::string& path, const ImageLimits& limits) {
   std::vector<uint8_t> head = read_file_prefix(path, 8);
   ImageFormat f = sniff_bytes(head.data(), head.size());
   if (f == ImageFormat::kExr) {
-    ExrImage exr = read_exr(path, limits);
-    std::vector<int> idx;
-    int r = exr.find("R"), g = exr.find("G"), b = exr.find("B"), a = exr.find("A"), y = exr.find("Y");
-    if (r >= 0 && g >= 0 && b >= 0)
-      idx = {r, g, b};
-    else if (y >= 0)
-      idx = {y};
-    else
-      throw_error(path, "channels", "expected R,G,B or Y channels");
-    if (a >= 0) idx.push_back(a);
-    ImageF img(exr.width, exr.height, static_cast<int>(idx.size()));
+    // Colour: R,G,B or Y, plus A when present; other channels (depth, masks) are not read.
+    const ExrImage exr = read_exr_channels(path, limits, [&](const std::vector<std::string>& names) {
+      auto has = [&](const char* n) { return std::find(names.begin(), names.end(), n) != names.end(); };
+      std::vector<std::string> pick;
+      if (has("R") && has("G") && has("B"))
+        pick = {"R", "G", "B"};
+      else if (has("Y"))
+        pick = {"Y"};
+      else {
+        std::string list;
+        for (const std::string& n : names) list += (list.empty() ? "" : ", ") + n;
+        throw_error(path, "channels", "expected R,G,B or Y colour channels; the file has " + list);
+      }
+      if (has("A")) pick.push_back("A");
+      return pick;
+    });
+    const size_t nc = exr.names.size();
+    ImageF img(exr.width, exr.height, static_cast<int>(nc));
     const size_t n = img.pixel_count();
-    for (size_t c = 0; c < idx.size(); ++c) {
-      const std::vector<float>& plane = exr.planes[idx[c]];
-      for (size_t i = 0; i < n; ++i) img.data[i * idx.size() + c] = plane[i];
+    for (size_t c = 0; c < nc; ++c) {
+      const std::vector<float>& plane = exr.planes[c];
+      for (size_t i = 0; i < n; ++i) img.data[i * nc + c] = plane[i];
     }
     return img;
   }
@@ -173,52 +346,77 @@ ImageF read_image(const std::string& path, const ImageLimits& limits) {
   return to_float(decode_stb<uint8_t>(path, bytes, limits));
 }
 
-void write_png(const std::string& path, const ImageU8& img) {
-  if (img.empty() || img.channels < 1 || img.channels > 4) throw_error(path, "", "cannot write an empty image or one with other than 1-4 channels");
-  ensure_parent_dir(path);
-  if (!stb::write_png_8(path.c_str(), img.width, img.height, img.channels, img.data.data()))
-    throw_error(path, "", std::string("cannot write PNG: ") + std::strerror(errno));
-}
+namespace {
 
-void write_png(const std::string& path, const ImageU16& img) {
-  if (img.empty() || img.channels < 1 || img.channels > 4) throw_error(path, "", "cannot write an empty image or one with other than 1-4 channels");
-  // Raw scanlines, filter type 0, big-endian samples.
-  const size_t row = size_t(img.width) * img.channels * 2 + 1;
-  std::vector<uint8_t> raw(row * img.height);
-  for (int y = 0; y < img.height; ++y) {
-    uint8_t* dst = raw.data() + row * y;
-    *dst++ = 0;
-    const uint16_t* src = img.pixel(0, y);
-    for (int i = 0; i < img.width * img.channels; ++i) {
-      *dst++ = uint8_t(src[i] >> 8);
-      *dst++ = uint8_t(src[i] & 0xFF);
-    }
-  }
-  if (raw.size() > 0x7fffffff) throw_error(path, "size", "image too large for the 16-bit PNG writer");
+// The whole PNG file in memory, so it can be written atomically (stb's file writer ignores
+// write errors: on a full disk it would leave a truncated file and report success).
+template <class T>
+std::vector<uint8_t> encode_png(const std::string& path, const Image<T>& img) {
+  if (img.empty() || img.channels < 1 || img.channels > 4 ||
+      img.data.size() != size_t(img.width) * size_t(img.height) * size_t(img.channels))
+    throw_error(path, "", "cannot write an empty image, one with other than 1-4 channels or an inconsistent one");
+  const std::vector<uint8_t> raw = png_filtered_rows(img);
+  if (raw.size() > 0x7fffffff) throw_error(path, "size", "image too large for the PNG writer (over 2 GiB of scanlines)");
   int zlen = 0;
   std::unique_ptr<uint8_t, StbDeleter> z(stb::zlib_compress(raw.data(), static_cast<int>(raw.size()), &zlen));
-  if (!z) throw_error(path, "", "zlib compression failed");
+  if (!z || zlen < 0) throw_error(path, "", "zlib compression failed");
   static const uint8_t kColorType[5] = {0, 0, 4, 2, 6};
   std::vector<uint8_t> ihdr;
-  write_u16_be(ihdr, img.width);
-  write_u16_be(ihdr, img.height);
-  ihdr.push_back(16);
+  put_u32_be(ihdr, uint32_t(img.width));
+  put_u32_be(ihdr, uint32_t(img.height));
+  ihdr.push_back(uint8_t(8 * sizeof(T)));
   ihdr.push_back(kColorType[img.channels]);
-  ihdr.push_back(0);
-  ihdr.push_back(0);
-  ihdr.push_back(0);
+  ihdr.push_back(0);  // deflate
+  ihdr.push_back(0);  // adaptive filtering
+  ihdr.push_back(0);  // no interlace
   std::vector<uint8_t> out(kPngMagic, kPngMagic + 8);
   png_chunk(out, "IHDR", ihdr.data(), ihdr.size());
   png_chunk(out, "IDAT", z.get(), static_cast<size_t>(zlen));
   png_chunk(out, "IEND", nullptr, 0);
-  write_file_atomic(path, out.data(), out.size());
+  return out;
+}
+
+// The last two bytes of a file (fewer if it is shorter).
+std::vector<uint8_t> file_tail(const std::string& path) {
+  std::ifstream in(path, std::ios::binary | std::ios::ate);
+  const std::streamoff size = in ? std::streamoff(in.tellg()) : 0;
+  std::vector<uint8_t> tail(size_t(std::min<std::streamoff>(size, 2)));
+  if (tail.empty()) return tail;
+  in.seekg(size - std::streamoff(tail.size()));
+  in.read(reinterpret_cast<char*>(tail.data()), std::streamsize(tail.size()));
+  if (!in) tail.clear();
+  return tail;
+}
+
+}  // namespace
+
+void write_png(const std::string& path, const ImageU8& img) {
+  const std::vector<uint8_t> bytes = encode_png(path, img);
+  write_file_atomic(path, bytes.data(), bytes.size());
+}
+
+void write_png(const std::string& path, const ImageU16& img) {
+  const std::vector<uint8_t> bytes = encode_png(path, img);
+  write_file_atomic(path, bytes.data(), bytes.size());
 }
 
 void write_jpeg(const std::string& path, const ImageU8& img, int quality) {
   if (img.empty() || img.channels < 1 || img.channels > 4) throw_error(path, "", "cannot write an empty image or one with other than 1-4 channels");
   ensure_parent_dir(path);
-  if (!stb::write_jpeg(path.c_str(), img.width, img.height, img.channels, img.data.data(), quality))
-    throw_error(path, "", std::string("cannot write JPEG: ") + std::strerror(errno));
+  // stb writes the file itself and ignores write errors: write a temporary, check that it ends
+  // with the end-of-image marker (a full disk cuts it short), then commit it.
+  const std::string tmp = temp_path_for(path);
+  if (!stb::write_jpeg(tmp.c_str(), img.width, img.height, img.channels, img.data.data(), quality)) {
+    const std::string why = std::strerror(errno);
+    std::remove(tmp.c_str());
+    throw_error(path, "", "cannot write JPEG: " + why);
+  }
+  const std::vector<uint8_t> tail = file_tail(tmp);
+  if (tail.size() != 2 || tail[0] != 0xFF || tail[1] != 0xD9) {
+    std::remove(tmp.c_str());
+    throw_error(path, "", "write failed: the JPEG was cut short (disk full?)");
+  }
+  commit_temp_file(tmp, path);
 }
 
 void write_image(const std::string& path, const ImageF& img) {
@@ -240,13 +438,13 @@ int ExrImage::find(const std::string& name) const {
   return -1;
 }
 
-ExrImage read_exr(const std::string& path, const ImageLimits& limits) {
-  std::vector<uint8_t> head = read_file_prefix(path, 8);
-  if (head.size() < 8 || sniff_bytes(head.data(), head.size()) != ImageFormat::kExr)
-    throw_error(path, "", "not an OpenEXR file (bad magic number)");
-  int version = int(head[4]) | (int(head[5]) << 8) | (int(head[6]) << 16) | (int(head[7]) << 24);
-  if (Imf::isMultiPart(version)) throw_error(path, "", "multi-part EXR files are not supported; expected a single-part image");
-  if (Imf::isNonImage(version)) throw_error(path, "", "deep EXR files are not supported; expected a flat image");
+namespace {
+
+// Reads the channels `choose` picks from the header's channel names (in its order of return),
+// after every header check, so nothing is allocated for a file that is refused.
+ExrImage read_exr_channels(const std::string& path, const ImageLimits& limits, const ExrChannelChooser& choose) {
+  check_exr_kind(path, read_file_prefix(path, 8));
+  set_exr_header_limits();
   ExrImage out;
   try {
     Imf::InputFile file(path.c_str());
@@ -254,21 +452,24 @@ ExrImage read_exr(const std::string& path, const ImageLimits& limits) {
     const Imath::Box2i dw = header.dataWindow();
     const int64_t w = int64_t(dw.max.x) - dw.min.x + 1, h = int64_t(dw.max.y) - dw.min.y + 1;
     check_size(path, w, h, limits);
-    out.width = static_cast<int>(w);
-    out.height = static_cast<int>(h);
-    int n_channels = 0;
-    for (auto it = header.channels().begin(); it != header.channels().end(); ++it) ++n_channels;
-    if (n_channels == 0) throw_error(path, "channels", "the file has no channels");
-    if (int64_t(n_channels) * w * h > limits.max_pixels * 4)
-      throw_error(path, "channels", std::to_string(n_channels) + " channels exceed the memory limit");
-    Imf::FrameBuffer fb;
+    std::vector<std::string> all;
     for (auto it = header.channels().begin(); it != header.channels().end(); ++it) {
       if (it.channel().xSampling != 1 || it.channel().ySampling != 1)
         throw_error(path, std::string("channel ") + it.name(), "subsampled channels are not supported");
-      out.names.push_back(it.name());
-      out.planes.emplace_back(size_t(w * h), 0.0f);
-      float* base = out.planes.back().data() - (int64_t(dw.min.x) + int64_t(dw.min.y) * w);
-      fb.insert(it.name(), Imf::Slice(Imf::FLOAT, reinterpret_cast<char*>(base), sizeof(float), sizeof(float) * w));
+      all.push_back(it.name());
+    }
+    if (all.empty()) throw_error(path, "channels", "the file has no channels");
+    const std::vector<std::string> names = choose(all);
+    if (int64_t(names.size()) * w * h > limits.max_pixels * 4)
+      throw_error(path, "channels", std::to_string(names.size()) + " channels exceed the memory limit");
+    out.width = static_cast<int>(w);
+    out.height = static_cast<int>(h);
+    out.names = names;
+    out.planes.resize(names.size());
+    Imf::FrameBuffer fb;
+    for (size_t c = 0; c < names.size(); ++c) {
+      out.planes[c].assign(size_t(w) * size_t(h), 0.0f);
+      fb.insert(names[c], Imf::Slice::Make(Imf::FLOAT, out.planes[c].data(), dw, sizeof(float), sizeof(float) * size_t(w)));
     }
     file.setFrameBuffer(fb);
     file.readPixels(dw.min.y, dw.max.y);
@@ -282,6 +483,12 @@ ExrImage read_exr(const std::string& path, const ImageLimits& limits) {
       if (!std::isfinite(v) && out.names[c] != "Z" && out.names[c] != "depth" && out.names[c] != "Z.depth")
         throw_error(path, "channel " + out.names[c], "contains a non-finite value; expected finite pixels");
   return out;
+}
+
+}  // namespace
+
+ExrImage read_exr(const std::string& path, const ImageLimits& limits) {
+  return read_exr_channels(path, limits, [](const std::vector<std::string>& names) { return names; });
 }
 
 void write_exr(const std::string& path, const ExrImage& img, bool half) {

@@ -17,6 +17,8 @@ struct ImageInfo {
   ImageFormat format = ImageFormat::kUnknown;
 };
 
+// Checked from the header, before any pixel is allocated (OpenEXR's own header limits are set to
+// the defaults as well).
 struct ImageLimits {
   int64_t max_pixels = int64_t(1) << 27;  // ~134 M pixels (11585^2)
   int max_dimension = 1 << 15;
@@ -24,8 +26,9 @@ struct ImageLimits {
 
 // Format from the file's first bytes (not its name).
 ImageFormat sniff_image_format(const std::string& path);
-// Reads only the header: size, channels, bit depth.
-ImageInfo probe_image(const std::string& path);
+// Reads only the header: size, channels, bit depth. Refuses sizes over `limits`, multi-part and
+// deep EXR files.
+ImageInfo probe_image(const std::string& path, const ImageLimits& limits = {});
 
 // Any supported file as float. PNG/JPEG: stored values / 255 (or / 65535 for 16-bit), so sRGB
 // stays sRGB; palette and grey PNGs expand to their stored channel count (1 grey, 2 grey+alpha,

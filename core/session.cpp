@@ -6,6 +6,7 @@
 #include "core/dataset_io.h"
 #include "core/error.h"
 #include "core/evaluate.h"
+#include "core/fault_injection.h"
 #include "core/log.h"
 #include "core/snapshot.h"
 
@@ -172,6 +173,7 @@ void Session::set_eval(double seconds, int views) {
 }
 
 void Session::train_one_step() {
+  check_injected_step_fault();  // test hook (core/fault_injection.h); a no-op unless armed
   StepStats st = m_trainer->step();
   m_train_seconds += st.seconds;
   m_samples_window += st.samples;

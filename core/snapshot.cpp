@@ -1,10 +1,14 @@
 #include "core/snapshot.h"
 
+#include <cmath>
 #include <cstring>
+#include <memory>
 
 #include "core/crc32.h"
 #include "core/error.h"
+#include "core/field.h"
 #include "core/file_util.h"
+#include "core/log.h"
 
 namespace pleno {
 namespace {
@@ -113,14 +117,43 @@ Snapshot parse_snapshot(const uint8_t* data, size_t size, const std::string& nam
   return s;
 }
 
+void check_snapshot_model(const Snapshot& s, const std::string& name) {
+  const nlohmann::json& c = s.config;
+  auto field = c.find("field");
+  if (field == c.end() || !field->is_object())
+    throw_error(name, "config.field", "missing; expected the field configuration object");
+  std::unique_ptr<Field> f;
+  try {
+    f = make_field(*field);
+  } catch (const std::exception& e) {
+    throw_error(name, "config.field", e.what());
+  }
+  // Hierarchical fields (nerf) keep a coarse copy of the network after the fine one.
+  const size_t needed = f->n_params() * (f->sampling().hierarchical() ? 2 : 1);
+  if (needed != s.params.size())
+    throw_error(name, "params",
+                strprintf("holds %zu parameters but its field configuration needs %zu; expected a snapshot whose "
+                          "parameters match its field",
+                          s.params.size(), needed));
+  auto aabb = c.find("aabb");
+  bool ok = aabb != c.end() && aabb->is_array() && aabb->size() == 6;
+  for (size_t i = 0; ok && i < 6; ++i) ok = (*aabb)[i].is_number() && std::isfinite((*aabb)[i].get<double>());
+  for (size_t i = 0; ok && i < 3; ++i) ok = (*aabb)[i + 3].get<double>() > (*aabb)[i].get<double>();
+  if (!ok) throw_error(name, "config.aabb", "expected 6 finite numbers [min x, min y, min z, max x, max y, max z], max > min");
+}
+
 void save_snapshot(const std::string& path, const Snapshot& s) {
   std::vector<uint8_t> bytes = serialize_snapshot(s);
   write_file_atomic(path, bytes.data(), bytes.size());
+  // Temporaries of earlier saves that were killed mid-write.
+  remove_stale_temp_files(path);
 }
 
 Snapshot load_snapshot(const std::string& path) {
   std::vector<uint8_t> bytes = read_file_bytes(path, uint64_t(1) << 34);
-  return parse_snapshot(bytes.data(), bytes.size(), path);
+  Snapshot s = parse_snapshot(bytes.data(), bytes.size(), path);
+  check_snapshot_model(s, path);
+  return s;
 }
 
 }  // namespace pleno

@@ -37,7 +37,14 @@ std::vector<uint8_t> serialize_snapshot(const Snapshot& s);
 // newer version, bad CRC, inconsistent sizes.
 Snapshot parse_snapshot(const uint8_t* data, size_t size, const std::string& name);
 
+// The parts of the config a model is built from, against the rest of the file: "field" builds
+// (make_field), its parameter count is params.size(), "aabb" is 6 finite numbers with max > min.
+// Errors name `name` and the entry.
+void check_snapshot_model(const Snapshot& s, const std::string& name);
+
+// Atomic (see above); also removes temporaries that earlier saves to `path` left when killed.
 void save_snapshot(const std::string& path, const Snapshot& s);
+// parse_snapshot + check_snapshot_model, errors naming the path.
 Snapshot load_snapshot(const std::string& path);
 
 }  // namespace pleno

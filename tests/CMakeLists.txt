@@ -5,7 +5,8 @@ include(GoogleTest)
 file(GLOB PLENO_CORE_TESTS CONFIGURE_DEPENDS core/*.cpp)
 add_executable(pleno_core_tests ${PLENO_CORE_TESTS})
 target_compile_options(pleno_core_tests PRIVATE ${PLENO_WARNINGS})
-target_link_libraries(pleno_core_tests PRIVATE pleno_core GTest::gtest_main)
+# OpenEXR: the bad-input corpus (tests/bad_input_corpus.h) writes deep and multi-part files.
+target_link_libraries(pleno_core_tests PRIVATE pleno_core GTest::gtest_main OpenEXR::OpenEXR)
 target_compile_definitions(pleno_core_tests PRIVATE
   PLENO_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
   PLENO_SHARED_DATA_DIR="${CMAKE_SOURCE_DIR}/../shared/data")
@@ -15,7 +16,7 @@ gtest_discover_tests(pleno_core_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 60
 file(GLOB PLENO_APP_TESTS CONFIGURE_DEPENDS app/*.cpp)
 add_executable(pleno_cli_tests ${PLENO_APP_TESTS})
 target_compile_options(pleno_cli_tests PRIVATE ${PLENO_WARNINGS})
-target_link_libraries(pleno_cli_tests PRIVATE pleno_core GTest::gtest_main)
+target_link_libraries(pleno_cli_tests PRIVATE pleno_core GTest::gtest_main OpenEXR::OpenEXR)
 target_compile_definitions(pleno_cli_tests PRIVATE PLENO_BINARY="$<TARGET_FILE:pleno>"
   PLENO_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 add_dependencies(pleno_cli_tests pleno)

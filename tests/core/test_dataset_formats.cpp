@@ -262,14 +262,14 @@ TEST_F(NgpDataset, BadInput) {
   // Missing, empty, truncated and undecodable images.
   write_doc();
   fs::remove(m_dir->path / "images/6.png");
-  DatasetOptions strict;
-  strict.skip_missing_images = false;
-  expect_error(dir(), {f, "frames[6].file_path", "not found", "6.png"}, strict);
-  EXPECT_EQ(load_dataset(dir()).train.size() + load_dataset(dir()).test.size(), 9u);  // skipped, warned
+  expect_error(dir(), {f, "frames[6].file_path", "not found", "6.png", "1 of the 10 frames", "--skip-missing"});
+  DatasetOptions skip;
+  skip.skip_missing_images = true;
+  EXPECT_EQ(load_dataset(dir(), skip).train.size() + load_dataset(dir(), skip).test.size(), 9u);  // skipped, warned
   bad = m_doc;
   for (auto& fr : bad["frames"]) fr["file_path"] = "images/gone.png";
   write_text(m_dir->path / f, bad.dump());
-  expect_error(dir(), {f, "frames", "none of the 10 frames' images exists"});
+  expect_error(dir(), {f, "frames", "none of the 10 frames' images exists"}, skip);
   write_doc();
   write_text(m_dir->path / "images/6.png", "");
   expect_error(dir(), {"6.png"});
@@ -731,8 +731,17 @@ TEST(InstantNgpFox, Loads) {
   const fs::path fox = fs::path(PLENO_SHARED_DATA_DIR) / "fox";
   if (!fs::is_regular_file(fox / "transforms.json"))
     GTEST_SKIP() << "instant-ngp fox capture not found at " << fox << "; skipping the real-data check";
+  // The capture lists 67 frames but ships 50 images: refused unless asked to skip them.
+  try {
+    load_dataset(fox.string());
+    ADD_FAILURE() << "fox loaded although 17 of its images are missing";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("17 of the 67 frames"), std::string::npos) << e.what();
+  }
+  DatasetOptions skip;
+  skip.skip_missing_images = true;
   const auto t0 = std::chrono::steady_clock::now();
-  const Dataset ds = load_dataset(fox.string());
+  const Dataset ds = load_dataset(fox.string(), skip);
   const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   EXPECT_EQ(ds.train.size() + ds.test.size(), 50u);
   EXPECT_EQ(ds.test.size(), 7u);  // frames 0, 8, ..., 48

@@ -5,6 +5,7 @@
 #include <filesystem>
 
 #include "core/error.h"
+#include "core/field.h"
 #include "core/file_util.h"
 
 namespace fs = std::filesystem;
@@ -14,8 +15,13 @@ namespace {
 
 Snapshot sample_snapshot() {
   Snapshot s;
-  s.config = {{"field", {{"type", "ngp"}}}, {"step", 42}};
-  for (int i = 0; i < 1000; ++i) s.params.push_back(0.001f * i - 0.3f);
+  // A small field, so the snapshot is consistent (load_snapshot checks the parameter count).
+  const nlohmann::json field = {
+      {"type", "ngp"},
+      {"grid", {{"type", "hash_grid"}, {"n_levels", 2}, {"log2_hashmap_size", 6}, {"base_resolution", 4}, {"finest_resolution", 8}}}};
+  s.config = {{"field", field}, {"aabb", {-1, -1, -1, 1, 1, 1}}, {"step", 42}};
+  const size_t n = make_field(field)->n_params();
+  for (size_t i = 0; i < n; ++i) s.params.push_back(0.001f * float(i % 1000) - 0.3f);
   s.optimizer_state = {1, 2, 3};
   s.occupancy_resolution = 4;
   s.occupancy_updates = 3;

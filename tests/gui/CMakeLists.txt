@@ -21,6 +21,13 @@ endfunction()
 
 pleno_gui_test(gui_viewer_smoke smoke.script)
 pleno_gui_test(gui_bad_dataset bad_dataset.script)
+# bad_dataset.script loads this: a transforms.json whose first camera is mirrored.
+file(WRITE ${CMAKE_CURRENT_BINARY_DIR}/bad_dataset_reflection/transforms.json
+  "{\"fl_x\": 20, \"w\": 16, \"h\": 12, \"frames\": [{\"file_path\": \"images/0.png\", "
+  "\"transform_matrix\": [[-1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 4], [0, 0, 0, 1]]}]}\n")
+# A training step that throws (core/fault_injection.h) shows the error; the viewer keeps running.
+pleno_gui_test(gui_step_fault step_fault.script)
+set_property(TEST gui_step_fault APPEND PROPERTY ENVIRONMENT "PLENO_FAULT_STEP_AFTER=3")
 
 # Not a test: regenerates the committed screenshots/ (cmake --build BUILD --target gui_screenshots).
 # The scene is first trained headlessly for 150 s so the pictures show a formed scene on a busy
