@@ -12,6 +12,7 @@
 #include <sstream>
 
 #include "app/commands.h"
+#include "core/camera_path.h"
 #include "core/dataset_io.h"
 #include "core/error.h"
 #include "core/file_util.h"
@@ -27,7 +28,7 @@ namespace pleno::app {
 namespace {
 
 struct ExportMeshArgs {
-  std::string snapshot, out, crop, cameras;
+  std::string snapshot, out, crop, cameras, path;
   int resolution = 256;
   float threshold = 0;
   bool points = false;
@@ -107,6 +108,28 @@ std::vector<GltfCamera> dataset_cameras(const Dataset& data) {
   return cams;
 }
 
+// One camera node per key of a camera path. Aspect: the path's render size, else the dataset's
+// first view, else square.
+std::vector<GltfCamera> path_cameras(const CameraPath& path, const Dataset* data, double scene_size) {
+  double aspect = 1.0;
+  if (path.width > 0 && path.height > 0)
+    aspect = double(path.width) / path.height;
+  else if (data && !data->train.empty())
+    aspect = double(data->train[0].width()) / data->train[0].height();
+  std::vector<GltfCamera> cams;
+  for (size_t i = 0; i < path.keys.size(); ++i) {
+    GltfCamera c;
+    c.name = strprintf("path_key_%03zu", i);
+    c.c2w = path.keys[i].pose();
+    c.yfov = path.keys[i].fov_y;
+    c.aspect = aspect;
+    c.znear = 0.01 * scene_size;
+    c.zfar = 100 * scene_size;
+    cams.push_back(c);
+  }
+  return cams;
+}
+
 // Evenly spaced subset of at most max_views views (0: all).
 std::vector<View> pick_views(const std::vector<View>& views, int max_views) {
   if (max_views <= 0 || int(views.size()) <= max_views) return views;
@@ -150,6 +173,13 @@ int run_export_mesh(const ExportMeshArgs& a) {
   }
   std::vector<GltfCamera> cams;
   if (data && !is_ply) cams = dataset_cameras(*data);
+  if (!a.path.empty()) {
+    if (is_ply) throw UsageError("export-mesh: --path adds camera nodes, which only .glb files hold");
+    const CameraPath path = load_camera_path(a.path);
+    validate_camera_path(path, a.path);
+    const std::vector<GltfCamera> keys = path_cameras(path, data.get(), model->aabb().sizes().maxCoeff());
+    cams.insert(cams.end(), keys.begin(), keys.end());
+  }
   if (data && is_ply && !a.points) std::printf("note: PLY files hold no cameras; --cameras is used only for .glb\n");
 
   if (a.points) {
@@ -244,6 +274,9 @@ Action add_export_mesh_command(CLI::App& root) {
   sub->add_option("--cameras", a->cameras,
                   "Dataset (folder or builtin:default) whose cameras go into the .glb as camera nodes; with --points, "
                   "the views rendered");
+  sub->add_option("--path", a->path,
+                  ".glb: add the keyframes of this camera path (Pleno, nerfstudio or instant-ngp JSON) as camera "
+                  "nodes named path_key_NNN");
   sub->add_flag("--points", a->points,
                 "Export a point cloud instead: one point per pixel of opacity > 0.5 at its rendered depth, for the "
                 "training views of --cameras DATA");

@@ -9,6 +9,7 @@
 #include <memory>
 #include <regex>
 
+#include "core/camera_path.h"
 #include "core/dataset_io.h"
 #include "core/marching_cubes.h"
 #include "core/mesh.h"
@@ -95,6 +96,31 @@ TEST_F(ExportMesh, GlbWithCamerasReloads) {
   EXPECT_TRUE(g.z_up);
   // The mesh lies in (or, at the capped faces, half a cell outside) the scene box [-1.5, 1.5]^3.
   for (float p : g.mesh.positions) ASSERT_LE(std::abs(p), 1.5f + 3.0f / 47);
+}
+
+TEST_F(ExportMesh, GlbWithCameraPathKeys) {
+  pleno::OrbitOptions oo;
+  oo.keys = 5;
+  const pleno::CameraPath path = pleno::orbit_path(oo);
+  const std::string json = out("orbit.json");
+  pleno::save_camera_path(json, path, pleno::CameraPathFormat::kPleno);
+  const std::string glb = out("path.glb");
+  const RunResult r =
+      run_pleno("export-mesh " + s_snapshot + " --out " + glb + " --resolution 24" + s_threshold + " --path " + json);
+  ASSERT_EQ(r.code, 0) << r.out;
+  const pleno::GlbContents g = pleno::read_glb(glb);
+  ASSERT_EQ(g.cameras.size(), 5u) << r.out;
+  for (size_t i = 0; i < 5; ++i) {
+    EXPECT_EQ(g.cameras[i].name, "path_key_00" + std::to_string(i));
+    EXPECT_LT((g.cameras[i].c2w - path.keys[i].pose()).cwiseAbs().maxCoeff(), 1e-9) << i;
+    EXPECT_NEAR(g.cameras[i].yfov, path.keys[i].fov_y, 1e-12);
+  }
+  // PLY holds no cameras: asking for them there is a usage error.
+  EXPECT_EQ(run_pleno("export-mesh " + s_snapshot + " --out " + out("p.ply") + " --path " + json).code, 2);
+  // A missing path file names it.
+  const RunResult m = run_pleno("export-mesh " + s_snapshot + " --out " + glb + " --path " + out("none.json"));
+  EXPECT_EQ(m.code, 1);
+  EXPECT_NE(m.out.find(out("none.json")), std::string::npos) << m.out;
 }
 
 TEST_F(ExportMesh, PlyIsClosedAndCropped) {
