@@ -1215,14 +1215,22 @@ ScriptHost::Result Viewer::script_command(const ScriptAction& a, int frame) {
   }
   if (v == "report") {  // report FILE: UI frame times and render stats as JSON
     const RenderStats rs = m_worker.stats();
-    char buf[512];
+    char buf[1024];
+    // Training figures too, for long runs (bench/long_run.sh): a NaN loss prints as nan, which
+    // the harness treats as a failure.
+    const SessionState empty;
+    const SessionState& st = m_state ? *m_state : empty;
     std::snprintf(buf, sizeof(buf),
                   "{\"ui_frame_ms_median\": %.3f, \"ui_frame_ms_p99\": %.3f, \"ui_work_ms_median\": %.3f, "
                   "\"ui_work_ms_p99\": %.3f, \"frames\": %zu, \"preview_fps\": %.2f, \"pixels_per_second\": %.0f, "
-                  "\"refine_seconds\": %.3f, \"step\": %lld}\n",
+                  "\"refine_seconds\": %.3f, \"step\": %lld, \"skipped_steps\": %lld, \"train_seconds\": %.1f, "
+                  "\"loss\": %.6g, \"train_psnr\": %.3f, \"test_psnr\": %.3f, \"samples_per_second\": %.0f, "
+                  "\"samples_per_ray\": %.2f, \"error\": \"%s\"}\n",
                   m_frame_times.median() * 1e3, m_frame_times.p99() * 1e3, m_frame_work.median() * 1e3,
                   m_frame_work.p99() * 1e3, m_frame_times.count(), rs.preview_fps, rs.pixels_per_second,
-                  rs.last_refine_seconds, (long long)(m_state ? m_state->step : 0));
+                  rs.last_refine_seconds, (long long)st.step, (long long)st.skipped_steps, st.train_seconds,
+                  st.last_loss, st.last_psnr, st.last_test_psnr, st.samples_per_second, st.samples_per_ray,
+                  st.error.empty() ? "" : "see log");
     std::printf("pleno view: report: %s", buf);
     if (!arg(0).empty()) write_file_atomic(resolve(arg(0)), std::string(buf));
     return ok;
