@@ -85,20 +85,37 @@ ResolvedConfig resolve_training_config(const Trainer& trainer) {
                                       : "view dependence: left out (turned off: colour ignores the direction)");
 
   // Sampling.
-  const OccupancyGrid& grid = model.grid();
-  j["occupancy"] = {{"resolution", grid.resolution()},
-                    {"cascades", grid.cascades()},
-                    {"update_every", o.occupancy_every},
-                    {"warmup_steps", o.occupancy_warmup},
-                    {"decay", tidy(o.occupancy_decay)}};
-  j["step_size"] = tidy(model.step_size());
-  line(strprintf("occupancy grid: %d^3, %d cascade%s%s; step %.4g world units", grid.resolution(), grid.cascades(),
-                 grid.cascades() == 1 ? "" : "s",
-                 grid.cascades() == 1 ? " (no cascades: bounded object, aabb_scale 1)" : "", model.step_size()));
-  j["batch"] = {{"target_samples", o.target_samples}, {"max_rays", o.max_rays},
-                {"max_samples_per_ray", o.max_samples_per_ray}, {"transmittance_stop", tidy(o.transmittance_stop)}};
-  line(strprintf("batch: %lld samples per step (at most %d rays); rays stop at transmittance %g",
-                 static_cast<long long>(o.target_samples), o.max_rays, o.transmittance_stop));
+  if (model.hierarchical()) {
+    // No grid and no marching step: every ray is sampled over its whole interval in the box.
+    const FieldSampling& fs = model.sampling();
+    const int rays = int(std::clamp<int64_t>(o.target_samples / (fs.n_coarse + fs.n_fine), 1,
+                                             std::max(1, o.hierarchical_max_rays)));
+    j["sampling"] = {{"type", "hierarchical"}, {"n_coarse", fs.n_coarse}, {"n_fine", fs.n_fine},
+                     {"pdf_epsilon", tidy(fs.pdf_epsilon)}};
+    line(strprintf("sampling: hierarchical, %d coarse (stratified, coarse network) + %d fine (inverse CDF) per ray; "
+                   "occupancy grid left out (no empty-space skipping)",
+                   fs.n_coarse, fs.n_fine));
+    j["batch"] = {{"rays", rays}, {"samples_per_ray", fs.n_coarse + fs.n_fine},
+                  {"network_evaluations_per_ray", fs.evaluations_per_ray()},
+                  {"transmittance_stop", tidy(o.transmittance_stop)}};
+    line(strprintf("batch: %d rays per step (%d samples, %d network evaluations each)", rays,
+                   fs.n_coarse + fs.n_fine, fs.evaluations_per_ray()));
+  } else {
+    const OccupancyGrid& grid = model.grid();
+    j["occupancy"] = {{"resolution", grid.resolution()},
+                      {"cascades", grid.cascades()},
+                      {"update_every", o.occupancy_every},
+                      {"warmup_steps", o.occupancy_warmup},
+                      {"decay", tidy(o.occupancy_decay)}};
+    j["step_size"] = tidy(model.step_size());
+    line(strprintf("occupancy grid: %d^3, %d cascade%s%s; step %.4g world units", grid.resolution(), grid.cascades(),
+                   grid.cascades() == 1 ? "" : "s",
+                   grid.cascades() == 1 ? " (no cascades: bounded object, aabb_scale 1)" : "", model.step_size()));
+    j["batch"] = {{"target_samples", o.target_samples}, {"max_rays", o.max_rays},
+                  {"max_samples_per_ray", o.max_samples_per_ray}, {"transmittance_stop", tidy(o.transmittance_stop)}};
+    line(strprintf("batch: %lld samples per step (at most %d rays); rays stop at transmittance %g",
+                   static_cast<long long>(o.target_samples), o.max_rays, o.transmittance_stop));
+  }
   j["optimiser"] = {{"lr", tidy(o.lr)}, {"beta1", tidy(o.beta1)}, {"beta2", tidy(o.beta2)}, {"eps", tidy(o.eps)},
                     {"weight_decay", tidy(o.weight_decay)}};
   line(strprintf("optimiser: Adam lr %g, betas %g / %g, weight decay %g (MLP weights only)", o.lr, o.beta1, o.beta2,

@@ -62,5 +62,20 @@ TEST(ResolvedConfig, ReportsDistortionOpaquePhotosAndViewDependenceOff) {
   EXPECT_EQ(r.json["dataset"]["camera_models"]["opencv"], 4);
 }
 
+TEST(ResolvedConfig, HierarchicalModelSaysItSamplesWithoutAGrid) {
+  TrainerOptions o;
+  o.model = "nerf";
+  o.target_samples = 1 << 12;
+  const Trainer t(tiny_builtin(), o);
+  const ResolvedConfig r = resolve_training_config(t);
+  EXPECT_TRUE(has_line(r, "sampling: hierarchical, 64 coarse"));
+  EXPECT_FALSE(has_line(r, "occupancy grid:"));
+  EXPECT_EQ(r.json["sampling"]["n_fine"], 128);
+  // 2^12 samples / (64 + 128) per ray.
+  EXPECT_EQ(r.json["batch"]["rays"], 21);
+  EXPECT_EQ(r.json["batch"]["network_evaluations_per_ray"], 2 * 64 + 128);
+  EXPECT_FALSE(r.json.contains("occupancy"));
+}
+
 }  // namespace
 }  // namespace pleno
