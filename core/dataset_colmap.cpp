@@ -1,6 +1,7 @@
 #include "core/dataset_colmap.h"
 
 #include <algorithm>
+#include <cctype>
 #include <charconv>
 #include <chrono>
 #include <cmath>
@@ -50,12 +51,32 @@ void check_size(const std::string& path, const std::string& field, uint64_t w, u
 
 // ---- text ----
 
+// COLMAP separates fields by whitespace: every character std::isspace accepts (" \t\n\v\f\r"),
+// the same set istringstream splits on.
+bool is_space(char c) { return std::isspace(static_cast<unsigned char>(c)) != 0; }
+
+// A field of a line: where it starts and ends, so the rest of a line can be taken from a field on.
+struct Field {
+  size_t begin, end;
+};
+
+std::vector<Field> fields(const std::string& line) {
+  std::vector<Field> out;
+  size_t i = 0;
+  while (i < line.size()) {
+    while (i < line.size() && is_space(line[i])) ++i;
+    if (i == line.size()) break;
+    const size_t b = i;
+    while (i < line.size() && !is_space(line[i])) ++i;
+    out.push_back({b, i});
+  }
+  return out;
+}
+
 // Whitespace-separated tokens of a line.
 std::vector<std::string> tokens(const std::string& line) {
   std::vector<std::string> out;
-  std::istringstream in(line);
-  std::string t;
-  while (in >> t) out.push_back(t);
+  for (const Field& f : fields(line)) out.push_back(line.substr(f.begin, f.end - f.begin));
   return out;
 }
 
@@ -97,8 +118,8 @@ std::vector<std::string> read_lines(const std::string& path) {
 }
 
 bool is_blank_or_comment(const std::string& line) {
-  const size_t i = line.find_first_not_of(" \t");
-  return i == std::string::npos || line[i] == '#';
+  const std::vector<Field> f = fields(line);
+  return f.empty() || line[f[0].begin] == '#';
 }
 
 // COLMAP's text writer states the record count in a header comment ("# Number of cameras: 3",
@@ -109,11 +130,11 @@ int64_t declared_count(const std::vector<std::string>& lines, const std::string&
     if (!is_blank_or_comment(line)) break;
     const size_t at = line.find(key);
     if (at == std::string::npos) continue;
-    const size_t b = line.find_first_not_of(" \t", at + key.size());
-    if (b == std::string::npos) return -1;
+    size_t b = at + key.size();
+    while (b < line.size() && is_space(line[b])) ++b;
     int64_t n = -1;
-    std::from_chars(line.data() + b, line.data() + line.size(), n);
-    return n;
+    const auto [ptr, ec] = std::from_chars(line.data() + b, line.data() + line.size(), n);
+    return ec == std::errc() && ptr != line.data() + b ? n : -1;
   }
   return -1;
 }
@@ -144,7 +165,7 @@ class ByteReader {
     return v;
   }
   std::string get_cstring(const std::string& what) {
-    const void* end = std::memchr(m_bytes.data() + m_pos, 0, remaining());
+    const void* end = remaining() ? std::memchr(m_bytes.data() + m_pos, 0, remaining()) : nullptr;
     if (!end) throw_error(m_path, what, "file truncated inside a name: expected a NUL-terminated string");
     const size_t n = size_t(static_cast<const uint8_t*>(end) - (m_bytes.data() + m_pos));
     std::string s(reinterpret_cast<const char*>(m_bytes.data() + m_pos), n);
@@ -311,26 +332,22 @@ std::vector<ColmapImage> read_colmap_images_text(const std::string& path) {
   for (size_t ln = 0; ln < lines.size(); ++ln) {
     if (is_blank_or_comment(lines[ln])) continue;
     const std::string where = strprintf("line %zu", ln + 1);
-    const std::vector<std::string> t = tokens(lines[ln]);
-    if (t.size() < 10)
+    const std::string& line = lines[ln];
+    const std::vector<Field> f = fields(line);
+    if (f.size() < 10)
       throw_error(
           path, where,
-          strprintf("expected IMAGE_ID QW QX QY QZ TX TY TZ CAMERA_ID NAME, got %zu fields (truncated?)", t.size()));
+          strprintf("expected IMAGE_ID QW QX QY QZ TX TY TZ CAMERA_ID NAME, got %zu fields (truncated?)", f.size()));
+    auto t = [&](size_t i) { return line.substr(f[i].begin, f[i].end - f[i].begin); };
     ColmapImage im;
-    im.id = parse_id(path, where + " image id", t[0]);
-    const std::string field = where + " (image " + t[0] + ")";
-    for (int i = 0; i < 4; ++i) im.qvec[i] = parse_double(path, field + " quaternion", t[size_t(1 + i)]);
-    for (int i = 0; i < 3; ++i) im.tvec[i] = parse_double(path, field + " translation", t[size_t(5 + i)]);
-    im.camera_id = parse_id(path, field + " camera id", t[8]);
-    // The name is the rest of the line (COLMAP names have no spaces, but be tolerant of them).
-    const std::string& line = lines[ln];
-    size_t pos = 0;
-    for (int i = 0; i < 9; ++i) {
-      pos = line.find_first_not_of(" \t", pos);
-      pos = line.find_first_of(" \t", pos);
-    }
-    pos = line.find_first_not_of(" \t", pos);
-    im.name = line.substr(pos, line.find_last_not_of(" \t") + 1 - pos);
+    im.id = parse_id(path, where + " image id", t(0));
+    const std::string field = where + " (image " + t(0) + ")";
+    for (int i = 0; i < 4; ++i) im.qvec[i] = parse_double(path, field + " quaternion", t(size_t(1 + i)));
+    for (int i = 0; i < 3; ++i) im.tvec[i] = parse_double(path, field + " translation", t(size_t(5 + i)));
+    im.camera_id = parse_id(path, field + " camera id", t(8));
+    // The name runs from the tenth field to the end of the last one (COLMAP names have no
+    // spaces, but be tolerant of them).
+    im.name = line.substr(f[9].begin, f.back().end - f[9].begin);
     images.push_back(std::move(im));
     ++ln;  // the POINTS2D line that follows (possibly empty) is not used
   }
