@@ -8,6 +8,7 @@
 #include <sstream>
 
 #include "app/commands.h"
+#include "app/progress.h"
 #include "core/field.h"
 #include "core/dataset_io.h"
 #include "core/error.h"
@@ -112,6 +113,7 @@ int run_bench(const BenchArgs& a) {
     }
     EvalOptions eo;
     eo.max_views = a.max_views;
+    eo.progress = eval_progress(strprintf("%.0f s: evaluating", budget));
     EvalResult er = evaluate(trainer.model(), *data, views, eo);
     rows.push_back({train_seconds, er.mean_psnr, er.mean_ssim, samples / train_seconds, er.mean_samples_per_ray,
                     peak_memory_mb(), er.mean_render_seconds, trainer.steps(), trainer.mean_samples_per_ray(),

@@ -2,6 +2,7 @@
 #include <memory>
 
 #include "app/commands.h"
+#include "app/progress.h"
 #include "core/dataset_io.h"
 #include "core/error.h"
 #include "core/evaluate.h"
@@ -31,6 +32,7 @@ int run_eval(const EvalArgs& a) {
   EvalOptions eo;
   eo.max_views = a.max_views;
   eo.image_dir = a.out;
+  eo.progress = eval_progress("evaluating");
   EvalResult r = evaluate(*model, data, views, eo);
   for (const auto& v : r.views) std::printf("%-28s PSNR %6.2f dB  SSIM %.4f  %.2f s\n", v.name.c_str(), v.psnr, v.ssim, v.render_seconds);
   std::printf("mean over %zu %s views: PSNR %.2f dB, SSIM %.4f, %.2f s per view, %.1f samples per ray\n", r.views.size(),

@@ -7,6 +7,7 @@
 #include <memory>
 
 #include "app/commands.h"
+#include "app/progress.h"
 #include "core/camera_path.h"
 #include "core/dataset_io.h"
 #include "core/error.h"
@@ -32,13 +33,6 @@ struct RenderArgs {
   bool constant_speed = false, loop = false;
   std::string camera_path_out, camera_path_format = "pleno";
 };
-
-std::string format_duration(double s) {
-  if (!std::isfinite(s) || s < 0) return "?";
-  const long t = std::lround(s);
-  if (t >= 3600) return strprintf("%ld:%02ld:%02ld", t / 3600, (t / 60) % 60, t % 60);
-  return strprintf("%ld:%02ld", t / 60, t % 60);
-}
 
 // A progress bar on a terminal; a line every 10% otherwise (logs stay short).
 class ProgressBar {

@@ -8,6 +8,7 @@
 #include <memory>
 
 #include "app/commands.h"
+#include "app/progress.h"
 #include "app/train_run.h"
 #include "core/dataset_io.h"
 #include "core/error.h"
@@ -30,12 +31,6 @@ struct LogRow {
   double test_psnr, test_ssim;  // NaN when not evaluated at this row
   double samples_per_second, samples_per_ray;
 };
-
-std::string format_duration(double s) {
-  if (!std::isfinite(s) || s < 0) return "?";
-  int t = int(s + 0.5);
-  return strprintf("%d:%02d", t / 60, t % 60);
-}
 
 void write_metrics(const std::string& dir, const std::vector<LogRow>& rows, const nlohmann::json& summary) {
   std::string csv = "seconds,step,loss,train_psnr,test_psnr,test_ssim,samples_per_second,samples_per_ray\n";
@@ -147,6 +142,8 @@ int run_training(const TrainArgs& a) {
   save_snapshot(snap_path, trainer->snapshot());
   EvalOptions eo;
   eo.image_dir = a.out + "/renders";
+  eo.max_views = a.final_views;
+  eo.progress = eval_progress("final evaluation");
   EvalResult er = evaluate(trainer->model(), *data, test_views, eo);
   nlohmann::json summary = {{"dataset", a.data},
                             {"model", a.model},
@@ -179,6 +176,10 @@ Action add_train_command(CLI::App& root) {
   sub->add_option("--out", args->out, "Output folder")->capture_default_str();
   sub->add_option("--eval-every", args->eval_every, "Seconds of training between test evaluations (0: only at the end)");
   sub->add_option("--eval-views", args->eval_views, "Test views per intermediate evaluation")->capture_default_str();
+  sub->add_option("--final-views", args->final_views,
+                  "Test views of the final evaluation and renders (0: all; lego's 200 views take minutes on the CPU)")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 1 << 20));
   sub->add_option("--batch", args->batch, "Target samples per step")->capture_default_str()->check(CLI::Range(1024, 1 << 22));
   sub->add_option("--lr", args->lr, "Adam learning rate")->capture_default_str();
   sub->add_option("--seed", args->seed, "Random seed")->capture_default_str();
@@ -190,7 +191,7 @@ Action add_train_command(CLI::App& root) {
                 "Skip frames whose image file does not exist (instant-ngp / nerfstudio; default: an error)");
   sub->add_option("--save-every", args->save_every,
                   "Also save OUT/snapshot.pleno every this many wall-clock seconds while training (0: only at the end)")
-      ->check(CLI::NonNegativeNumber);
+      ->check(CLI::Range(0, 1 << 20));
   return [args] { return run_training(*args); };
 }
 

@@ -12,7 +12,8 @@ struct TrainArgs {
   int64_t steps = 0;       // step budget (0 = use seconds)
   std::string out = "runs/train";
   double eval_every = 0;   // seconds of training between test evaluations (0 = only at the end)
-  int eval_views = 8;      // views per intermediate evaluation (the final one uses all)
+  int eval_views = 8;      // views per intermediate evaluation
+  int final_views = 0;     // views of the final evaluation and renders (0 = all)
   int64_t batch = 1 << 18; // target samples per step
   float lr = 1e-2f;
   uint64_t seed = 0;

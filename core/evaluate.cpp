@@ -27,6 +27,7 @@ EvalResult evaluate(const NerfModel& model, const Dataset& data, const std::vect
   ro.background = data.background;
   const size_t n = opts.max_views > 0 ? std::min(views.size(), size_t(opts.max_views)) : views.size();
   double samples = 0, rays = 0;
+  const auto t_start = std::chrono::steady_clock::now();
   for (size_t i = 0; i < n; ++i) {
     const View& v = views[i];
     const auto t0 = std::chrono::steady_clock::now();
@@ -49,6 +50,8 @@ EvalResult evaluate(const NerfModel& model, const Dataset& data, const std::vect
       for (size_t k = 0; k < err.data.size(); ++k) err.data[k] = std::min(1.0f, 4.0f * std::abs(r.rgb.data[k] - gt.data[k]));
       write_image(opts.image_dir + "/" + stem + "_error.png", err);
     }
+    if (opts.progress)
+      opts.progress(i + 1, n, std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count());
   }
   for (const auto& s : result.views) {
     result.mean_psnr += s.psnr;

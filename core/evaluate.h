@@ -1,6 +1,7 @@
 #pragma once
 // Evaluation of a model on a dataset split: renders every view, composites the ground truth on
 // the dataset background and reports PSNR and SSIM per view and their means.
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -28,6 +29,8 @@ ImageF ground_truth_rgb(const View& view, const Eigen::Vector3f& background);
 struct EvalOptions {
   int max_views = 0;                 // 0 = all
   std::string image_dir;             // when set, writes <name>.png renders and <name>_error.png here
+  // Called after each view with (views done, views in all, seconds so far), for progress lines.
+  std::function<void(size_t, size_t, double)> progress;
 };
 
 EvalResult evaluate(const NerfModel& model, const Dataset& data, const std::vector<View>& views,

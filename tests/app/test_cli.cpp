@@ -40,3 +40,21 @@ TEST(Cli, EveryCommandHasHelp) {
 }
 
 }  // namespace
+
+namespace {
+
+// The final evaluation covers --final-views views (all by default) and says how far it is.
+TEST(Cli, TrainFinalViewsLimitsTheFinalEvaluation) {
+  const std::string out = ::testing::TempDir() + "pleno_cli_final_views";
+  const std::string scene = "builtin:default?size=16&views=4&test_views=3&supersample=1";
+  Result r = run("train '" + scene + "' --steps 2 --batch 4096 --final-views 2 --json --out " + out);
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("\"test_views\":2"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("final evaluation: 2/2 views"), std::string::npos) << r.out;
+  r = run("train '" + scene + "' --steps 2 --batch 4096 --json --out " + out);
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("\"test_views\":3"), std::string::npos) << r.out;
+  EXPECT_EQ(run("train '" + scene + "' --steps 2 --final-views -1 --out " + out).code, 2);
+}
+
+}  // namespace
