@@ -21,6 +21,7 @@
 #include "core/log.h"
 #include "core/rays.h"
 #include "core/session.h"
+#include "core/video_writer.h"
 #include "ui/camera_controller.h"
 #include "ui/colormap.h"
 #include "ui/frame_stats.h"
@@ -30,7 +31,9 @@
 #include "ui/image_pass.h"
 #include "ui/overlay.h"
 #include "ui/panels.h"
+#include "ui/path_editor.h"
 #include "ui/probes.h"
+#include "ui/render_job_runner.h"
 #include "ui/render_worker.h"
 #include "ui/script.h"
 #include "ui/thread_priority.h"
@@ -165,6 +168,11 @@ class Viewer : public ScriptHost {
   void draw_panels(const Rect& left, const Rect& right, UiActions& act);
   void draw_viewport_hud(const Rect& viewport);
   void draw_image_fit();
+  // Camera path editor and render jobs (ui/path_editor.h).
+  void apply_path_actions(const PathEditorActions& act);
+  void preview_path_at(double t);
+  void update_path(double dt);
+  Result path_command(const ScriptAction& a, int frame);
   void take_screenshots();
   void save_render(const std::string& path);
   std::string resolve(const std::string& path) const;
@@ -196,6 +204,12 @@ class Viewer : public ScriptHost {
   TrainingPanelState m_train_panel;
   bool m_show_curves_window = false;
   ImageFitPanelState m_fit_panel;
+  PathEditorState m_path;
+  bool m_path_window = false;
+  RenderJobRunner m_render_job;
+  bool m_resume_training_after_render = false;
+  uint64_t m_render_job_seen = 0;          // serial of the job whose end was handled
+  double m_script_wait_start = 0;
   std::unique_ptr<ImageFitRunner> m_fit;  // created when the window is first opened
   const ImageF* m_fit_target_uploaded = nullptr;
   const ImageF* m_fit_recon_uploaded = nullptr;
@@ -398,6 +412,7 @@ void Viewer::frame() {
   // Mouse parts of the input were filled by viewport_interaction through m_camera directly.
   m_camera_moved |= m_camera.update(in);
   apply_actions(act);
+  update_path(dt);
   if (m_snap.index >= 0 && !m_camera.snapped()) {
     // The user moved away from the dataset view.
     m_snap.index = -1;
@@ -479,6 +494,8 @@ void Viewer::snap(int split, int index) {
   if (views.empty()) return;
   index = ((index % int(views.size())) + int(views.size())) % int(views.size());
   m_snap = SnapState{split, index};
+  m_path.preview = false;
+  m_path.playing = false;
   const View& v = views[index];
   m_camera.snap_to(v.c2w, v.intrinsics);
   const ImageF truth = ground_truth_rgb(v, m_dataset->background);
@@ -512,6 +529,7 @@ void Viewer::draw_panels(const Rect& left, const Rect& right, UiActions& act) {
     draw_view_panel(m_view, info, act);
     ImGui::Checkbox("large curves window [C]", &m_show_curves_window);
     ImGui::Checkbox("image fitting (2D exercise)", &m_fit_panel.open);
+    ImGui::Checkbox("camera path and video [K]", &m_path_window);
   }
   ImGui::PopItemWidth();
   ImGui::End();
@@ -524,6 +542,25 @@ void Viewer::draw_panels(const Rect& left, const Rect& right, UiActions& act) {
     ImGui::End();
   }
   if (m_fit_panel.open) draw_image_fit();
+  if (m_path_window) {
+    // Beside the right edge of the viewport, clear of the inspector column.
+    ImGui::SetNextWindowPos(ImVec2(std::max(left.w + 10, right.x - 450), 8), ImGuiCond_Appearing);
+    ImGui::SetNextWindowSize(ImVec2(440, std::min(790.0f, left.h - 16)), ImGuiCond_Appearing);
+    ImGui::SetNextWindowBgAlpha(0.92f);
+    if (ImGui::Begin("Camera path and video", &m_path_window, ImGuiWindowFlags_NoSavedSettings)) {
+      PathEditorInfo info;
+      const auto job = m_render_job.status();
+      info.job = job.get();
+      info.has_model = m_model != nullptr;
+      info.has_dataset = m_dataset && !m_dataset->train.empty();
+      PathEditorActions pa;
+      ImGui::PushItemWidth(-150);
+      draw_path_editor_panel(m_path, info, pa);
+      ImGui::PopItemWidth();
+      apply_path_actions(pa);
+    }
+    ImGui::End();
+  }
   if (m_show_curves_window && m_state) {
     ImGui::SetNextWindowPos(ImVec2(left.w + 20, 70), ImGuiCond_Appearing);
     ImGui::SetNextWindowSize(ImVec2(560, 470), ImGuiCond_Appearing);
@@ -648,6 +685,7 @@ void Viewer::handle_shortcuts(UiActions& act) {
   if (pressed(GLFW_KEY_SPACE) && m_state) act.set_training = !m_state->training;
   if (pressed(GLFW_KEY_P)) act.screenshot = true;
   if (pressed(GLFW_KEY_C)) m_show_curves_window = !m_show_curves_window;
+  if (pressed(GLFW_KEY_K)) m_path_window = !m_path_window;
   if (pressed(GLFW_KEY_O)) m_inspect.slice_on = !m_inspect.slice_on;
   if (pressed(GLFW_KEY_ESCAPE)) {
     if (m_snap.index >= 0) act.unsnap = true;
@@ -882,6 +920,7 @@ void Viewer::build_overlay(GeometryBatch& b, bool) {
       b.frustum(m_dataset->test[i].intrinsics, m_dataset->test[i].c2w, depth, Eigen::Vector4f(1.0f, 0.6f, 0.2f, 0.85f));
     }
   }
+  if (m_path.show_in_scene && !m_path.path.keys.empty()) add_path_geometry(b, m_path, scale);
   if (m_inspect.has_ray && m_inspect.profile.valid) {
     const RayProfile& p = m_inspect.profile;
     const Eigen::Vector4f ray_col(1.0f, 0.95f, 0.3f, 0.9f);
@@ -1058,6 +1097,375 @@ void Viewer::save_render(const std::string& path) {
   }
 }
 
+namespace {
+// Vertical field of view the controller shows (a snapped camera's own, else the free camera's).
+double view_fov_y(const CameraController& c) {
+  const CameraState& st = c.state();
+  if (st.snapped_intrinsics && st.snapped_intrinsics->fy > 0)
+    return 2.0 * std::atan(0.5 * st.snapped_intrinsics->height / st.snapped_intrinsics->fy);
+  return st.fov_y;
+}
+}  // namespace
+
+void Viewer::apply_path_actions(const PathEditorActions& a) {
+  PathEditorState& s = m_path;
+  auto note = [&](const std::string& m) {
+    s.message = m;
+    s.message_error = false;
+  };
+  const bool has_sel = s.selected >= 0 && s.selected < int(s.path.keys.size());
+  const double fov = view_fov_y(m_camera);
+  try {
+    if (a.add_key) {
+      const int i = path_insert_key(s, m_camera.pose(), fov, s.selected);
+      note("added key " + std::to_string(i));
+    }
+    if (a.set_key_to_view && has_sel) {
+      CameraKey& k = s.path.keys[size_t(s.selected)];
+      k = CameraKey::from_pose(m_camera.pose(), fov, k.time);
+      path_changed(s);
+      note("key " + std::to_string(s.selected) + " set to the view");
+    }
+    if (a.delete_key && has_sel) path_delete_key(s, s.selected);
+    if (a.move != 0 && has_sel) path_move_key(s, s.selected, a.move);
+    if (a.go_to_key && s.selected >= 0 && s.selected < int(s.path.keys.size())) {
+      const CameraKey& k = s.path.keys[size_t(s.selected)];
+      CameraSample cam;
+      cam.c2w = k.pose();
+      cam.fov_y = k.fov_y;
+      if (m_snap.index >= 0) {
+        m_snap.index = -1;
+        m_gl->image.set_truth(nullptr);
+      }
+      m_camera.snap_to(cam.c2w, cam.intrinsics(s.render.width, s.render.height));
+      m_camera_moved = true;
+      s.preview = false;
+      s.playing = false;
+    }
+    if (a.clear) path_replace(s, CameraPath{});
+    if (a.generate) {
+      PathGenerateInputs in;
+      in.target = m_camera.state().target;
+      in.eye = m_camera.pose().col(3);
+      in.up = m_camera.state().world_up;
+      in.fov_y = fov;
+      in.dataset = m_dataset.get();
+      path_replace(s, generate_camera_path(PathGenerator(s.generator), s.generate_keys, s.generate_seconds,
+                                           s.orbit_elevation_deg, in));
+      note("generated " + std::to_string(s.path.keys.size()) + " keys");
+    }
+    if (a.load) {
+      CameraPath p = load_camera_path(s.file);
+      if (p.width > 0 && p.height > 0) {
+        s.render.width = p.width;
+        s.render.height = p.height;
+      }
+      if (p.fps > 0) s.render.fps = float(p.fps);
+      path_replace(s, std::move(p));
+      note("loaded " + std::to_string(s.path.keys.size()) + " keys from " + s.file);
+    }
+    if (a.save) {
+      CameraPath p = s.path;
+      p.width = s.render.width;
+      p.height = s.render.height;
+      p.fps = s.render.fps;
+      validate_camera_path(p, s.file);
+      save_camera_path(s.file, p, CameraPathFormat(std::clamp(s.save_format, 0, 2)));
+      note("saved " + std::to_string(p.keys.size()) + " keys to " + s.file);
+    }
+    if (a.scrubbed) preview_path_at(s.t);
+    if (a.play) {
+      s.playing = *a.play;
+      const PathSpline* sp = path_spline(s);
+      if (s.playing && sp && !s.path.loop && s.t >= sp->duration()) s.t = 0;
+      if (s.playing) preview_path_at(s.t);
+    }
+    if (a.cancel) m_render_job.cancel();
+    if (a.render || a.still) {
+      if (!m_model) throw Error("no trained model to render yet");
+      if (m_render_job.running()) throw Error("a render is already running: cancel it first");
+      const Eigen::Vector3f bg = m_dataset ? m_dataset->background : Eigen::Vector3f(1, 1, 1);
+      bool started = false;
+      if (a.render) {
+        RenderJob job = make_render_job(s, bg);
+        started = m_render_job.start_video(m_model, std::move(job));
+      } else {
+        StillJob job;
+        job.c2w = m_camera.pose();
+        job.fov_y = fov;
+        job.width = s.render.width;
+        job.height = s.render.height;
+        job.spp = s.render.spp;
+        job.background = bg;
+        job.out = s.render.still_out;
+        started = m_render_job.start_still(m_model, std::move(job));
+      }
+      if (started && s.render.pause_training && m_state && m_state->training) {
+        m_session.set_training(false);
+        m_resume_training_after_render = true;
+      }
+      note(started ? (a.render ? "rendering " + s.render.out : "rendering a still to " + s.render.still_out)
+                   : "a render is already running");
+    }
+  } catch (const std::exception& e) {
+    s.message = e.what();
+    s.message_error = true;
+  }
+}
+
+void Viewer::preview_path_at(double t) {
+  const PathSpline* sp = path_spline(m_path);
+  if (!sp) return;
+  m_path.t = std::clamp(t, 0.0, sp->duration());
+  const CameraSample cam = sp->at(sp->start_time() + m_path.t);
+  if (m_snap.index >= 0) {
+    m_snap.index = -1;
+    m_gl->image.set_truth(nullptr);
+  }
+  // The preview shows the video's framing: its aspect and the path's field of view.
+  m_camera.snap_to(cam.c2w, cam.intrinsics(m_path.render.width, m_path.render.height));
+  m_camera_moved = true;
+  m_path.preview = true;
+}
+
+void Viewer::update_path(double dt) {
+  PathEditorState& s = m_path;
+  // Dragging or flying leaves the path's camera: the view is the user's again.
+  if (s.preview && !m_camera.snapped()) {
+    s.preview = false;
+    s.playing = false;
+  }
+  if (s.playing) {
+    const PathSpline* sp = path_spline(s);
+    if (!sp || !(sp->duration() > 0)) {
+      s.playing = false;
+    } else {
+      // Real time, but a slow UI frame does not skip more than a quarter second.
+      double t = s.t + std::clamp(dt, 0.0, 0.25);
+      if (t > sp->duration()) {
+        if (s.path.loop) {
+          t = std::fmod(t, sp->duration());
+        } else {
+          t = sp->duration();
+          s.playing = false;
+        }
+      }
+      preview_path_at(t);
+    }
+  }
+  const auto job = m_render_job.status();
+  if (job->finished && job->serial != m_render_job_seen) {
+    m_render_job_seen = job->serial;
+    if (m_resume_training_after_render) {
+      m_session.set_training(true);
+      m_resume_training_after_render = false;
+    }
+    if (!job->error.empty()) log_warn("render failed: " + job->error);
+    else if (job->cancelled) log_info("render cancelled: " + job->output);
+    else log_info("render wrote " + job->output);
+  }
+}
+
+ScriptHost::Result Viewer::path_command(const ScriptAction& a, int frame) {
+  auto arg = [&](size_t i) -> std::string { return i < a.args.size() ? a.args[i] : std::string(); };
+  auto num = [&](size_t i, double fallback) {
+    try {
+      return i < a.args.size() ? std::stod(a.args[i]) : fallback;
+    } catch (const std::exception&) {
+      throw Error("expected a number, got '" + a.args[i] + "'");
+    }
+  };
+  auto flag = [&](size_t i) { return arg(i) == "1" || arg(i) == "on" || arg(i) == "true"; };
+  // Runs panel actions and reports the message they left when it is an error.
+  auto act = [&](const PathEditorActions& pa) -> Result {
+    m_path.message.clear();
+    m_path.message_error = false;
+    apply_path_actions(pa);
+    if (m_path.message_error) return {true, m_path.message};
+    if (!m_path.message.empty()) std::printf("pleno view: script: %s\n", m_path.message.c_str());
+    return {};
+  };
+  const std::string& v = a.verb;
+  PathEditorActions pa;
+  if (v == "path_clear") {
+    pa.clear = true;
+    return act(pa);
+  }
+  if (v == "path_add_key") {  // appends the current view
+    m_path.selected = -1;
+    pa.add_key = true;
+    return act(pa);
+  }
+  if (v == "path_select") {
+    const int i = int(num(0, 0));
+    if (i < 0 || i >= int(m_path.path.keys.size())) return {true, "no key " + arg(0)};
+    m_path.selected = i;
+    pa.go_to_key = true;
+    return act(pa);
+  }
+  if (v == "path_set_key") {
+    pa.set_key_to_view = true;
+    return act(pa);
+  }
+  if (v == "path_delete") {
+    pa.delete_key = true;
+    return act(pa);
+  }
+  if (v == "path_move") {
+    pa.move = arg(0) == "up" ? -1 : +1;
+    return act(pa);
+  }
+  if (v == "path_key_time") {
+    try {
+      path_set_key_time(m_path, m_path.selected, num(0, 0));
+    } catch (const std::exception& e) {
+      return {true, e.what()};
+    }
+    return {};
+  }
+  if (v == "path_loop") {
+    path_set_loop(m_path, flag(0));
+    return {};
+  }
+  if (v == "path_constant_speed") {
+    m_path.path.constant_speed = flag(0);
+    path_changed(m_path);
+    return {};
+  }
+  if (v == "path_generate") {  // path_generate orbit|spiral|train N [SECONDS]
+    const std::string kind = arg(0);
+    m_path.generator = kind == "spiral" ? 1 : kind == "train" ? 2 : 0;
+    if (kind != "orbit" && kind != "spiral" && kind != "train") return {true, "expected orbit, spiral or train"};
+    m_path.generate_keys = int(num(1, 36));
+    m_path.generate_seconds = float(num(2, 6));
+    pa.generate = true;
+    return act(pa);
+  }
+  if (v == "path_save" || v == "path_load") {  // path_save FILE [pleno|nerfstudio|instant-ngp]
+    m_path.file = resolve(arg(0));
+    if (v == "path_save") {
+      m_path.save_format = int(parse_camera_path_format(arg(1).empty() ? "pleno" : arg(1)));
+      pa.save = true;
+    } else {
+      pa.load = true;
+    }
+    return act(pa);
+  }
+  if (v == "path_scrub") {  // path_scrub T: the view shows the path's camera at T seconds
+    m_path.t = num(0, 0);
+    pa.scrubbed = true;
+    return act(pa);
+  }
+  if (v == "path_play") {
+    pa.play = flag(0);
+    return act(pa);
+  }
+  if (v == "path_render") {  // path_render OUT W H FPS SPP [MODES] [png|exr]
+    m_path.render.out = resolve(arg(0));
+    m_path.render.width = int(num(1, 64));
+    m_path.render.height = int(num(2, 48));
+    m_path.render.fps = float(num(3, 30));
+    m_path.render.spp = int(num(4, 1));
+    if (!arg(5).empty()) {
+      const std::vector<FrameMode> modes = parse_frame_modes(arg(5));
+      for (bool& m : m_path.render.modes) m = false;
+      for (FrameMode m : modes) m_path.render.modes[int(m)] = true;
+    }
+    m_path.render.format = arg(6) == "exr" ? 1 : 0;
+    pa.render = true;
+    return act(pa);
+  }
+  if (v == "path_still") {  // path_still OUT W H SPP
+    m_path.render.still_out = resolve(arg(0));
+    m_path.render.width = int(num(1, 64));
+    m_path.render.height = int(num(2, 48));
+    m_path.render.spp = int(num(3, 1));
+    pa.still = true;
+    return act(pa);
+  }
+  if (v == "path_cancel") {
+    pa.cancel = true;
+    return act(pa);
+  }
+  if (v == "path_pause_training") {  // path_pause_training on|off: the render's CPU share option
+    m_path.render.pause_training = flag(0);
+    return {};
+  }
+  if (v == "wait_render" || v == "wait_render_frames") {  // wait_render [T]; wait_render_frames N [T]
+    const bool frames = v == "wait_render_frames";
+    const double limit = num(frames ? 1 : 0, 120);
+    if (frame == 0) m_script_wait_start = now_seconds();
+    const auto st = m_render_job.status();
+    if (!st->running) return {};
+    if (frames && st->progress.done - st->progress.skipped >= int(num(0, 1))) return {};
+    if (now_seconds() - m_script_wait_start > limit) return {true, "the render is still running after " + arg(frames ? 1 : 0) + " s"};
+    return {false, ""};
+  }
+  if (v == "expect_render") {  // expect_render ok|cancelled|error [TEXT]
+    const auto st = m_render_job.status();
+    const std::string want = arg(0);
+    std::printf("pleno view: script: render %s: %d/%d frames, %s\n", st->output.c_str(), st->progress.done,
+                st->progress.total,
+                st->running ? "running" : !st->error.empty() ? ("error: " + st->error).c_str() : st->cancelled ? "cancelled" : "ok");
+    if (st->running || !st->finished) return {true, "no finished render"};
+    if (want == "error") {
+      if (st->error.empty()) return {true, "the render did not fail"};
+      if (!arg(1).empty() && st->error.find(arg(1)) == std::string::npos)
+        return {true, "the error '" + st->error + "' does not mention '" + arg(1) + "'"};
+      return {};
+    }
+    if (!st->error.empty()) return {true, "the render failed: " + st->error};
+    if (want == "cancelled" && !st->cancelled) return {true, "the render was not cancelled"};
+    if (want == "ok" && st->cancelled) return {true, "the render was cancelled"};
+    return {};
+  }
+  if (v == "expect_path_keys") {  // expect_path_keys N [loop|open]
+    const int n = int(num(0, 0));
+    if (int(m_path.path.keys.size()) != n)
+      return {true, "the path has " + std::to_string(m_path.path.keys.size()) + " keys, expected " + arg(0)};
+    if (arg(1) == "loop" && !m_path.path.loop) return {true, "the path is not a loop"};
+    if (arg(1) == "open" && m_path.path.loop) return {true, "the path is a loop"};
+    return {};
+  }
+  if (v == "expect_file" || v == "expect_no_file") {
+    const std::string path = resolve(arg(0));
+    const bool exists = std::filesystem::exists(path);
+    if (v == "expect_file" && !exists) return {true, "missing: " + path};
+    if (v == "expect_no_file" && exists) return {true, "exists: " + path};
+    return {};
+  }
+  if (v == "expect_video") {  // expect_video FILE FRAMES [W H]: counted by ffprobe
+    const std::string path = resolve(arg(0));
+    if (!std::filesystem::exists(path)) return {true, "missing: " + path};
+    const std::string ffprobe = find_program("ffprobe");
+    if (ffprobe.empty()) return {true, "ffprobe not found (apt-get install ffmpeg)"};
+    std::string quoted = "'";
+    for (char c : path) quoted += c == '\'' ? std::string("'\\''") : std::string(1, c);
+    quoted += "'";
+    const std::string cmd = ffprobe +
+                            " -v error -select_streams v:0 -count_frames -show_entries "
+                            "stream=width,height,nb_read_frames -of default=noprint_wrappers=1 " +
+                            quoted;
+    std::string text;
+    if (FILE* p = popen(cmd.c_str(), "r")) {
+      char buf[256];
+      while (std::fgets(buf, sizeof(buf), p)) text += buf;
+      pclose(p);
+    }
+    auto field = [&](const std::string& key) {
+      const size_t at = text.find(key + "=");
+      return at == std::string::npos ? -1 : std::atoi(text.c_str() + at + key.size() + 1);
+    };
+    const int frames = field("nb_read_frames"), w = field("width"), h = field("height");
+    std::printf("pleno view: script: %s: %d frames, %d x %d (ffprobe)\n", path.c_str(), frames, w, h);
+    if (frames != int(num(1, 0))) return {true, "the video has " + std::to_string(frames) + " frames, expected " + arg(1)};
+    if (a.args.size() >= 4 && (w != int(num(2, 0)) || h != int(num(3, 0))))
+      return {true, "the video is " + std::to_string(w) + " x " + std::to_string(h)};
+    return {};
+  }
+  return {true, "unknown action"};
+}
+
 bool Viewer::script_render_refined() {
   if (!m_frame || !m_model) return false;
   // Full resolution reached for the current camera (training may already be re-rendering it).
@@ -1112,6 +1520,7 @@ ScriptHost::Result Viewer::script_command(const ScriptAction& a, int frame) {
     else if (k == "x_steps") m_train_panel.x_axis_steps = flag(1);
     else if (k == "lobe_scale") m_inspect.lobe_scale = float(num(1, 1));
     else if (k == "eval") m_session.set_eval(num(1, 4), int(num(2, 2)));
+    else if (k == "path_panel") m_path_window = flag(1);
     else return {true, "unknown setting '" + k + "'"};
     return ok;
   }
@@ -1288,6 +1697,9 @@ ScriptHost::Result Viewer::script_command(const ScriptAction& a, int frame) {
                 per * 1e3, 1.0 / per, m_state && m_state->training ? "on" : "off", m_train_panel.share);
     return ok;
   }
+  if (v.rfind("path_", 0) == 0 || v == "wait_render" || v == "wait_render_frames" || v == "expect_render" ||
+      v == "expect_video" || v == "expect_path_keys" || v == "expect_file" || v == "expect_no_file")
+    return path_command(a, frame);
   if (v == "reset_frame_stats") {
     m_frame_times = FrameStats();
     m_frame_work = FrameStats();

@@ -28,6 +28,10 @@ file(WRITE ${CMAKE_CURRENT_BINARY_DIR}/bad_dataset_reflection/transforms.json
 # A training step that throws (core/fault_injection.h) shows the error; the viewer keeps running.
 pleno_gui_test(gui_step_fault step_fault.script)
 set_property(TEST gui_step_fault APPEND PROPERTY ENVIRONMENT "PLENO_FAULT_STEP_AFTER=3")
+# The camera-path editor: keys, orbit, save/reload, a video counted by ffprobe, cancel, bad output.
+pleno_gui_test(gui_camera_path camera_path.script)
+# Renders on a loaded machine: untrained models march dense rays.
+set_tests_properties(gui_camera_path PROPERTIES TIMEOUT 300)
 
 # Not a test: regenerates the committed screenshots/ (cmake --build BUILD --target gui_screenshots).
 # The scene is first trained headlessly for 150 s so the pictures show a formed scene on a busy
@@ -42,6 +46,11 @@ add_custom_target(gui_screenshots
   COMMAND ${CMAKE_COMMAND} -E env ${PLENO_GUI_ENV}
           ${PLENO_XVFB_RUN} ${PLENO_XVFB_ARGS} $<TARGET_FILE:pleno> view builtin:default
           --script ${CMAKE_CURRENT_SOURCE_DIR}/curves.script --width 1280 --height 800
+          --screenshot-dir ${CMAKE_SOURCE_DIR}/screenshots
+  COMMAND ${CMAKE_COMMAND} -E env ${PLENO_GUI_ENV}
+          ${PLENO_XVFB_RUN} ${PLENO_XVFB_ARGS} $<TARGET_FILE:pleno> view
+          ${CMAKE_CURRENT_BINARY_DIR}/screenshots_pretrain/snapshot.pleno
+          --script ${CMAKE_CURRENT_SOURCE_DIR}/path_screenshot.script --width 1280 --height 800
           --screenshot-dir ${CMAKE_SOURCE_DIR}/screenshots
   DEPENDS pleno VERBATIM USES_TERMINAL)
 
