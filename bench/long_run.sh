@@ -22,8 +22,11 @@ rm -f "$out"/report_*.json "$out"/rss.csv "$out"/summary.txt
 # The script: train, then each minute a short orbit (renders at the dynamic resolution) and a report.
 script=$out/long_run.script
 {
+  echo "watchdog $(( minutes * 60 + 600 ))"
   echo "train on"
-  echo "set eval 60 5"
+  # Test PSNR on 2 views every 30 s of training: the first evaluation (and the first
+  # full-resolution renders) fall in the first minute, so the memory baseline includes them.
+  echo "set eval 30 2"
   echo "wait_steps 1 600"
   echo "report $out/report_000.json"
   for ((m = 1; m <= minutes; ++m)); do

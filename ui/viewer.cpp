@@ -230,6 +230,7 @@ class Viewer : public ScriptHost {
 
   std::optional<ScriptRunner> m_script;
   double m_script_start = 0;
+  double m_script_watchdog = kScriptWatchdog;  // `watchdog SECONDS` raises it for long runs
   Injected m_inject;
   // Window captures to write at the end of the frame; with a rectangle, only that part.
   std::vector<std::pair<std::string, std::optional<Rect>>> m_pending_window_shots;
@@ -356,8 +357,8 @@ void Viewer::frame() {
   glfwPollEvents();
   if (m_script) {
     m_script->tick(*this, t);
-    if (t - m_script_start > kScriptWatchdog) {
-      std::fprintf(stderr, "pleno view: script watchdog: still running after %.0f s, quitting\n", kScriptWatchdog);
+    if (t - m_script_start > m_script_watchdog) {
+      std::fprintf(stderr, "pleno view: script watchdog: still running after %.0f s, quitting\n", m_script_watchdog);
       m_script->fail(ScriptAction{0, "watchdog", {}}, "timeout");
       m_quit = true;
     }
@@ -1486,6 +1487,11 @@ ScriptHost::Result Viewer::script_command(const ScriptAction& a, int frame) {
   auto flag = [&](size_t i) { return arg(i) == "1" || arg(i) == "on" || arg(i) == "true"; };
   Result ok;
   const std::string& v = a.verb;
+  if (v == "watchdog") {  // watchdog SECONDS: fail the script only after this long (default 900)
+    if (!(num(0, 0) > 0)) return {true, "watchdog needs a positive number of seconds"};
+    m_script_watchdog = num(0, 0);
+    return ok;
+  }
   if (v == "quit") {
     m_quit = true;
     return ok;
