@@ -1317,10 +1317,14 @@ ScriptHost::Result Viewer::path_command(const ScriptAction& a, int frame) {
     return act(pa);
   }
   if (v == "path_key_time") {
+    // Like the panel's field: a refused time leaves the key and shows why (expect_path_error).
+    m_path.message.clear();
+    m_path.message_error = false;
     try {
       path_set_key_time(m_path, m_path.selected, num(0, 0));
     } catch (const std::exception& e) {
-      return {true, e.what()};
+      m_path.message = e.what();
+      m_path.message_error = true;
     }
     return {};
   }
@@ -1426,6 +1430,35 @@ ScriptHost::Result Viewer::path_command(const ScriptAction& a, int frame) {
       return {true, "the path has " + std::to_string(m_path.path.keys.size()) + " keys, expected " + arg(0)};
     if (arg(1) == "loop" && !m_path.path.loop) return {true, "the path is not a loop"};
     if (arg(1) == "open" && m_path.path.loop) return {true, "the path is a loop"};
+    return {};
+  }
+  if (v == "expect_key") {  // expect_key I X Y Z T: key I's position and time (within 1e-3)
+    const int i = int(num(0, 0));
+    if (i < 0 || i >= int(m_path.path.keys.size())) return {true, "no key " + arg(0)};
+    const CameraKey& k = m_path.path.keys[size_t(i)];
+    const Eigen::Vector3d want(num(1, 0), num(2, 0), num(3, 0));
+    if ((k.position - want).norm() > 1e-3 || std::abs(k.time - num(4, 0)) > 1e-3) {
+      char buf[200];
+      std::snprintf(buf, sizeof(buf), "key %d is at (%.4f, %.4f, %.4f), time %.4f", i, k.position.x(), k.position.y(),
+                    k.position.z(), k.time);
+      return {true, buf};
+    }
+    return {};
+  }
+  if (v == "expect_playing") {  // the view follows the path's camera at a time past the start
+    const PathSpline* sp = path_spline(m_path);
+    if (!sp || !m_path.playing || !m_path.preview) return {true, "the path is not playing in the view"};
+    const Pose want = sp->at(sp->start_time() + m_path.t).c2w;
+    std::printf("pleno view: script: playing at t = %.3f s\n", m_path.t);
+    if (!(m_path.t > 0)) return {true, "the play position did not advance"};
+    if ((m_camera.pose() - want).norm() > 1e-9) return {true, "the view is not the path's camera at t"};
+    return {};
+  }
+  if (v == "expect_path_error") {  // expect_path_error TEXT: the editor's last message is that error
+    if (!m_path.message_error) return {true, "the editor shows no error"};
+    if (m_path.message.find(arg(0)) == std::string::npos)
+      return {true, "the error '" + m_path.message + "' does not mention '" + arg(0) + "'"};
+    std::printf("pleno view: script: editor error shown as expected: %s\n", m_path.message.c_str());
     return {};
   }
   if (v == "expect_file" || v == "expect_no_file") {
@@ -1704,7 +1737,8 @@ ScriptHost::Result Viewer::script_command(const ScriptAction& a, int frame) {
     return ok;
   }
   if (v.rfind("path_", 0) == 0 || v == "wait_render" || v == "wait_render_frames" || v == "expect_render" ||
-      v == "expect_video" || v == "expect_path_keys" || v == "expect_file" || v == "expect_no_file")
+      v == "expect_video" || v == "expect_path_keys" || v == "expect_file" || v == "expect_no_file" ||
+      v == "expect_key" || v == "expect_path_error" || v == "expect_playing")
     return path_command(a, frame);
   if (v == "reset_frame_stats") {
     m_frame_times = FrameStats();

@@ -32,6 +32,9 @@ set_property(TEST gui_step_fault APPEND PROPERTY ENVIRONMENT "PLENO_FAULT_STEP_A
 pleno_gui_test(gui_camera_path camera_path.script)
 # Renders on a loaded machine: untrained models march dense rays.
 set_tests_properties(gui_camera_path PROPERTIES TIMEOUT 300)
+# Without ffmpeg a video render ends with a message; the viewer goes on.
+pleno_gui_test(gui_camera_path_no_ffmpeg camera_path_no_ffmpeg.script)
+set_property(TEST gui_camera_path_no_ffmpeg APPEND PROPERTY ENVIRONMENT "PLENO_FFMPEG=/nonexistent/pleno/ffmpeg")
 
 # Not a test: regenerates the committed screenshots/ (cmake --build BUILD --target gui_screenshots).
 # The scene is first trained headlessly for 150 s so the pictures show a formed scene on a busy
