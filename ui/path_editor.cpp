@@ -19,6 +19,13 @@ const ImVec4 kErrorText{1.0f, 0.42f, 0.38f, 1.0f};
 const ImVec4 kDimText{0.65f, 0.68f, 0.74f, 1.0f};
 const ImVec4 kOkText{0.55f, 0.9f, 0.55f, 1.0f};
 
+// Messages can be long (a path and an OS error): wrapped at the window edge.
+void wrapped(const ImVec4& color, const std::string& text) {
+  ImGui::PushTextWrapPos(0.0f);
+  ImGui::TextColored(color, "%s", text.c_str());
+  ImGui::PopTextWrapPos();
+}
+
 void section(const char* title) {
   ImGui::Spacing();
   ImGui::TextColored(ImVec4(0.55f, 0.75f, 1.0f, 1.0f), "%s", title);
@@ -145,7 +152,7 @@ void draw_preview(PathEditorState& s, PathEditorActions& out) {
   section("Preview");
   const PathSpline* spline = path_spline(s);
   if (!spline) {
-    ImGui::TextColored(kDimText, "%s", s.path.keys.empty() ? "no path yet" : s.spline_error.c_str());
+    wrapped(kDimText, s.path.keys.empty() ? std::string("no path yet") : s.spline_error);
     return;
   }
   const double d = spline->duration();
@@ -224,11 +231,11 @@ void draw_render(PathEditorState& s, const PathEditorInfo& info, PathEditorActio
     if (!running && job->finished) {
       const char* what = job->kind == RenderJobStatus::Kind::kStill ? "still" : "render";
       if (!job->error.empty())
-        ImGui::TextColored(kErrorText, "%s failed: %s", what, job->error.c_str());
+        wrapped(kErrorText, std::string(what) + " failed: " + job->error);
       else if (job->cancelled)
-        ImGui::TextColored(kDimText, "%s cancelled (frames written so far are kept)", what);
+        wrapped(kDimText, std::string(what) + " cancelled (frames written so far are kept)");
       else
-        ImGui::TextColored(kOkText, "wrote %s", job->output.c_str());
+        wrapped(kOkText, "wrote " + job->output);
     }
   }
   ImGui::InputText("still", &r.still_out);
@@ -245,7 +252,7 @@ void draw_path_editor_panel(PathEditorState& s, const PathEditorInfo& info, Path
   draw_generate_and_file(s, info, out);
   draw_preview(s, out);
   draw_render(s, info, out);
-  if (!s.message.empty()) ImGui::TextColored(s.message_error ? kErrorText : kDimText, "%s", s.message.c_str());
+  if (!s.message.empty()) wrapped(s.message_error ? kErrorText : kDimText, s.message);
   ImGui::PopID();
 }
 
@@ -426,18 +433,20 @@ void add_path_geometry(GeometryBatch& b, PathEditorState& s, float scale) {
   const PathSpline* spline = path_spline(s);
   const int w = std::max(1, s.render.width), h = std::max(1, s.render.height);
   const float depth = 0.06f * scale;
-  if (spline && s.path.keys.size() > 1) {
-    // The curve, coloured from cyan at the start to magenta at the end.
-    const int n = std::clamp(int(s.path.keys.size()) * 24, 64, 2400);
-    const double t0 = spline->start_time(), d = spline->duration();
-    Eigen::Vector3f prev = spline->at(t0).c2w.col(3).cast<float>();
-    for (int i = 1; i <= n; ++i) {
-      const double u = double(i) / n;
-      const Eigen::Vector3f p = spline->at(t0 + u * d).c2w.col(3).cast<float>();
-      const float f = float(u);
-      b.line(prev, p, Eigen::Vector4f(0.2f + 0.8f * f, 0.95f - 0.7f * f, 1.0f, 0.95f));
-      prev = p;
+  if (s.curve_version != s.version) {
+    // Sampled once per edit, not per frame (constant speed inverts the arc length per sample).
+    s.curve.clear();
+    s.curve_version = s.version;
+    if (spline && s.path.keys.size() > 1) {
+      const int n = std::clamp(int(s.path.keys.size()) * 24, 64, 2400);
+      const double t0 = spline->start_time(), d = spline->duration();
+      for (int i = 0; i <= n; ++i) s.curve.push_back(spline->at(t0 + d * double(i) / n).c2w.col(3).cast<float>());
     }
+  }
+  // The curve, coloured from cyan at the start to magenta at the end.
+  for (size_t i = 1; i < s.curve.size(); ++i) {
+    const float f = float(i) / float(s.curve.size() - 1);
+    b.line(s.curve[i - 1], s.curve[i], Eigen::Vector4f(0.2f + 0.8f * f, 0.95f - 0.7f * f, 1.0f, 0.95f));
   }
   for (int i = 0; i < int(s.path.keys.size()); ++i) {
     const CameraKey& k = s.path.keys[size_t(i)];

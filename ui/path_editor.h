@@ -9,6 +9,7 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include "core/camera_path.h"
 #include "core/dataset.h"
@@ -57,6 +58,8 @@ struct PathEditorState {
   std::shared_ptr<const PathSpline> spline;
   uint64_t spline_version = 0;
   std::string spline_error;
+  std::vector<Eigen::Vector3f> curve;  // the curve's polyline for the scene overlay, world space
+  uint64_t curve_version = 0;
 };
 
 struct PathEditorActions {

@@ -51,6 +51,7 @@ double now_seconds() { return std::chrono::duration<double>(Clock::now().time_si
 // software GL a redraw of the whole window costs tens of milliseconds.
 constexpr double kUiFrameSeconds = 1.0 / 60.0;
 constexpr double kUiIdleFrameSeconds = 1.0 / 12.0;
+constexpr double kUiRenderingFrameSeconds = 1.0 / 4.0;
 constexpr double kUiIdleAfter = 1.0;  // seconds without input before slowing down
 constexpr double kProbeInterval = 0.5;         // seconds between live re-probes of a new model
 constexpr double kScriptWatchdog = 900.0;      // a script running longer than this is failed
@@ -325,7 +326,10 @@ int Viewer::run() {
     frame();
     glfwSwapBuffers(m_window);  // llvmpipe rasterises here: part of the frame's work
     m_frame_work.add(now_seconds() - start);
-    const double budget = start - m_last_input < kUiIdleAfter ? kUiFrameSeconds : kUiIdleFrameSeconds;
+    // While a video renders and nobody interacts, a few UI frames a second show its progress; on
+    // software GL each frame costs a core for tens of milliseconds that the render can use.
+    const double idle = m_render_job.running() ? kUiRenderingFrameSeconds : kUiIdleFrameSeconds;
+    const double budget = start - m_last_input < kUiIdleAfter ? kUiFrameSeconds : idle;
     const double left = budget - (now_seconds() - start);
     if (left > 0) std::this_thread::sleep_for(std::chrono::duration<double>(left));
   }
@@ -1409,8 +1413,9 @@ ScriptHost::Result Viewer::path_command(const ScriptAction& a, int frame) {
   if (v == "expect_render") {  // expect_render ok|cancelled|error [TEXT]
     const auto st = m_render_job.status();
     const std::string want = arg(0);
-    std::printf("pleno view: script: render %s: %d/%d frames, %s\n", st->output.c_str(), st->progress.done,
-                st->progress.total,
+    std::printf("pleno view: script: render %s: %d/%d frames in %.1f s (%.3f s per frame render), %s\n",
+                st->output.c_str(), st->progress.done, st->progress.total, st->result.seconds,
+                st->result.rendered > 0 ? st->result.render_seconds / st->result.rendered : 0.0,
                 st->running ? "running" : !st->error.empty() ? ("error: " + st->error).c_str() : st->cancelled ? "cancelled" : "ok");
     if (st->running || !st->finished) return {true, "no finished render"};
     if (want == "error") {
