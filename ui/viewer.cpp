@@ -51,7 +51,7 @@ double now_seconds() { return std::chrono::duration<double>(Clock::now().time_si
 // software GL a redraw of the whole window costs tens of milliseconds.
 constexpr double kUiFrameSeconds = 1.0 / 60.0;
 constexpr double kUiIdleFrameSeconds = 1.0 / 12.0;
-constexpr double kUiRenderingFrameSeconds = 1.0 / 4.0;
+constexpr double kUiRenderingFrameSeconds = 1.0 / 2.0;
 constexpr double kUiIdleAfter = 1.0;  // seconds without input before slowing down
 constexpr double kProbeInterval = 0.5;         // seconds between live re-probes of a new model
 constexpr double kScriptWatchdog = 900.0;      // a script running longer than this is failed
