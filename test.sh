@@ -4,34 +4,47 @@
 #   ./test.sh               Release build in build/, all tests
 #   ./test.sh --sanitize    AddressSanitizer + UBSan build in build-asan/, all tests
 #   ./test.sh --fuzz SECS   libFuzzer targets for SECS seconds each (clang build in build-fuzz/)
+# Options for the release and sanitizer runs:
+#   --filter REGEX          only the ctest tests whose names match REGEX (ctest -R)
+#   --no-ui                 without the viewer and its GUI tests (-DPLENO_BUILD_UI=OFF)
 set -euo pipefail
 cd "$(dirname "$0")"
 
 mode=release
 fuzz_seconds=0
+filter=()
+ui=ON
 while [[ $# -gt 0 ]]; do
   case "$1" in
     --sanitize) mode=sanitize; shift ;;
     --fuzz) mode=fuzz; fuzz_seconds=${2:?"--fuzz needs a number of seconds"}; shift 2 ;;
-    -h|--help) sed -n '2,7p' "$0"; exit 0 ;;
+    --filter) filter=(-R "${2:?"--filter needs a ctest name regex"}"); shift 2 ;;
+    --no-ui) ui=OFF; shift ;;
+    -h|--help) sed -n '2,10p' "$0"; exit 0 ;;
     *) echo "test.sh: unknown option '$1' (try --help)" >&2; exit 2 ;;
   esac
 done
 
 jobs=$(nproc)
+launcher=()
+if command -v ccache >/dev/null 2>&1; then launcher=(-DCMAKE_CXX_COMPILER_LAUNCHER=ccache -DCMAKE_C_COMPILER_LAUNCHER=ccache); fi
 case "$mode" in
   release)
     ./third_party/install_deps.sh
-    cmake -S . -B build -DCMAKE_BUILD_TYPE=Release >/dev/null
+    cmake -S . -B build -DCMAKE_BUILD_TYPE=Release -DPLENO_BUILD_UI="$ui" >/dev/null
     cmake --build build -j"$jobs"
-    cd build && ctest --output-on-failure -j"$jobs" --timeout 900
+    cd build && ctest --output-on-failure -j"$jobs" --timeout 900 "${filter[@]}"
     ;;
   sanitize)
     ./third_party/install_deps.sh
-    cmake -S . -B build-asan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DPLENO_SANITIZE=ON -DPLENO_BUILD_BENCH=OFF >/dev/null
+    # Any ASan or UBSan report fails the test it happens in (abort / halt_on_error).
+    cmake -S . -B build-asan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DPLENO_SANITIZE=ON -DPLENO_BUILD_BENCH=OFF \
+      -DPLENO_BUILD_UI="$ui" "${launcher[@]}" >/dev/null
     cmake --build build-asan -j"$jobs"
+    echo "[sanitize] built in ${SECONDS} s"
     cd build-asan && ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
-      ctest --output-on-failure -j"$jobs" --timeout 1800
+      ctest --output-on-failure -j"$jobs" --timeout 1800 "${filter[@]}"
+    echo "[sanitize] built and ran in ${SECONDS} s"
     ;;
   fuzz)
     # One target at a time, each from a fresh copy of its seed corpus (tests/fuzz/corpus/<t>/)
@@ -40,8 +53,6 @@ case "$mode" in
     # PLENO_FUZZ_TARGETS="image snapshot" picks a subset.
     [[ "$fuzz_seconds" =~ ^[0-9]+$ && "$fuzz_seconds" -gt 0 ]] || { echo "test.sh: --fuzz needs a positive number of seconds" >&2; exit 2; }
     PLENO_WITH_CLANG=1 ./third_party/install_deps.sh
-    launcher=()
-    if command -v ccache >/dev/null 2>&1; then launcher=(-DCMAKE_CXX_COMPILER_LAUNCHER=ccache -DCMAKE_C_COMPILER_LAUNCHER=ccache); fi
     cmake -S . -B build-fuzz -DCMAKE_C_COMPILER=clang -DCMAKE_CXX_COMPILER=clang++ -DCMAKE_BUILD_TYPE=RelWithDebInfo \
       -DPLENO_FUZZ=ON -DPLENO_BUILD_UI=OFF -DPLENO_BUILD_BENCH=OFF "${launcher[@]}" >/dev/null
     read -r -a targets <<< "${PLENO_FUZZ_TARGETS:-transforms colmap image exr snapshot}"
