@@ -11,13 +11,15 @@
 #include "core/error.h"
 #include "core/field.h"
 #include "core/thread_pool.h"
+#include "core/uninit_vector.h"
 #include "core/volume_renderer.h"
 
 namespace pleno {
 namespace {
 
 struct NgpContext : FieldContext {
-  std::vector<float> features, h, sh, colour_in;
+  // Written completely by forward before they are read (no zero fill).
+  UninitVector<float> features, h, sh, colour_in;
   std::unique_ptr<ModuleContext> grid_ctx, density_ctx, sh_ctx, colour_ctx;
 };
 
@@ -79,7 +81,25 @@ class NgpField final : public Field {
 
   std::unique_ptr<FieldContext> forward(const float* pos, const float* dir, int64_t n, const float* params,
                                         float* sigma, float* rgb, bool need_context) const override {
+    if (!need_context && n > kInferenceChunk) {
+      // Renders: in chunks, so the intermediate buffers (96 floats a point) stay a few MB and
+      // are reused instead of being mapped, faulted in and zeroed for every batch. Measured in
+      // the viewer, whose render thread allocates from a thread arena where buffers above 64 MB
+      // are always fresh mappings: memset and page faults were 37% of its time.
+      NgpContext scratch;
+      for (int64_t b = 0; b < n; b += kInferenceChunk)
+        forward_into(&scratch, pos + 3 * b, dir + 3 * b, std::min(kInferenceChunk, n - b), params, sigma + b,
+                     rgb + 3 * b, false);
+      return nullptr;
+    }
     auto ctx = std::make_unique<NgpContext>();
+    forward_into(ctx.get(), pos, dir, n, params, sigma, rgb, need_context);
+    if (!need_context) return nullptr;
+    return ctx;
+  }
+
+  void forward_into(NgpContext* ctx, const float* pos, const float* dir, int64_t n, const float* params, float* sigma,
+                    float* rgb, bool need_context) const {
     const int nf = m_grid->n_outputs();
     ctx->features.resize(size_t(n) * nf);
     ctx->h.resize(size_t(n) * m_geo);
@@ -104,35 +124,38 @@ class NgpField final : public Field {
       }
     }, 256);
     ctx->colour_ctx = m_colour->forward(ctx->colour_in.data(), n, params + m_off_colour, rgb, need_context);
-    if (!need_context) return nullptr;
-    return ctx;
   }
 
   void backward(const FieldContext* base, const float* pos, const float* dir, int64_t n, const float* params,
                 const float* d_sigma, const float* d_rgb, float* d_params) const override {
     const auto* ctx = static_cast<const NgpContext*>(base);
     const int nc = m_colour->n_inputs();
-    std::vector<float> d_cin(size_t(n) * nc);
+    UninitVector<float> d_cin(size_t(n) * nc);  // backward writes every d_x
     m_colour->backward(ctx->colour_ctx.get(), ctx->colour_in.data(), n, params + m_off_colour, d_rgb,
                        d_params + m_off_colour, d_cin.data());
-    std::vector<float> d_h(size_t(n) * m_geo);
+    UninitVector<float> d_h(size_t(n) * m_geo);
     ThreadPool::global().parallel_for(n, [&](int64_t b, int64_t e, int) {
       for (int64_t i = b; i < e; ++i) {
         std::memcpy(&d_h[size_t(i) * m_geo], &d_cin[size_t(i) * nc], sizeof(float) * m_geo);
         d_h[size_t(i) * m_geo] += d_sigma[i] * density_activation_grad(ctx->h[size_t(i) * m_geo]);
       }
     }, 256);
-    std::vector<float> d_features(size_t(n) * m_grid->n_outputs());
+    UninitVector<float> d_features(size_t(n) * m_grid->n_outputs());
     m_density->backward(ctx->density_ctx.get(), ctx->features.data(), n, params + m_off_density, d_h.data(),
                         d_params + m_off_density, d_features.data());
     m_grid->backward(ctx->grid_ctx.get(), pos, n, params, d_features.data(), d_params, nullptr);
   }
 
   void density(const float* pos, int64_t n, const float* params, float* sigma) const override {
-    std::vector<float> features(size_t(n) * m_grid->n_outputs()), h(size_t(n) * m_geo);
-    m_grid->forward(pos, n, params, features.data(), false);
-    m_density->forward(features.data(), n, params + m_off_density, h.data(), false);
-    for (int64_t i = 0; i < n; ++i) sigma[i] = density_activation(h[size_t(i) * m_geo]);
+    // In chunks, as forward: the grid update asks for all 128^3 cells at once.
+    const int64_t chunk = std::min(n, kInferenceChunk);
+    UninitVector<float> features(size_t(chunk) * m_grid->n_outputs()), h(size_t(chunk) * m_geo);
+    for (int64_t b = 0; b < n; b += chunk) {
+      const int64_t m = std::min(chunk, n - b);
+      m_grid->forward(pos + 3 * b, m, params, features.data(), false);
+      m_density->forward(features.data(), m, params + m_off_density, h.data(), false);
+      for (int64_t i = 0; i < m; ++i) sigma[b + i] = density_activation(h[size_t(i) * m_geo]);
+    }
   }
 
   void forward_reference(const double* pos, const double* dir, int64_t n, const double* params, double* sigma,
@@ -152,6 +175,7 @@ class NgpField final : public Field {
   }
 
  private:
+  static constexpr int64_t kInferenceChunk = 1 << 16;
   nlohmann::json m_config;
   bool m_view_dependent = true;
   std::unique_ptr<Module> m_grid, m_density, m_sh, m_colour;

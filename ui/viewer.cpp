@@ -65,6 +65,7 @@ struct ProbeMailbox {
   std::optional<DensitySlice> slice;
   std::optional<OccupancyPoints> occupancy;
   std::optional<double> bench_seconds;  // per frame, of the last bench_render
+  double bench_samples_per_ray = 0;
 };
 
 // A rectangle in window (screen) pixels, origin top-left.
@@ -1727,18 +1728,25 @@ ScriptHost::Result Viewer::script_command(const ScriptAction& a, int frame) {
         RenderOptions ro;
         ro.background = bg;
         const double t0 = now_seconds();
-        for (int i = 0; i < n; ++i) model->render(intr, pose, ro);
+        double samples = 0;
+        for (int i = 0; i < n; ++i) {
+          const RenderedImage img = model->render(intr, pose, ro);
+          for (float k : img.samples) samples += k;
+        }
         const double per = (now_seconds() - t0) / n;
         std::lock_guard<std::mutex> lock(mail->mutex);
         mail->bench_seconds = per;
+        mail->bench_samples_per_ray = samples / (double(n) * intr.width * intr.height);
       });
       return {false, ""};
     }
     std::lock_guard<std::mutex> lock(m_mail->mutex);
     if (!m_mail->bench_seconds) return {false, ""};
     const double per = *m_mail->bench_seconds;
-    std::printf("pleno view: bench_render %dx%d: %.1f ms per frame, %.2f fps (training %s, share %.2f)\n", size, size,
-                per * 1e3, 1.0 / per, m_state && m_state->training ? "on" : "off", m_train_panel.share);
+    std::printf("pleno view: bench_render %dx%d: %.1f ms per frame, %.2f fps, %.1f samples per ray (training %s, "
+                "share %.2f)\n",
+                size, size, per * 1e3, 1.0 / per, m_mail->bench_samples_per_ray,
+                m_state && m_state->training ? "on" : "off", m_train_panel.share);
     return ok;
   }
   if (v.rfind("path_", 0) == 0 || v == "wait_render" || v == "wait_render_frames" || v == "expect_render" ||
