@@ -257,5 +257,30 @@ TEST_F(ExrHeaderCheck, TiledFilesWithMipmapsAccepted) {
   expect_refused("tile0.exr", b, {"tiles", "tile size 0x4"});
 }
 
+// ---- JPEG scans using an undefined Huffman table (stb 2.27 decodes with uninitialised tables) ----
+
+TEST(JpegHuffmanTables, ScanUsingAnUndefinedTableIsRefused) {
+  test::TempDir dir("jpeg_tables");
+  ImageU8 img(8, 8, 3);
+  for (size_t i = 0; i < img.data.size(); ++i) img.data[i] = uint8_t(i * 37);
+  const std::string good = (dir.path / "good.jpg").string();
+  write_jpeg(good, img, 90);
+  ASSERT_EQ(read_image_u8(good).width, 8);
+  std::vector<uint8_t> b = read_file_bytes(good);
+  // The first component's table selectors in the start-of-scan segment (FF DA, length, count, id).
+  size_t sos = 0;
+  for (size_t i = 2; i + 1 < b.size(); ++i)
+    if (b[i] == 0xFF && b[i + 1] == 0xDA) {
+      sos = i;
+      break;
+    }
+  ASSERT_GT(sos, 0u);
+  b[sos + 6] = 0x02;  // DC table 0, AC table 2: no DHT segment defines AC table 2
+  const fs::path bad = dir.path / "bad.jpg";
+  write_bytes(bad, b);
+  expect_error([&] { read_image_u8(bad.string()); }, {"bad.jpg", "bad SOS", "Huffman table no DHT segment defines"});
+  expect_error([&] { read_image(bad.string()); }, {"bad.jpg", "bad SOS"});
+}
+
 }  // namespace
 }  // namespace pleno
