@@ -112,6 +112,8 @@ bool ScriptRunner::run(ScriptHost& host, const ScriptAction& a, double now) {
     if (a.verb == "wait_steps") ok = host.script_training_step() - m_start_step >= int64_t(arg_number(a, 0, 1));
     else if (a.verb == "wait_refined") ok = m_frames > 1 && host.script_render_refined();
     else ok = m_frames > 1 && host.script_session_idle();
+    if (ok && a.verb == "wait_refined")  // the time to a refined view after the camera stopped (bench.script)
+      std::printf("pleno view: script: wait_refined: refined after %.2f s\n", elapsed);
     if (ok) return true;
     if (elapsed > timeout) {
       fail(a, "timed out after " + std::to_string(int(timeout)) + " s");
