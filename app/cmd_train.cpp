@@ -191,7 +191,7 @@ Action add_train_command(CLI::App& root) {
                 "Skip frames whose image file does not exist (instant-ngp / nerfstudio; default: an error)");
   sub->add_option("--save-every", args->save_every,
                   "Also save OUT/snapshot.pleno every this many wall-clock seconds while training (0: only at the end)")
-      ->check(CLI::Range(0, 1 << 20));
+      ->check(CLI::NonNegativeNumber);
   return [args] { return run_training(*args); };
 }
 
