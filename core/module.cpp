@@ -1,6 +1,7 @@
 #include "core/module.h"
 
 #include <random>
+#include <utility>
 
 #include "core/error.h"
 
@@ -25,6 +26,15 @@ std::vector<nlohmann::json> registered_module_configs() {
   std::vector<nlohmann::json> all = encoding_registered_configs();
   for (auto& c : mlp_registered_configs()) all.push_back(c);
   return all;
+}
+
+void append_param_groups(std::vector<ParamGroup>* out, const std::vector<ParamGroup>& groups, size_t offset,
+                         const std::string& prefix) {
+  for (ParamGroup g : groups) {
+    g.offset += offset;
+    g.name = prefix + "." + g.name;
+    out->push_back(std::move(g));
+  }
 }
 
 }  // namespace pleno

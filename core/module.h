@@ -28,6 +28,11 @@ struct ParamGroup {
   std::string name;
 };
 
+// Appends `groups` to `out` with their offsets shifted by `offset` and names prefixed "prefix." —
+// how a model made of modules lays their parameters end to end.
+void append_param_groups(std::vector<ParamGroup>* out, const std::vector<ParamGroup>& groups, size_t offset,
+                         const std::string& prefix);
+
 class Module {
  public:
   virtual ~Module() = default;

@@ -179,16 +179,9 @@ class NerfField final : public Field {
 
   std::vector<ParamGroup> param_groups() const override {
     std::vector<ParamGroup> out;
-    auto add = [&](const Module& m, size_t offset, const std::string& prefix) {
-      for (ParamGroup g : m.param_groups()) {
-        g.offset += offset;
-        g.name = prefix + "." + g.name;
-        out.push_back(g);
-      }
-    };
-    add(*m_trunk_a, 0, "trunk_a");
-    add(*m_trunk_b, m_off_b, "trunk_b");
-    add(*m_colour, m_off_c, "colour");
+    append_param_groups(&out, m_trunk_a->param_groups(), 0, "trunk_a");
+    append_param_groups(&out, m_trunk_b->param_groups(), m_off_b, "trunk_b");
+    append_param_groups(&out, m_colour->param_groups(), m_off_c, "colour");
     return out;
   }
 

@@ -43,15 +43,7 @@ NerfModel::NerfModel(const NerfModel& o)
 
 std::vector<ParamGroup> NerfModel::param_groups() const {
   std::vector<ParamGroup> out = m_field->param_groups();
-  if (hierarchical()) {
-    const size_t n = out.size();
-    for (size_t i = 0; i < n; ++i) {
-      ParamGroup g = out[i];
-      g.offset += m_field->n_params();
-      g.name = "coarse." + g.name;
-      out.push_back(g);
-    }
-  }
+  if (hierarchical()) append_param_groups(&out, m_field->param_groups(), m_field->n_params(), "coarse");
   return out;
 }
 

@@ -60,16 +60,9 @@ class NgpField final : public Field {
 
   std::vector<ParamGroup> param_groups() const override {
     std::vector<ParamGroup> out;
-    auto add = [&](const Module& m, size_t offset, const std::string& prefix) {
-      for (ParamGroup g : m.param_groups()) {
-        g.offset += offset;
-        g.name = prefix + "." + g.name;
-        out.push_back(g);
-      }
-    };
-    add(*m_grid, 0, "grid");
-    add(*m_density, m_off_density, "density_mlp");
-    add(*m_colour, m_off_colour, "colour_mlp");
+    append_param_groups(&out, m_grid->param_groups(), 0, "grid");
+    append_param_groups(&out, m_density->param_groups(), m_off_density, "density_mlp");
+    append_param_groups(&out, m_colour->param_groups(), m_off_colour, "colour_mlp");
     return out;
   }
 
