@@ -1,9 +1,35 @@
 #include "core/thread_pool.h"
 
 #include <algorithm>
+#include <chrono>
 #include <memory>
 
+#if defined(__x86_64__) || defined(__i386__)
+#include <immintrin.h>
+#endif
+
 namespace pleno {
+
+namespace {
+inline void cpu_relax() {
+#if defined(__x86_64__) || defined(__i386__)
+  _mm_pause();
+#endif
+}
+
+// Spins until done() or `micros` have passed; true when done() held.
+template <class Done>
+bool spin_until(Done done, int micros) {
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::microseconds(micros);
+  for (;;) {
+    for (int i = 0; i < 64; ++i) {
+      if (done()) return true;
+      cpu_relax();
+    }
+    if (std::chrono::steady_clock::now() >= deadline) return done();
+  }
+}
+}  // namespace
 
 ThreadPool::ThreadPool(int n_threads) {
   if (n_threads <= 0) n_threads = std::max(1u, std::thread::hardware_concurrency());
@@ -14,7 +40,7 @@ ThreadPool::ThreadPool(int n_threads) {
 ThreadPool::~ThreadPool() {
   {
     std::lock_guard<std::mutex> lock(m_mutex);
-    m_stop = true;
+    m_stop.store(true, std::memory_order_release);
   }
   m_start_cv.notify_all();
   for (auto& t : m_workers) t.join();
@@ -24,11 +50,15 @@ void ThreadPool::worker_loop(int index) {
   uint64_t seen = 0;
   for (;;) {
     const std::function<void(int)>* job = nullptr;
+    auto ready = [&] {
+      return m_stop.load(std::memory_order_acquire) || m_generation.load(std::memory_order_acquire) != seen;
+    };
+    spin_until(ready, kSpinMicros);
     {
       std::unique_lock<std::mutex> lock(m_mutex);
-      m_start_cv.wait(lock, [&] { return m_stop || m_generation != seen; });
+      m_start_cv.wait(lock, ready);
       if (m_stop) return;
-      seen = m_generation;
+      seen = m_generation.load(std::memory_order_relaxed);
       job = m_job;
     }
     try {
@@ -37,9 +67,10 @@ void ThreadPool::worker_loop(int index) {
       std::lock_guard<std::mutex> lock(m_mutex);
       if (!m_error) m_error = std::current_exception();
     }
-    {
+    if (m_pending.fetch_sub(1, std::memory_order_acq_rel) == 1) {
+      // Under the mutex, so a caller between its predicate check and its wait cannot miss it.
       std::lock_guard<std::mutex> lock(m_mutex);
-      if (--m_pending == 0) m_done_cv.notify_one();
+      m_done_cv.notify_one();
     }
   }
 }
@@ -53,9 +84,9 @@ void ThreadPool::run_on_all(const std::function<void(int)>& fn) {
   {
     std::lock_guard<std::mutex> lock(m_mutex);
     m_job = &fn;
-    m_pending = m_n_threads - 1;
+    m_pending.store(m_n_threads - 1, std::memory_order_relaxed);
     m_error = nullptr;
-    ++m_generation;
+    m_generation.fetch_add(1, std::memory_order_release);
   }
   m_start_cv.notify_all();
   std::exception_ptr own_error;
@@ -64,8 +95,10 @@ void ThreadPool::run_on_all(const std::function<void(int)>& fn) {
   } catch (...) {
     own_error = std::current_exception();
   }
+  auto all_done = [&] { return m_pending.load(std::memory_order_acquire) == 0; };
+  spin_until(all_done, kSpinMicros);
   std::unique_lock<std::mutex> lock(m_mutex);
-  m_done_cv.wait(lock, [&] { return m_pending == 0; });
+  m_done_cv.wait(lock, all_done);
   m_job = nullptr;
   if (own_error) std::rethrow_exception(own_error);
   if (m_error) std::rethrow_exception(m_error);

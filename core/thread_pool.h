@@ -3,6 +3,12 @@
 // worker (static partition), so which thread computes which items never depends on timing:
 // per-thread partial results reduced in thread order give bit-identical results run to run
 // for the same thread count.
+//
+// Hand-off between jobs: a worker that finishes spins for a short while (kSpinMicros) watching
+// for the next job before it sleeps on the condition variable, and the caller spins the same
+// way for the workers to finish. Kernels issue several parallel regions per training step or
+// image-fit iteration; a futex sleep and wake-up for each cost ~5% of the exercise's run time.
+#include <atomic>
 #include <condition_variable>
 #include <cstdint>
 #include <functional>
@@ -37,6 +43,7 @@ class ThreadPool {
 
  private:
   void worker_loop(int index);
+  static constexpr int kSpinMicros = 50;
 
   int m_n_threads = 1;
   std::vector<std::thread> m_workers;
@@ -44,9 +51,9 @@ class ThreadPool {
   std::condition_variable m_start_cv;
   std::condition_variable m_done_cv;
   const std::function<void(int)>* m_job = nullptr;
-  uint64_t m_generation = 0;
-  int m_pending = 0;
-  bool m_stop = false;
+  std::atomic<uint64_t> m_generation{0};
+  std::atomic<int> m_pending{0};
+  std::atomic<bool> m_stop{false};
   std::exception_ptr m_error;
   std::mutex m_call_mutex;  // serialises concurrent callers from different threads
 };

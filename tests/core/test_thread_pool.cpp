@@ -5,6 +5,7 @@
 #include <atomic>
 #include <numeric>
 #include <stdexcept>
+#include <thread>
 
 namespace pleno {
 namespace {
@@ -50,6 +51,27 @@ TEST(ThreadPool, ManyShortJobs) {
     total += part[0] + part[1];
   }
   EXPECT_EQ(total, 2000 * 64);
+}
+
+// Two threads sharing one pool, jobs back to back (workers still spinning from the previous job
+// when the next arrives) and pools destroyed while their workers spin: every item counted once.
+TEST(ThreadPool, ConcurrentCallersAndSpinningHandOff) {
+  ThreadPool pool(2);
+  std::atomic<int64_t> total{0};
+  auto caller = [&] {
+    for (int k = 0; k < 500; ++k)
+      pool.parallel_for(10, [&](int64_t b, int64_t e, int) { total += e - b; });
+  };
+  std::thread a(caller), b(caller);
+  a.join();
+  b.join();
+  EXPECT_EQ(total.load(), 2 * 500 * 10);
+  for (int k = 0; k < 100; ++k) {
+    ThreadPool p(3);
+    std::atomic<int> n{0};
+    p.run_on_all([&](int) { ++n; });
+    ASSERT_EQ(n.load(), 3);
+  }
 }
 
 }  // namespace
