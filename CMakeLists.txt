@@ -54,7 +54,18 @@ target_include_directories(pleno_core SYSTEM PRIVATE /usr/include/stb)
 target_compile_options(pleno_core PRIVATE ${PLENO_WARNINGS})
 target_link_libraries(pleno_core PUBLIC Eigen3::Eigen nlohmann_json::nlohmann_json Threads::Threads
   PRIVATE OpenEXR::OpenEXR)
-set_source_files_properties(third_party/stb_image_impl.cpp PROPERTIES COMPILE_OPTIONS "-w")
+set(PLENO_STB_OPTIONS -w)
+if(PLENO_SANITIZE OR PLENO_FUZZ)
+  # Debian 12's stb 2.27 (stb_image.h:2065, stbi__grow_buffer_unsafe) shifts by 24 - code_bits
+  # after a corrupt scan has used more bits than it held (its fast AC path does not check), e.g.
+  # 0u << 33 (tests/fuzz/corpus/image/crash_jpeg_shift_exponent_33.jpg, found by fuzz_image). code_bits
+  # only goes negative once the scan's data has ended, and from then on stb shifts in zero bytes:
+  # the value shifted is always 0 and no memory is touched, so the file decodes to garbage pixels
+  # as any corrupt scan does. Upstream fixed it after 2.27 by checking the length. This one UBSan
+  # check is off for the stb translation unit only; ASan and every other check stay on in it.
+  list(APPEND PLENO_STB_OPTIONS -fno-sanitize=shift-exponent)
+endif()
+set_source_files_properties(third_party/stb_image_impl.cpp PROPERTIES COMPILE_OPTIONS "${PLENO_STB_OPTIONS}")
 
 # ---- ui: window, panels, GL viewport ----
 if(PLENO_BUILD_UI)
