@@ -6,6 +6,7 @@
 #include "core/dataset_io.h"
 #include "core/error.h"
 #include "core/evaluate.h"
+#include "core/memory.h"
 #include "core/fault_injection.h"
 #include "core/log.h"
 #include "core/snapshot.h"
@@ -186,6 +187,7 @@ void Session::train_one_step() {
       EvalOptions eo;
       eo.max_views = m_eval_views;
       hp.test_psnr = evaluate(m_trainer->model(), *m_dataset, views, eo).mean_psnr;
+      release_free_memory();  // the evaluation's render buffers would otherwise stay resident
     }
     m_last_eval = m_train_seconds;
   }

@@ -9,6 +9,7 @@
 #endif
 
 #include "core/log.h"
+#include "core/memory.h"
 #include "core/rays.h"
 #include "ui/camera_controller.h"
 #include "ui/probes.h"
@@ -185,6 +186,7 @@ void RenderWorker::run() {
   double sequence_start = 0;  // when the camera last changed
   double level_start = 0;
   double last_preview = 0;
+  bool trimmed = true;        // free memory returned since the last pass
   while (!m_stop) {
     RenderRequest req;
     uint64_t cam = 0, mod = 0;
@@ -196,9 +198,15 @@ void RenderWorker::run() {
         return m_request_camera == work_camera && m_request_model == work_model && have_work && m_work.refined &&
                m_work.passes >= std::max(1, m_request.accumulate);
       };
-      m_cv.wait(lock, [&] {
-        return m_stop || !m_jobs.empty() || (m_request.model && (!idle() || !have_work));
-      });
+      auto wake = [&] { return m_stop || !m_jobs.empty() || (m_request.model && (!idle() || !have_work)); };
+      if (!trimmed && !wake()) {
+        // Going idle after a refinement: its full-resolution buffers go back to the OS.
+        lock.unlock();
+        release_free_memory();
+        trimmed = true;
+        lock.lock();
+      }
+      m_cv.wait(lock, wake);
       if (m_stop) break;
       if (!m_jobs.empty()) {
         auto it = m_jobs.begin();
@@ -220,6 +228,7 @@ void RenderWorker::run() {
       continue;
     }
     if (!req.model || req.intrinsics.width <= 0 || req.intrinsics.height <= 0) continue;
+    trimmed = false;
 
     const Intrinsics& full = req.intrinsics;
     RenderStats stats;
