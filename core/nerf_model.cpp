@@ -119,23 +119,35 @@ MarchedRays NerfModel::march_rays(const Eigen::Vector3f* origins, const Eigen::V
   return out;
 }
 
-void NerfModel::sample_inputs(const MarchedRays& m, const Eigen::Vector3f* origins, const Eigen::Vector3f* dirs,
-                              std::vector<float>* pos, std::vector<float>* sample_dirs) const {
-  const int64_t ns = m.n_samples();
+namespace {
+// Field inputs of every sample s of every ray r: the box position (clamped to [0, 1]^3) at
+// t_of(s) along the ray, and the ray's direction.
+template <class TOf>
+void fill_sample_inputs(const NerfModel& model, const std::vector<int64_t>& offsets, TOf t_of,
+                        const Eigen::Vector3f* origins, const Eigen::Vector3f* dirs, std::vector<float>* pos,
+                        std::vector<float>* sample_dirs) {
+  const int64_t ns = offsets.back();
   pos->resize(size_t(ns) * 3);
   sample_dirs->resize(size_t(ns) * 3);
   float* p_out = pos->data();
   float* d_out = sample_dirs->data();
-  ThreadPool::global().parallel_for(m.n_rays(), [&](int64_t b, int64_t e, int) {
+  ThreadPool::global().parallel_for(int64_t(offsets.size()) - 1, [&](int64_t b, int64_t e, int) {
     for (int64_t r = b; r < e; ++r)
-      for (int64_t s = m.offsets[size_t(r)]; s < m.offsets[size_t(r) + 1]; ++s) {
-        const Eigen::Vector3f p = to_unit(origins[r] + dirs[r] * (0.5f * (m.t0[size_t(s)] + m.t1[size_t(s)])));
+      for (int64_t s = offsets[size_t(r)]; s < offsets[size_t(r) + 1]; ++s) {
+        const Eigen::Vector3f p = model.to_unit(origins[r] + dirs[r] * t_of(s));
         for (int a = 0; a < 3; ++a) {
           p_out[s * 3 + a] = std::clamp(p[a], 0.0f, 1.0f);
           d_out[s * 3 + a] = dirs[r][a];
         }
       }
   }, 64);
+}
+}  // namespace
+
+void NerfModel::sample_inputs(const MarchedRays& m, const Eigen::Vector3f* origins, const Eigen::Vector3f* dirs,
+                              std::vector<float>* pos, std::vector<float>* sample_dirs) const {
+  fill_sample_inputs(*this, m.offsets, [&](int64_t s) { return 0.5f * (m.t0[size_t(s)] + m.t1[size_t(s)]); },
+                     origins, dirs, pos, sample_dirs);
 }
 
 RenderedImage NerfModel::render(const Intrinsics& intr, const Pose& c2w, const RenderOptions& opts) const {
@@ -216,24 +228,7 @@ SampleBuffer NerfModel::fine_samples(const SampleBuffer& coarse, const float* co
 
 void NerfModel::sample_inputs(const SampleBuffer& sb, const Eigen::Vector3f* origins, const Eigen::Vector3f* dirs,
                               std::vector<float>* pos, std::vector<float>* sample_dirs) const {
-  const int64_t ns = sb.n_samples();
-  pos->resize(size_t(ns) * 3);
-  sample_dirs->resize(size_t(ns) * 3);
-  float* p_out = pos->data();
-  float* d_out = sample_dirs->data();
-  ThreadPool::global().parallel_for(
-      sb.n_rays(),
-      [&](int64_t b, int64_t e, int) {
-        for (int64_t r = b; r < e; ++r)
-          for (int64_t s = sb.offsets[size_t(r)]; s < sb.offsets[size_t(r) + 1]; ++s) {
-            const Eigen::Vector3f p = to_unit(origins[r] + dirs[r] * sb.t[size_t(s)]);
-            for (int a = 0; a < 3; ++a) {
-              p_out[s * 3 + a] = std::clamp(p[a], 0.0f, 1.0f);
-              d_out[s * 3 + a] = dirs[r][a];
-            }
-          }
-      },
-      64);
+  fill_sample_inputs(*this, sb.offsets, [&](int64_t s) { return sb.t[size_t(s)]; }, origins, dirs, pos, sample_dirs);
 }
 
 RenderedImage NerfModel::render_hierarchical(const Intrinsics& intr, const Pose& c2w, const RenderOptions& opts) const {

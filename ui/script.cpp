@@ -11,15 +11,16 @@ namespace pleno::ui {
 namespace {
 constexpr int kDragFrames = 12;
 
-double arg_number(const ScriptAction& a, size_t i, double fallback) {
-  if (i >= a.args.size()) return fallback;
+}  // namespace
+
+double ScriptAction::num(size_t i, double fallback) const {
+  if (i >= args.size()) return fallback;
   try {
-    return std::stod(a.args[i]);
+    return std::stod(args[i]);
   } catch (const std::exception&) {
-    throw Error("line " + std::to_string(a.line) + ": " + a.verb + ": expected a number, got '" + a.args[i] + "'");
+    throw Error("expected a number, got '" + args[i] + "'");
   }
 }
-}  // namespace
 
 std::vector<ScriptAction> parse_script(const std::string& text, const std::string& name) {
   std::vector<ScriptAction> out;
@@ -104,12 +105,12 @@ void ScriptRunner::tick(ScriptHost& host, double now) {
 
 bool ScriptRunner::run(ScriptHost& host, const ScriptAction& a, double now) {
   const double elapsed = now - m_start_time;
-  if (a.verb == "wait") return m_frames >= int(arg_number(a, 0, 1));
-  if (a.verb == "wait_seconds") return elapsed >= arg_number(a, 0, 1);
+  if (a.verb == "wait") return m_frames >= int(a.num(0, 1));
+  if (a.verb == "wait_seconds") return elapsed >= a.num(0, 1);
   if (a.verb == "wait_steps" || a.verb == "wait_refined" || a.verb == "wait_idle") {
-    const double timeout = arg_number(a, a.verb == "wait_steps" ? 1 : 0, a.verb == "wait_steps" ? 120 : 60);
+    const double timeout = a.num(a.verb == "wait_steps" ? 1 : 0, a.verb == "wait_steps" ? 120 : 60);
     bool ok = false;
-    if (a.verb == "wait_steps") ok = host.script_training_step() - m_start_step >= int64_t(arg_number(a, 0, 1));
+    if (a.verb == "wait_steps") ok = host.script_training_step() - m_start_step >= int64_t(a.num(0, 1));
     else if (a.verb == "wait_refined") ok = m_frames > 1 && host.script_render_refined();
     else ok = m_frames > 1 && host.script_session_idle();
     if (ok && a.verb == "wait_refined")  // the time to a refined view after the camera stopped (bench.script)
@@ -124,7 +125,7 @@ bool ScriptRunner::run(ScriptHost& host, const ScriptAction& a, double now) {
   if (a.verb == "press" || a.verb == "hold") {
     const int key = key_from_name(a.args.empty() ? "" : a.args[0]);
     if (key < 0) throw Error("unknown key '" + (a.args.empty() ? std::string() : a.args[0]) + "'");
-    const int frames = a.verb == "hold" ? std::max(1, int(arg_number(a, 1, 1))) : 1;
+    const int frames = a.verb == "hold" ? std::max(1, int(a.num(1, 1))) : 1;
     if (m_frames < frames) {
       host.script_key(key, true);
       return false;
@@ -133,24 +134,24 @@ bool ScriptRunner::run(ScriptHost& host, const ScriptAction& a, double now) {
     return m_frames > frames;  // one frame with the key up, so the release is seen
   }
   if (a.verb == "move") {
-    host.script_mouse(float(arg_number(a, 0, 0)), float(arg_number(a, 1, 0)));
+    host.script_mouse(float(a.num(0, 0)), float(a.num(1, 0)));
     return m_frames >= 1;
   }
   if (a.verb == "click" || a.verb == "drag" || a.verb == "scroll") {
-    const float x0 = float(arg_number(a, 0, 0)), y0 = float(arg_number(a, 1, 0));
+    const float x0 = float(a.num(0, 0)), y0 = float(a.num(1, 0));
     if (a.verb == "scroll") {
       if (m_frames == 0) {
         host.script_mouse(x0, y0);
         return false;
       }
-      host.script_wheel(float(arg_number(a, 2, 1)));
+      host.script_wheel(float(a.num(2, 1)));
       return true;
     }
     int button = 0;
     if (a.verb == "drag" && a.args.size() > 4) button = a.args[4] == "right" ? 1 : a.args[4] == "middle" ? 2 : 0;
-    const float x1 = a.verb == "drag" ? float(arg_number(a, 2, x0)) : x0;
-    const float y1 = a.verb == "drag" ? float(arg_number(a, 3, y0)) : y0;
-    const int moves = a.verb == "drag" ? std::max(1, int(arg_number(a, 5, kDragFrames))) : 0;
+    const float x1 = a.verb == "drag" ? float(a.num(2, x0)) : x0;
+    const float y1 = a.verb == "drag" ? float(a.num(3, y0)) : y0;
+    const int moves = a.verb == "drag" ? std::max(1, int(a.num(5, kDragFrames))) : 0;
     // Frame 0: move there; 1: press; 2..moves+1: move; then release; then one idle frame.
     if (m_frames == 0) host.script_mouse(x0, y0);
     else if (m_frames == 1) host.script_button(button, true);

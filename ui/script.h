@@ -29,6 +29,12 @@ struct ScriptAction {
   int line = 0;
   std::string verb;
   std::vector<std::string> args;
+
+  // Argument i, or "" / `fallback` / false when there is none. num throws Error for text that is
+  // not a number (the runner reports it with the file, line and verb).
+  std::string arg(size_t i) const { return i < args.size() ? args[i] : std::string(); }
+  double num(size_t i, double fallback) const;
+  bool flag(size_t i) const { return arg(i) == "1" || arg(i) == "on" || arg(i) == "true"; }
 };
 
 // What the runner needs from the viewer.

@@ -1273,15 +1273,9 @@ void Viewer::update_path(double dt) {
 }
 
 ScriptHost::Result Viewer::path_command(const ScriptAction& a, int frame) {
-  auto arg = [&](size_t i) -> std::string { return i < a.args.size() ? a.args[i] : std::string(); };
-  auto num = [&](size_t i, double fallback) {
-    try {
-      return i < a.args.size() ? std::stod(a.args[i]) : fallback;
-    } catch (const std::exception&) {
-      throw Error("expected a number, got '" + a.args[i] + "'");
-    }
-  };
-  auto flag = [&](size_t i) { return arg(i) == "1" || arg(i) == "on" || arg(i) == "true"; };
+  auto arg = [&](size_t i) { return a.arg(i); };
+  auto num = [&](size_t i, double fallback) { return a.num(i, fallback); };
+  auto flag = [&](size_t i) { return a.flag(i); };
   // Runs panel actions and reports the message they left when it is an error.
   auto act = [&](const PathEditorActions& pa) -> Result {
     m_path.message.clear();
@@ -1515,15 +1509,9 @@ bool Viewer::script_render_refined() {
 bool Viewer::script_session_idle() { return m_state && !m_state->busy; }
 
 ScriptHost::Result Viewer::script_command(const ScriptAction& a, int frame) {
-  auto arg = [&](size_t i) -> std::string { return i < a.args.size() ? a.args[i] : std::string(); };
-  auto num = [&](size_t i, double fallback) {
-    try {
-      return i < a.args.size() ? std::stod(a.args[i]) : fallback;
-    } catch (const std::exception&) {
-      throw Error("expected a number, got '" + a.args[i] + "'");
-    }
-  };
-  auto flag = [&](size_t i) { return arg(i) == "1" || arg(i) == "on" || arg(i) == "true"; };
+  auto arg = [&](size_t i) { return a.arg(i); };
+  auto num = [&](size_t i, double fallback) { return a.num(i, fallback); };
+  auto flag = [&](size_t i) { return a.flag(i); };
   Result ok;
   const std::string& v = a.verb;
   if (v == "watchdog") {  // watchdog SECONDS: fail the script only after this long (default 900)
