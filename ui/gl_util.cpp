@@ -1,5 +1,7 @@
 #include "ui/gl_util.h"
 
+#include <algorithm>
+
 #include <utility>
 #include <vector>
 
@@ -81,10 +83,29 @@ void Texture::ensure(int width, int height, GLint internal_format, bool linear_f
 }
 
 void Texture::upload(int width, int height, int channels, const float* data, bool linear_filter) {
+  upload_rows(width, height, channels, data, 0, height, linear_filter);
+}
+
+void Texture::upload_rows(int width, int height, int channels, const float* data, int y0, int y1,
+                          bool linear_filter) {
   if (width <= 0 || height <= 0 || channels < 1 || channels > 4) return;
   ensure(width, height, kInternalFormat[channels], linear_filter);
+  y0 = std::max(0, y0);
+  y1 = std::min(height, y1);
+  if (y1 <= y0) return;
   glPixelStorei(GL_UNPACK_ALIGNMENT, 1);
-  glTexSubImage2D(GL_TEXTURE_2D, 0, 0, 0, width, height, kPixelFormat[channels], GL_FLOAT, data);
+  glTexSubImage2D(GL_TEXTURE_2D, 0, 0, y0, width, y1 - y0, kPixelFormat[channels], GL_FLOAT,
+                  data + size_t(y0) * size_t(width) * size_t(channels));
+}
+
+std::vector<float> Texture::read(int channels) const {
+  std::vector<float> out;
+  if (!valid() || channels < 1 || channels > 4) return out;
+  out.resize(size_t(m_width) * size_t(m_height) * size_t(channels));
+  glBindTexture(GL_TEXTURE_2D, m_id);
+  glPixelStorei(GL_PACK_ALIGNMENT, 1);
+  glGetTexImage(GL_TEXTURE_2D, 0, kPixelFormat[channels], GL_FLOAT, out.data());
+  return out;
 }
 
 void Texture::upload_rgba8(int width, int height, const unsigned char* data, bool linear_filter) {

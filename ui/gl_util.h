@@ -1,4 +1,5 @@
 #pragma once
+#include <vector>
 // Small RAII wrappers over the GL objects the viewer uses. Main thread only (GL context).
 #include <string>
 
@@ -36,6 +37,11 @@ class Texture {
   // data: [height, width, channels] interleaved floats, row 0 at the top (flipped by the
   // shaders' texture coordinates, not here). channels 1..4.
   void upload(int width, int height, int channels, const float* data, bool linear_filter);
+  // Rows [y0, y1) of a width x height image (data points at row 0); the texture is resized (and
+  // its other rows left undefined) when its size or format differs.
+  void upload_rows(int width, int height, int channels, const float* data, int y0, int y1, bool linear_filter);
+  // The whole texture read back as `channels` floats per texel, rows from 0 (tests).
+  std::vector<float> read(int channels) const;
   // 8-bit RGBA pixels, row 0 at the top.
   void upload_rgba8(int width, int height, const unsigned char* data, bool linear_filter);
   GLuint id() const { return m_id; }

@@ -10,11 +10,11 @@ ImagePass::ImagePass() : m_program(k_shader_image_vert, k_shader_image_frag, "im
 
 ImagePass::~ImagePass() { glDeleteVertexArrays(1, &m_vao); }
 
-void ImagePass::upload(const RenderFrame& f) {
+void ImagePass::upload(const RenderFrame& f, int y0, int y1) {
   if (f.width <= 0 || f.height <= 0) return;
-  m_color.upload(f.width, f.height, 4, f.rgba.data(), false);
-  m_aux.upload(f.width, f.height, 2, f.aux.data(), false);
-  if (!f.normals.empty()) m_normals.upload(f.width, f.height, 3, f.normals.data(), false);
+  m_color.upload_rows(f.width, f.height, 4, f.rgba.data(), y0, y1, false);
+  m_aux.upload_rows(f.width, f.height, 2, f.aux.data(), y0, y1, false);
+  if (!f.normals.empty()) m_normals.upload_rows(f.width, f.height, 3, f.normals.data(), y0, y1, false);
 }
 
 void ImagePass::set_truth(const ImageF* rgb) {

@@ -26,10 +26,13 @@ class ImagePass {
   ImagePass(const ImagePass&) = delete;
   ImagePass& operator=(const ImagePass&) = delete;
 
-  void upload(const RenderFrame& frame);
+  // Rows [y0, y1) of the frame's images (all of them by default).
+  void upload(const RenderFrame& frame, int y0 = 0, int y1 = 1 << 30);
   // Ground truth rgb [h, w, 3] of the snapped view (row 0 at the top), or none.
   void set_truth(const ImageF* rgb);
   bool has_truth() const { return m_has_truth; }
+  // The uploaded colour image read back from GL, [h * w * 4] (tests: it must equal the frame).
+  std::vector<float> read_color() const { return m_color.read(4); }
   void draw(const RenderFrame& frame, const ImagePassParams& p);
 
  private:

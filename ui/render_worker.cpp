@@ -99,6 +99,28 @@ void RenderWorker::publish(bool force) {
   if (!force && t - m_last_publish < kPublishInterval) return;
   m_last_publish = t;
   m_work.serial = ++m_serial;
+  // Colormap ranges from a subsample of the whole picture (here, not on the UI thread): depth
+  // 2nd..98th percentile of opaque pixels, samples per pixel 99th percentile.
+  {
+    std::vector<float> depths, samples;
+    const size_t n = size_t(m_work.width) * size_t(m_work.height);
+    const size_t stride = std::max<size_t>(1, n / 20000);
+    for (size_t i = 0; i < n; i += stride) {
+      if (m_work.rgba[i * 4 + 3] > 0.5f && std::isfinite(m_work.aux[i * 2])) depths.push_back(m_work.aux[i * 2]);
+      samples.push_back(m_work.aux[i * 2 + 1]);
+    }
+    auto quantile = [](std::vector<float>& v, size_t percent) {
+      auto k = v.begin() + std::ptrdiff_t(v.size() * percent / 100);
+      std::nth_element(v.begin(), k, v.end());
+      return *k;
+    };
+    m_work.has_depth_range = depths.size() > 8;
+    if (m_work.has_depth_range) {
+      m_work.depth_lo = quantile(depths, 2);
+      m_work.depth_hi = std::max(quantile(depths, 98), m_work.depth_lo + 1e-3f);
+    }
+    if (!samples.empty()) m_work.samples_p99 = std::max(1.0f, quantile(samples, 99));
+  }
   auto f = std::make_shared<const RenderFrame>(m_work);
   std::lock_guard<std::mutex> lock(m_mutex);
   m_published = std::move(f);
@@ -181,7 +203,11 @@ void RenderWorker::render_band(const RenderRequest& req, const Intrinsics& level
 void RenderWorker::run() {
   uint64_t work_camera = 0, work_model = 0, pass_model = 0;
   bool have_work = false;     // m_work belongs to work_camera
-  int band_y = 0;             // next row of the current level
+  // Rows [0, rows_done) of the level are this pass's; a restart starts a new upload sequence.
+  auto restart_rows = [&] {
+    m_work.rows_done = 0;
+    ++m_work.level_id;
+  };
   bool pass_clean = true;     // this pass of the level used one model throughout
   double sequence_start = 0;  // when the camera last changed
   double level_start = 0;
@@ -261,7 +287,7 @@ void RenderWorker::run() {
       m_work.complete = false;
       m_work.refined = false;
       m_work.passes = 0;
-      band_y = 0;
+      restart_rows();
       pass_clean = true;
       pass_model = mod;
       level_start = now_seconds();
@@ -286,7 +312,7 @@ void RenderWorker::run() {
         m_work.complete = false;
         m_work.refined = false;
         m_work.passes = 0;
-        band_y = 0;
+        restart_rows();
         pass_clean = true;
         pass_model = mod;
         level_start = now_seconds();
@@ -308,7 +334,7 @@ void RenderWorker::run() {
         if (m_work.passes >= std::max(1, req.accumulate)) continue;
         // Another jittered pass over the refined picture.
         m_work.complete = false;
-        band_y = 0;
+        restart_rows();
         pass_clean = true;
         pass_model = mod;
         level_start = now_seconds();
@@ -326,16 +352,16 @@ void RenderWorker::run() {
     const int rows = std::max(1, int(band_rays / std::max(1, level.width)));
     const double band_start = now_seconds();
     do {
-      const int y1 = std::min(level.height, band_y + rows);
+      const int y1 = std::min(level.height, m_work.rows_done + rows);
       try {
-        render_band(req, level, band_y, y1, m_work.downscale <= 1.0 ? m_work.passes : 0);
+        render_band(req, level, m_work.rows_done, y1, m_work.downscale <= 1.0 ? m_work.passes : 0);
       } catch (const std::exception& e) {
         log_warn(std::string("viewer render failed: ") + e.what());
         have_work = false;
         break;
       }
-      band_y = y1;
-    } while (req.moving && band_y < level.height);
+      m_work.rows_done = y1;
+    } while (req.moving && m_work.rows_done < level.height);
     if (!have_work) continue;
     {
       // Render rate from every band (not only whole levels), so the first level after a slow
@@ -359,14 +385,14 @@ void RenderWorker::run() {
       }
     }
 
-    if (band_y >= level.height) {
+    if (m_work.rows_done >= level.height) {
       const double t = now_seconds();
       if (m_work.downscale <= 1.0) m_work.full_res_once = true;
       if (m_work.downscale <= 1.0 && (!pass_clean || pass_model != work_model)) {
         // The model changed during this full-resolution pass: wipe again with the current one.
         // (A coarser level just moves on: the next level re-renders every pixel anyway.)
         m_work.passes = 0;
-        band_y = 0;
+        restart_rows();
         pass_clean = true;
         pass_model = work_model;
         level_start = t;

@@ -60,6 +60,14 @@ struct RenderFrame {
   bool full_res_once = false;  // a full-resolution pass finished since the camera last changed
   int passes = 0;              // full-resolution passes averaged into rgba (for the current model)
   double seconds_to_refined = 0;  // from the camera stopping to `refined`
+  // Rows [0, rows_done) hold this pass of this level; level_id changes whenever the pixels may
+  // change outside the rows that follow (a new level or pass), so a viewer that uploaded rows
+  // [0, k) of the same level_id only needs rows [k, rows_done).
+  int rows_done = 0;
+  uint64_t level_id = 0;
+  // Colormap ranges measured on the rendered rows (has_depth_range: enough opaque pixels).
+  bool has_depth_range = false;
+  float depth_lo = 0, depth_hi = 1, samples_p99 = 64;
 };
 
 struct RenderStats {

@@ -779,27 +779,20 @@ void Viewer::update_render_request(const Rect& vp) {
 void Viewer::poll_frame() {
   auto f = m_worker.frame();
   if (!f || f->serial == m_uploaded_serial) return;
+  // Only the rows rendered since the last upload when it is the same pass of the same level
+  // (a full-window level is 16 MB of float RGBA: copying it all for every band cost the UI
+  // thread milliseconds per publish).
+  const bool same_pass = m_frame && m_frame->level_id == f->level_id && m_frame->width == f->width &&
+                         m_frame->height == f->height && m_frame->normals.empty() == f->normals.empty() &&
+                         m_frame->rows_done <= f->rows_done;
+  m_gl->image.upload(*f, same_pass ? m_frame->rows_done : 0, same_pass ? f->rows_done : f->height);
   m_frame = f;
   m_uploaded_serial = f->serial;
-  m_gl->image.upload(*f);
-  // Depth range (2nd..98th percentile of opaque pixels) and the samples scale, subsampled.
-  std::vector<float> depths, samples;
-  const size_t n = size_t(f->width) * f->height;
-  const size_t stride = std::max<size_t>(1, n / 20000);
-  for (size_t i = 0; i < n; i += stride) {
-    if (f->rgba[i * 4 + 3] > 0.5f && std::isfinite(f->aux[i * 2])) depths.push_back(f->aux[i * 2]);
-    samples.push_back(f->aux[i * 2 + 1]);
+  if (f->has_depth_range) {
+    m_depth_lo = f->depth_lo;
+    m_depth_hi = f->depth_hi;
   }
-  if (depths.size() > 8) {
-    std::sort(depths.begin(), depths.end());
-    m_depth_lo = depths[depths.size() * 2 / 100];
-    m_depth_hi = depths[depths.size() * 98 / 100];
-    if (m_depth_hi - m_depth_lo < 1e-3f) m_depth_hi = m_depth_lo + 1e-3f;
-  }
-  if (!samples.empty()) {
-    std::sort(samples.begin(), samples.end());
-    m_samples_max = std::max(1.0f, samples[samples.size() * 99 / 100]);
-  }
+  m_samples_max = f->samples_p99;
   if (m_view.auto_depth_range) {
     m_view.depth_lo = m_depth_lo;
     m_view.depth_hi = m_depth_hi;
@@ -1564,6 +1557,21 @@ ScriptHost::Result Viewer::script_command(const ScriptAction& a, int frame) {
   if (v == "camera") {  // camera EX EY EZ TX TY TZ
     m_camera.set_pose(Eigen::Vector3d(num(0, 0), num(1, -4), num(2, 2)), Eigen::Vector3d(num(3, 0), num(4, 0), num(5, 0)));
     m_camera_moved = true;
+    return ok;
+  }
+  if (v == "expect_view_matches_render") {
+    // The image texture the window draws holds exactly the last frame taken from the render
+    // thread (uploads are partial: only the rows rendered since the previous one).
+    if (!m_frame || m_frame->width <= 0) return {true, "no frame yet"};
+    const std::vector<float> tex = m_gl->image.read_color();
+    if (tex.size() != m_frame->rgba.size())
+      return {true, "texture holds " + std::to_string(tex.size()) + " floats, the frame " +
+                        std::to_string(m_frame->rgba.size())};
+    for (size_t i = 0; i < tex.size(); ++i)
+      if (!(tex[i] == m_frame->rgba[i]) && !(std::isnan(tex[i]) && std::isnan(m_frame->rgba[i])))
+        return {true, "texel " + std::to_string(i / 4) + " (row " + std::to_string(i / 4 / size_t(m_frame->width)) +
+                          ") differs from the frame: " + std::to_string(tex[i]) + " vs " +
+                          std::to_string(m_frame->rgba[i])};
     return ok;
   }
   if (v == "reset_camera") {
