@@ -8,6 +8,14 @@ if(NOT PLENO_XVFB_RUN)
 endif()
 
 set(PLENO_GUI_ENV "LIBGL_ALWAYS_SOFTWARE=1;GALLIUM_DRIVER=llvmpipe;LP_NUM_THREADS=1")
+if(PLENO_SANITIZE)
+  # Sanitizer build: ASan's memory-error checks and UBSan stay on in the GUI tests, leak checking
+  # is off there. Every GUI run reports 112 bytes in two calloc'd blocks at exit whose caller lies
+  # in a library unloaded by then (the GL driver, which GLX closes at glfwTerminate): LSan names
+  # it "<unknown module>" or the nearest mapped one (libubsan, at a different offset in each
+  # process), so no suppression can name it. The other tests, `pleno` included, check leaks.
+  list(APPEND PLENO_GUI_ENV "ASAN_OPTIONS=detect_leaks=0:abort_on_error=1")
+endif()
 set(PLENO_XVFB_ARGS -a -s "-screen 0 1600x1000x24")
 
 function(pleno_gui_test name script)
