@@ -360,6 +360,11 @@ void Viewer::frame() {
   const double dt = t - m_last_time;
   m_last_time = t;
   glfwPollEvents();
+  // The session's state before the script runs: a wait that sees a step and a check after it
+  // in the same tick read one snapshot (checked one frame late, an error published before that
+  // step could be missing).
+  m_state = m_session.state();
+  on_state_change();
   if (m_script) {
     m_script->tick(*this, t);
     if (t - m_script_start > m_script_watchdog) {
@@ -369,8 +374,6 @@ void Viewer::frame() {
     }
     if (m_script->finished()) m_quit = true;
   }
-  m_state = m_session.state();
-  on_state_change();
   for (const std::string& p : m_dropped) {
     if (has_extension(p, ".pleno")) {
       m_train_panel.snapshot_path = p;
