@@ -1,15 +1,19 @@
 #version 330 core
-// Shows one CPU-rendered frame in a render mode, and writes the frame's expected depth as GL
-// depth so that overlays (frustums, box, lobe) are hidden behind the reconstructed surfaces.
+// Shades one CPU-rendered frame in a render mode, at the frame's own resolution into an
+// offscreen target (rows top-down, as the frame stores them): the colour shown, and the frame's
+// expected depth as window depth under the overlay projection (1 where there is no surface), which
+// the overlays test themselves against. Runs only when a frame's rows or the mode change; each UI
+// frame then only draws the shaded texture (shaders/blit_frag.glsl).
 in vec2 v_uv;
-out vec4 o_color;
+layout(location = 0) out vec4 o_color;
+layout(location = 1) out float o_depth;
 
 uniform sampler2D u_color;    // rgb composited on the background, a = opacity
 uniform sampler2D u_aux;      // r = expected depth (world units along the unit ray), g = samples
 uniform sampler2D u_normals;  // world-space unit normal, 0 where none
 uniform sampler2D u_truth;    // ground-truth rgb of the snapped view
 uniform int u_mode;           // 0 rgb, 1 depth, 2 opacity, 3 normals, 4 samples, 5 error, 6 occupancy
-uniform int u_show_truth;     // 0 render, 1 ground truth only, 2 blend render over truth
+uniform int u_blend_truth;    // blend the render over the ground truth
 uniform float u_blend;        // weight of the ground truth when blending
 uniform int u_has_truth;
 uniform vec2 u_depth_range;   // world units mapped to the ends of the colormap
@@ -18,7 +22,6 @@ uniform float u_error_gain;
 uniform vec4 u_intr;          // fx, fy, cx, cy of the frame, pixels
 uniform vec2 u_size;          // frame size, pixels
 uniform vec2 u_clip;          // near, far of the overlay projection
-uniform int u_write_depth;
 
 // A perceptually ordered ramp (dark blue -> cyan -> yellow -> dark red), piecewise linear.
 vec3 ramp(float x) {
@@ -34,7 +37,7 @@ vec3 ramp(float x) {
 }
 
 void main() {
-  vec2 tc = vec2(v_uv.x, 1.0 - v_uv.y);  // frames are stored with row 0 at the top
+  vec2 tc = v_uv;  // the target is stored like the frame, row 0 at the top
   vec4 c = texture(u_color, tc);
   vec2 aux = texture(u_aux, tc).rg;
   float depth = aux.r;
@@ -59,18 +62,17 @@ void main() {
   } else if (u_mode == 6) {
     rgb = c.rgb * 0.35;
   }
-  if (u_has_truth != 0 && u_show_truth == 1) rgb = texture(u_truth, tc).rgb;
-  if (u_has_truth != 0 && u_show_truth == 2) rgb = mix(rgb, texture(u_truth, tc).rgb, u_blend);
+  if (u_has_truth != 0 && u_blend_truth != 0) rgb = mix(rgb, texture(u_truth, tc).rgb, u_blend);
   o_color = vec4(rgb, 1.0);
 
   float frag_depth = 1.0;
-  if (u_write_depth != 0 && c.a > 0.5 && depth < 1e30) {
-    vec2 px = vec2(v_uv.x * u_size.x, (1.0 - v_uv.y) * u_size.y);
+  if (c.a > 0.5 && depth < 1e30) {
+    vec2 px = tc * u_size;
     vec3 dir = normalize(vec3((px.x - u_intr.z) / u_intr.x, -(px.y - u_intr.w) / u_intr.y, -1.0));
     float zc = depth * dir.z;  // camera z, negative in front
     float n = u_clip.x, f = u_clip.y;
     float ndc = (-(f + n) / (f - n) * zc - 2.0 * f * n / (f - n)) / -zc;
     frag_depth = clamp(ndc * 0.5 + 0.5, 0.0, 1.0);
   }
-  gl_FragDepth = frag_depth;
+  o_depth = frag_depth;
 }

@@ -44,6 +44,10 @@ class Texture {
   std::vector<float> read(int channels) const;
   // 8-bit RGBA pixels, row 0 at the top.
   void upload_rgba8(int width, int height, const unsigned char* data, bool linear_filter);
+  // Storage only (contents undefined), e.g. for a render target.
+  void allocate(int width, int height, GLint internal_format, bool linear_filter) {
+    ensure(width, height, internal_format, linear_filter);
+  }
   GLuint id() const { return m_id; }
   int width() const { return m_width; }
   int height() const { return m_height; }

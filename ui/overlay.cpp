@@ -90,17 +90,28 @@ void OverlayRenderer::draw_pass(const GeometryBatch& batch, float alpha) {
   draw(batch.lines, GL_LINES);
 }
 
-void OverlayRenderer::draw(const GeometryBatch& batch, const Eigen::Matrix4f& mvp, float point_size) {
+void OverlayRenderer::draw(const GeometryBatch& batch, const Eigen::Matrix4f& mvp, float point_size,
+                           const Texture* occluder) {
   m_lines.use();
   glUniformMatrix4fv(m_lines.uniform("u_mvp"), 1, GL_FALSE, mvp.data());
   glUniform1f(m_lines.uniform("u_point_size"), point_size);
+  GLint viewport[4];
+  glGetIntegerv(GL_VIEWPORT, viewport);
+  glUniform4f(m_lines.uniform("u_viewport"), float(viewport[0]), float(viewport[1]), float(viewport[2]),
+              float(viewport[3]));
+  glActiveTexture(GL_TEXTURE0);
+  glBindTexture(GL_TEXTURE_2D, occluder ? occluder->id() : 0);
+  glUniform1i(m_lines.uniform("u_depth"), 0);
   glBindVertexArray(m_vao);
   glBindBuffer(GL_ARRAY_BUFFER, m_vbo);
   glEnable(GL_BLEND);
   glBlendFunc(GL_SRC_ALPHA, GL_ONE_MINUS_SRC_ALPHA);
   glEnable(GL_PROGRAM_POINT_SIZE);
   glDisable(GL_DEPTH_TEST);
+  glUniform1i(m_lines.uniform("u_occlude"), 0);
   draw_pass(batch, 0.22f);
+  // Then fully where in front of the rendered surface, and of the overlay drawn before it.
+  glUniform1i(m_lines.uniform("u_occlude"), occluder && occluder->valid() ? 1 : 0);
   glEnable(GL_DEPTH_TEST);
   glDepthFunc(GL_LEQUAL);
   draw_pass(batch, 1.0f);

@@ -2,8 +2,8 @@
 // World-space overlays drawn in GL over the CPU render: dataset camera frustums, the scene box,
 // the inspected ray and its 3D point, the radiance lobe, the density-slice plane, occupied grid
 // cells. Geometry is collected per frame into a batch and drawn twice: faintly without depth
-// test (so hidden parts stay readable), then fully with the render's depth (so the scene
-// occludes it). Main thread only.
+// test (so hidden parts stay readable), then fully where it is in front of the render's surface
+// (so the scene occludes it). Main thread only.
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 #include <vector>
@@ -42,8 +42,9 @@ class OverlayRenderer {
   OverlayRenderer(const OverlayRenderer&) = delete;
   OverlayRenderer& operator=(const OverlayRenderer&) = delete;
 
-  // mvp: column-major projection * view. Depth test against what the image pass wrote.
-  void draw(const GeometryBatch& batch, const Eigen::Matrix4f& mvp, float point_size);
+  // mvp: column-major projection * view. occluder: the render's window depth under mvp over the
+  // current viewport (rows top-down; ImagePass::depth()), or none.
+  void draw(const GeometryBatch& batch, const Eigen::Matrix4f& mvp, float point_size, const Texture* occluder);
   // A textured quad (corners in order bottom-left, bottom-right, top-right, top-left).
   void draw_quad(const Eigen::Vector3f corners[4], const Texture& tex, const Eigen::Matrix4f& mvp, float alpha);
 

@@ -983,7 +983,7 @@ void Viewer::draw_scene(const Rect& vp) {
   p.depth_hi = m_view.depth_hi;
   p.samples_max = m_samples_max;
   p.error_gain = m_view.error_gain;
-  p.show_truth = m_snap.index >= 0 && m_view.truth == TruthDisplay::kBlend ? 2 : 0;
+  p.blend_truth = m_snap.index >= 0 && m_view.truth == TruthDisplay::kBlend;
   p.blend = m_view.blend;
   p.z_near = 0.01f * scene;
   p.z_far = 100.0f * scene;
@@ -993,7 +993,7 @@ void Viewer::draw_scene(const Rect& vp) {
   const Eigen::Matrix4f mvp = projection_from_intrinsics(f.intrinsics, p.z_near, p.z_far) * view_from_pose(f.c2w);
   GeometryBatch batch;
   build_overlay(batch, true);
-  m_gl->overlay.draw(batch, mvp, m_view.mode == RenderMode::kOccupancy ? 3.0f : 8.0f);
+  m_gl->overlay.draw(batch, mvp, m_view.mode == RenderMode::kOccupancy ? 3.0f : 8.0f, &m_gl->image.depth());
   if (m_inspect.slice_on && m_inspect.slice.valid && m_dataset) {
     Eigen::Vector3f corners[4];
     const float uv[4][2] = {{0, 1}, {1, 1}, {1, 0}, {0, 0}};  // texture v runs top-down
@@ -1003,9 +1003,7 @@ void Viewer::draw_scene(const Rect& vp) {
   }
   if (m_side_by_side) {
     set_viewport(m_truth_rect);
-    p.show_truth = 1;
-    p.write_depth = false;
-    m_gl->image.draw(f, p);
+    m_gl->image.draw_truth();
   }
 }
 
@@ -1563,18 +1561,10 @@ ScriptHost::Result Viewer::script_command(const ScriptAction& a, int frame) {
     return ok;
   }
   if (v == "expect_view_matches_render") {
-    // The image texture the window draws holds exactly the last frame taken from the render
-    // thread (uploads are partial: only the rows rendered since the previous one).
+    // What GL holds is the last frame taken from the render thread: uploads and shading are
+    // partial (only the rows rendered since the previous one).
     if (!m_frame || m_frame->width <= 0) return {true, "no frame yet"};
-    const std::vector<float> tex = m_gl->image.read_color();
-    if (tex.size() != m_frame->rgba.size())
-      return {true, "texture holds " + std::to_string(tex.size()) + " floats, the frame " +
-                        std::to_string(m_frame->rgba.size())};
-    for (size_t i = 0; i < tex.size(); ++i)
-      if (!(tex[i] == m_frame->rgba[i]) && !(std::isnan(tex[i]) && std::isnan(m_frame->rgba[i])))
-        return {true, "texel " + std::to_string(i / 4) + " (row " + std::to_string(i / 4 / size_t(m_frame->width)) +
-                          ") differs from the frame: " + std::to_string(tex[i]) + " vs " +
-                          std::to_string(m_frame->rgba[i])};
+    if (const std::string diff = m_gl->image.verify(*m_frame); !diff.empty()) return {true, diff};
     return ok;
   }
   if (v == "reset_camera") {
