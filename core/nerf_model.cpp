@@ -159,12 +159,22 @@ RenderedImage NerfModel::render(const Intrinsics& intr, const Pose& c2w, const R
   out.depth.assign(size_t(w) * h, std::numeric_limits<float>::infinity());
   out.samples.assign(size_t(w) * h, 0.0f);
   const int64_t n_pixels = int64_t(w) * h;
-  std::vector<float> pos, dirs, sigma, rgb;
+  ThreadPool& pool = ThreadPool::global();
+  // Rays are marched and evaluated in rounds of a few samples each, and a ray leaves the
+  // rounds once it is opaque (transmittance below transmittance_stop) or has nothing more in
+  // the grid: the samples behind a surface (about 40% of what marching whole rays finds on a
+  // trained lego) are never marched or evaluated. Every round takes about round_samples
+  // samples in all (more per ray as rays finish), so the field still gets large batches.
+  const int64_t round_samples = std::max<int64_t>(4096, int64_t(opts.rays_per_batch) * 8);
+  constexpr int kMinRoundSteps = 8;
+  const int max_per_ray = std::max(1, opts.max_samples_per_ray);
+  std::vector<float> pos, dirs, sigma, rgb, seg;
+  std::vector<Eigen::Vector3f> ro, rd;  // origins and directions of the live rays
+  MarchedRays m;                        // this round's samples of the live rays
   for (int64_t begin = 0; begin < n_pixels; begin += opts.rays_per_batch) {
     const int64_t nr = std::min<int64_t>(opts.rays_per_batch, n_pixels - begin);
-    // March every ray of the batch, then evaluate all their samples at once.
     std::vector<Eigen::Vector3f> origins(static_cast<size_t>(nr)), ray_dirs(static_cast<size_t>(nr));
-    ThreadPool::global().parallel_for(nr, [&](int64_t b, int64_t e, int) {
+    pool.parallel_for(nr, [&](int64_t b, int64_t e, int) {
       for (int64_t r = b; r < e; ++r) {
         const int64_t p = begin + r;
         const Ray ray = pixel_center_ray(intr, c2w, int(p % w), int(p / w));
@@ -172,26 +182,76 @@ RenderedImage NerfModel::render(const Intrinsics& intr, const Pose& c2w, const R
         ray_dirs[size_t(r)] = ray.direction;
       }
     }, 256);
-    const MarchedRays m = march_rays(origins.data(), ray_dirs.data(), nullptr, nr, 0.0f, opts.max_samples_per_ray);
-    const int64_t ns = m.n_samples();
-    sample_inputs(m, origins.data(), ray_dirs.data(), &pos, &dirs);
-    sigma.resize(size_t(ns));
-    rgb.resize(size_t(ns) * 3);
-    if (ns > 0) m_field->forward(pos.data(), dirs.data(), ns, m_params.data(), sigma.data(), rgb.data(), false);
-    CompositeOptions copts;
-    copts.t_stop = opts.transmittance_stop;
-    copts.background = opts.background;
-    CompositeOutputs couts;
-    couts.rgb = &out.rgb.data[size_t(begin) * 3];
-    couts.opacity = &out.opacity[size_t(begin)];
-    couts.depth = &out.depth[size_t(begin)];
-    composite_forward(PackedSamples{nr, m.offsets.data(), m.t0.data(), m.t1.data()}, sigma.data(), rgb.data(), copts,
-                      couts);
+    std::vector<RayCompositeState> state(static_cast<size_t>(nr));
+    std::vector<float> t_resume(static_cast<size_t>(nr), -1.0f);  // < 0: not marched yet
+    std::vector<int> evaluated(static_cast<size_t>(nr), 0);
+    std::vector<int32_t> alive(static_cast<size_t>(nr));
+    for (int64_t r = 0; r < nr; ++r) alive[size_t(r)] = int32_t(r);
+    while (!alive.empty()) {
+      const int64_t na = int64_t(alive.size());
+      const int steps = int(std::clamp<int64_t>(round_samples / na, kMinRoundSteps, max_per_ray));
+      // March up to `steps` more samples of each live ray, into fixed slots, then pack.
+      seg.resize(size_t(na) * size_t(steps) * 2);
+      m.offsets.assign(size_t(na) + 1, 0);
+      ro.resize(size_t(na));
+      rd.resize(size_t(na));
+      pool.parallel_for(na, [&](int64_t b, int64_t e, int) {
+        for (int64_t i = b; i < e; ++i) {
+          const int32_t r = alive[size_t(i)];
+          ro[size_t(i)] = origins[size_t(r)];
+          rd[size_t(i)] = ray_dirs[size_t(r)];
+          const int room = std::min(steps, max_per_ray - evaluated[size_t(r)]);
+          float* slot = seg.data() + size_t(i) * size_t(steps) * 2;
+          // The first round starts at the box with the midpoint jitter; later rounds resume
+          // exactly where the last sample ended, on the same step lattice.
+          const float t = t_resume[size_t(r)];
+          m.offsets[size_t(i) + 1] = t < 0.0f ? march(ro[size_t(i)], rd[size_t(i)], 0.0f, 0.5f, room, slot)
+                                               : march(ro[size_t(i)], rd[size_t(i)], t, 0.0f, room, slot);
+        }
+      }, 64);
+      for (int64_t i = 0; i < na; ++i) m.offsets[size_t(i) + 1] += m.offsets[size_t(i)];
+      const int64_t ns = m.n_samples();
+      m.t0.resize(size_t(ns));
+      m.t1.resize(size_t(ns));
+      pool.parallel_for(na, [&](int64_t b, int64_t e, int) {
+        for (int64_t i = b; i < e; ++i) {
+          const float* slot = seg.data() + size_t(i) * size_t(steps) * 2;
+          for (int64_t s = m.offsets[size_t(i)], k = 0; s < m.offsets[size_t(i) + 1]; ++s, ++k) {
+            m.t0[size_t(s)] = slot[2 * k];
+            m.t1[size_t(s)] = slot[2 * k + 1];
+          }
+        }
+      }, 64);
+      sample_inputs(m, ro.data(), rd.data(), &pos, &dirs);
+      sigma.resize(size_t(ns));
+      rgb.resize(size_t(ns) * 3);
+      if (ns > 0) m_field->forward(pos.data(), dirs.data(), ns, m_params.data(), sigma.data(), rgb.data(), false);
+      // Composite the round onto each ray; a ray is done when opaque, or when marching found
+      // fewer samples than it had room for (the grid has nothing more along it).
+      std::vector<uint8_t> done(static_cast<size_t>(na), 0);
+      pool.parallel_for(na, [&](int64_t b, int64_t e, int) {
+        for (int64_t i = b; i < e; ++i) {
+          const int32_t r = alive[size_t(i)];
+          const int64_t sb = m.offsets[size_t(i)], se = m.offsets[size_t(i) + 1];
+          const int room = std::min(steps, max_per_ray - evaluated[size_t(r)]);
+          RayCompositeState& st = state[size_t(r)];
+          composite_continue(st, sb, se, m.t0.data(), m.t1.data(), sigma.data(), rgb.data(), opts.transmittance_stop);
+          evaluated[size_t(r)] += int(se - sb);
+          if (se > sb) t_resume[size_t(r)] = m.t1[size_t(se - 1)];
+          done[size_t(i)] = st.stopped || se - sb < room || evaluated[size_t(r)] >= max_per_ray;
+        }
+      }, 64);
+      size_t keep = 0;
+      for (size_t i = 0; i < alive.size(); ++i)
+        if (!done[i]) alive[keep++] = alive[i];
+      alive.resize(keep);
+    }
     for (int64_t r = 0; r < nr; ++r) {
-      const int64_t p = begin + r;
+      const size_t p = size_t(begin + r);
+      composite_finish(state[size_t(r)], opts.background.data(), &out.rgb.data[p * 3], &out.opacity[p], &out.depth[p]);
       // Mean hit distance (the composited depth is unnormalised).
-      if (out.opacity[size_t(p)] > 0) out.depth[size_t(p)] /= out.opacity[size_t(p)];
-      out.samples[size_t(p)] = float(m.count(r));
+      if (out.opacity[p] > 0) out.depth[p] /= out.opacity[p];
+      out.samples[p] = float(evaluated[size_t(r)]);
     }
   }
   return out;

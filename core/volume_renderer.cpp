@@ -38,21 +38,17 @@ inline bool stop_here(double T, double t_stop) {
   return T < t_stop || T == 0.0;
 }
 
-// Totals of one ray (the forward function, also pass 1 of the backward).
-struct RayTotals {
-  double rgb[3] = {0, 0, 0};
-  double depth = 0;
-  double S = 0;      // optical depth composited before termination
-  int64_t stop = 0;  // first sample not composited
-};
-
-inline RayTotals ray_totals(int64_t b, int64_t e, const float* t0, const float* t1, const float* sigma,
-                            const float* rgb, double t_stop, float* weights) {
-  RayTotals r;
+// Continues a ray's totals over samples [b, e) (the forward function, also pass 1 of the
+// backward); returns the first sample not composited.
+inline int64_t continue_totals(RayCompositeState& r, int64_t b, int64_t e, const float* t0, const float* t1,
+                               const float* sigma, const float* rgb, double t_stop, float* weights) {
   int64_t i = b;
-  for (; i < e; ++i) {
+  for (; i < e && !r.stopped; ++i) {
     const double T = std::exp(-r.S);
-    if (stop_here(T, t_stop)) break;
+    if (stop_here(T, t_stop)) {
+      r.stopped = true;
+      break;
+    }
     const Segment s = segment(sigma[i], t0[i], t1[i]);
     const double w = T * -std::expm1(-s.tau);
     if (w > 0.0) {
@@ -66,9 +62,22 @@ inline RayTotals ray_totals(int64_t b, int64_t e, const float* t0, const float* 
     if (weights) weights[i] = float(w);
     r.S += s.tau;
   }
-  r.stop = i;
+  if (!r.stopped && stop_here(std::exp(-r.S), t_stop)) r.stopped = true;
+  const int64_t stop = i;
   if (weights)
     for (; i < e; ++i) weights[i] = 0.0f;
+  return stop;
+}
+
+// Totals of one ray's samples [b, e).
+struct RayTotals : RayCompositeState {
+  int64_t stop = 0;  // first sample not composited
+};
+
+inline RayTotals ray_totals(int64_t b, int64_t e, const float* t0, const float* t1, const float* sigma,
+                            const float* rgb, double t_stop, float* weights) {
+  RayTotals r;
+  r.stop = continue_totals(r, b, e, t0, t1, sigma, rgb, t_stop, weights);
   return r;
 }
 
@@ -113,17 +122,25 @@ void composite_forward(const PackedSamples& samples, const float* sigma, const f
         for (int64_t r = rb; r < re; ++r) {
           const int64_t b = samples.offsets[r], e = samples.offsets[r + 1];
           const RayTotals t = ray_totals(b, e, samples.t0, samples.t1, sigma, rgb, t_stop, out.weights);
-          const double opacity = -std::expm1(-t.S);
-          const double bg_w = std::max(0.0, 1.0 - opacity);
-          const float* bg = background_of(options, r);
-          for (int c = 0; c < 3; ++c) out.rgb[3 * r + c] = float(t.rgb[c] + bg_w * bg[c]);
-          const float o = float(opacity);
-          if (out.opacity) out.opacity[r] = o;
-          if (out.depth) out.depth[r] = o == 0.0f ? kNoDepth : float(t.depth);
+          composite_finish(t, background_of(options, r), out.rgb + 3 * r, out.opacity ? out.opacity + r : nullptr,
+                           out.depth ? out.depth + r : nullptr);
           if (out.n_composited) out.n_composited[r] = int32_t(t.stop - b);
         }
       },
       kRayGrain);
+}
+
+int64_t composite_continue(RayCompositeState& s, int64_t b, int64_t e, const float* t0, const float* t1,
+                           const float* sigma, const float* rgb, float t_stop) {
+  return continue_totals(s, b, e, t0, t1, sigma, rgb, std::max(0.0f, t_stop), nullptr) - b;
+}
+
+void composite_finish(const RayCompositeState& s, const float* bg, float* rgb, float* opacity, float* depth) {
+  const double o = -std::expm1(-s.S);
+  const double bg_w = std::max(0.0, 1.0 - o);
+  for (int c = 0; c < 3; ++c) rgb[c] = float(s.rgb[c] + bg_w * bg[c]);
+  if (opacity) *opacity = float(o);
+  if (depth) *depth = float(o) == 0.0f ? kNoDepth : float(s.depth);
 }
 
 void composite_backward(const PackedSamples& samples, const float* sigma, const float* rgb,

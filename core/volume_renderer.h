@@ -102,6 +102,22 @@ struct CompositeOutputs {
 void composite_forward(const PackedSamples& samples, const float* sigma, const float* rgb,
                        const CompositeOptions& options, const CompositeOutputs& out);
 
+// Compositing a ray in pieces, for rendering with early termination (a few samples of each ray
+// are marched and evaluated at a time, and rays stop being marched once they are opaque). A ray's
+// pieces continued in order on one state give exactly composite_forward's result over all of them.
+struct RayCompositeState {
+  double rgb[3] = {0, 0, 0};
+  double depth = 0;      // sum w_i m_i
+  double S = 0;          // optical depth composited
+  bool stopped = false;  // transmittance fell below t_stop (or to 0): later samples would not count
+};
+// Continues s over samples [b, e) (t0, t1, sigma [n], rgb [n, 3]); returns how many it composited.
+int64_t composite_continue(RayCompositeState& s, int64_t b, int64_t e, const float* t0, const float* t1,
+                           const float* sigma, const float* rgb, float t_stop);
+// The ray's outputs from its state (as composite_forward writes them): rgb [3] over the
+// background [3], opacity and depth (any may be null but rgb).
+void composite_finish(const RayCompositeState& s, const float* background, float* rgb, float* opacity, float* depth);
+
 // Backward compositing. Given dL/d(ray colour) [n_rays, 3] and optionally dL/d(opacity) [n_rays]
 // and dL/d(depth) [n_rays] (null = 0), WRITES dL/dsigma [n_samples] and dL/dc [n_samples, 3] for
 // every sample (0 after termination). Recomputes T from the inputs (two forward sweeps per ray:

@@ -174,6 +174,39 @@ TEST(VolumeRenderer, ForwardMatchesDoubleReference) {
   }
 }
 
+// Compositing a ray in pieces of any sizes gives composite_forward's result bit for bit, and
+// says when the ray has stopped (so a renderer stops marching it).
+TEST(VolumeRenderer, CompositingInPiecesEqualsOnePass) {
+  std::mt19937_64 rng(5);
+  for (uint64_t seed = 1; seed <= 40; ++seed) {
+    SCOPED_TRACE(seed);
+    Batch b = random_ray(seed, 60, seed % 2 ? 2.0 : 40.0);
+    const CompositeOptions o = opts(seed % 4 == 0 ? 0.0f : 1e-3f);
+    CompositeResult whole = composite(b.view(), b.sigma.data(), b.rgb.data(), o);
+    RayCompositeState st;
+    int64_t at = 0, composited = 0;
+    while (at < int64_t(b.t0.size())) {
+      const int64_t end = std::min<int64_t>(int64_t(b.t0.size()), at + 1 + int64_t(rng() % 9));
+      const bool stopped_before = st.stopped;
+      const int64_t n = composite_continue(st, at, end, b.t0.data(), b.t1.data(), b.sigma.data(), b.rgb.data(), o.t_stop);
+      if (stopped_before) {
+        EXPECT_EQ(n, 0);
+      }
+      composited += n;
+      at = end;
+    }
+    float rgb[3], opacity, depth;
+    composite_finish(st, o.background.data(), rgb, &opacity, &depth);
+    for (int c = 0; c < 3; ++c) EXPECT_EQ(rgb[c], whole.rgb[c]);
+    EXPECT_EQ(opacity, whole.opacity[0]);
+    EXPECT_EQ(depth, whole.depth[0]);
+    EXPECT_EQ(composited, whole.n_composited[0]);
+    // Stopped exactly when the transmittance left is under the threshold.
+    const double T = std::exp(-st.S);
+    EXPECT_EQ(st.stopped, T < o.t_stop || T == 0.0);
+  }
+}
+
 // ---- FD gradient checks ----
 TEST(VolumeRenderer, BackwardMatchesFiniteDifferencesOfDoubleReference) {
   for (uint64_t seed = 1; seed <= 12; ++seed) {
