@@ -22,6 +22,19 @@ OccupancyGrid::OccupancyGrid(int resolution, int cascades) : m_res(resolution), 
 
 void OccupancyGrid::fill(bool occupied) {
   std::fill(m_bits.begin(), m_bits.end(), occupied ? ~uint64_t(0) : 0);
+  rebuild_blocks();
+}
+
+void OccupancyGrid::rebuild_blocks() {
+  if (!blocks_align()) return;
+  const int r = m_res / kBlock;
+  m_blocks.assign(size_t(cell_count() / (kBlock * kBlock * kBlock)), 0);
+  for (int c = 0; c < m_cascades; ++c)
+    for (int z = 0; z < m_res; ++z)
+      for (int y = 0; y < m_res; ++y)
+        for (int x = 0; x < m_res; ++x)
+          if (occupied_cell(x, y, z, c))
+            m_blocks[size_t(((int64_t(c) * r + z / kBlock) * r + y / kBlock) * r + x / kBlock)] = 1;
 }
 
 void OccupancyGrid::set_state(std::vector<float> values, int updates) {
@@ -125,7 +138,11 @@ void OccupancyGrid::rebuild_bits() {
     }
   // A grid whose every value equals the mean (e.g. all zero) would be empty: keep it all
   // occupied instead, so training can never lock itself out of the scene.
-  if (!any) fill(true);
+  if (!any) {
+    fill(true);
+    return;
+  }
+  rebuild_blocks();
 }
 
 bool OccupancyGrid::occupied(float x, float y, float z) const {
@@ -181,14 +198,24 @@ int OccupancyGrid::march(const float o[3], const float d[3], float t0, float t1,
       t += h;
       continue;
     }
-    // Where the ray leaves this cell (cell faces of cascade k in box units).
+    if (hidden(c[0], c[1], c[2], k)) {
+      // A midpoint on a cascade's boundary rounded into the cell under the finer cascade: this
+      // sample is empty, the next is in the finer cascade (jumping this coarse cell would skip
+      // the finer cascade's first cells).
+      t += h;
+      continue;
+    }
+    // Where the ray leaves this cell, or its whole block when the block is empty (faces of
+    // cascade k's cells in box units; blocks are either hidden or not as a whole).
+    const int span = occupied_block(c[0], c[1], c[2], k) ? 1 : kBlock;
     const float cells = float(m_res) * float(1 << k), lo = 0.5f - 0.5f / float(1 << k);
     float t_exit = std::numeric_limits<float>::infinity();
     for (int a = 0; a < 3; ++a) {
+      const int first = c[a] / span * span;  // the lowest cell of the span along this axis
       if (d[a] > 0)
-        t_exit = std::min(t_exit, tm + (lo + (c[a] + 1) / cells - p[a]) / d[a]);
+        t_exit = std::min(t_exit, tm + (lo + float(first + span) / cells - p[a]) / d[a]);
       else if (d[a] < 0)
-        t_exit = std::min(t_exit, tm + (lo + c[a] / cells - p[a]) / d[a]);
+        t_exit = std::min(t_exit, tm + (lo + float(first) / cells - p[a]) / d[a]);
     }
     if (!std::isfinite(t_exit)) break;
     if (cone <= 0.0f) {

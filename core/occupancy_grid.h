@@ -86,11 +86,23 @@ class OccupancyGrid {
   }
   void cell_of(float x, float y, float z, int c, int* cell) const;
   void rebuild_bits();
+  void rebuild_blocks();
+  // Whether any cell of the kBlock^3 block holding cell (x, y, z) of cascade c is occupied (true
+  // when blocks do not tile the grid): marching jumps over empty blocks whole.
+  bool occupied_block(int x, int y, int z, int c) const {
+    if (m_blocks.empty()) return true;
+    const int r = m_res / kBlock;
+    return m_blocks[size_t(((int64_t(c) * r + z / kBlock) * r + y / kBlock) * r + x / kBlock)] != 0;
+  }
+  static constexpr int kBlock = 8;
+  // Blocks tile each cascade and never straddle the part hidden under the next cascade.
+  bool blocks_align() const { return m_res % kBlock == 0 && (m_cascades == 1 || (m_res / 4) % kBlock == 0); }
 
   int m_res;
   int m_cascades;
   std::vector<float> m_values;
   std::vector<uint64_t> m_bits;
+  std::vector<uint8_t> m_blocks;  // [cascades][(res / kBlock)^3]: any cell of the block occupied
   float m_threshold = kMaxThreshold;
   int m_updates = 0;
 };

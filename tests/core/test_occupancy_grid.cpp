@@ -2,7 +2,10 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <random>
+#include <vector>
 
 #include "core/error.h"
 
@@ -146,6 +149,66 @@ TEST(OccupancyGrid, CascadedMarchSkipsEmptySpace) {
       EXPECT_LT(t[2 * i + 1], 0.55f + 1.5f / 128) << cone;
     }
     EXPECT_NEAR(n * dt, 0.1f, 3.0f / 128) << cone;
+  }
+}
+
+// Three small balls: most 8^3 blocks of the grid are empty, a few are partly occupied.
+void balls(const float* p, int64_t n, float* sigma) {
+  const float c[3][3] = {{0.3f, 0.3f, 0.4f}, {0.62f, 0.55f, 0.5f}, {0.5f, 0.75f, 0.7f}};
+  for (int64_t i = 0; i < n; ++i) {
+    sigma[i] = 0;
+    for (const auto& b : c) {
+      const float dx = p[3 * i] - b[0], dy = p[3 * i + 1] - b[1], dz = p[3 * i + 2] - b[2];
+      if (dx * dx + dy * dy + dz * dz < 0.0064f) sigma[i] = 100.0f;
+    }
+  }
+}
+
+// The fixed-step march (empty cells and empty 8^3 blocks jumped over) emits exactly the lattice
+// points t0 + (jitter + k) dt whose segment midpoint lies in an occupied cell, as walking the
+// lattice one step at a time finds them.
+TEST(OccupancyGrid, MarchEqualsAStepByStepWalkOfTheLattice) {
+  for (int cascades : {1, 2}) {
+    SCOPED_TRACE(cascades);
+    OccupancyGrid g(cascades == 1 ? 64 : 32, cascades);
+    g.update(balls, 0.01f, 3);
+    ASSERT_LT(g.occupied_fraction(), 0.05);
+    std::mt19937 rng(11);
+    std::uniform_real_distribution<float> u(0.0f, 1.0f);
+    const float dt = 1.0f / 1024;
+    std::vector<float> t(2 * 4096);
+    int64_t total = 0, mismatched_rays = 0;
+    for (int ray = 0; ray < 3000; ++ray) {
+      // From a point in the box, in a random direction, to the box's far side; every third ray
+      // from a face along an axis, whose midpoints land exactly on cascade boundaries.
+      const bool axis = ray % 3 == 0;
+      const float o[3] = {axis ? 0.0f : u(rng), u(rng), u(rng)};
+      float d[3] = {axis ? 1.0f : u(rng) - 0.5f, axis ? 0.0f : u(rng) - 0.5f, axis ? 0.0f : u(rng) - 0.5f};
+      const float len = std::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+      for (float& v : d) v /= len;
+      float t1 = 1e9f;
+      for (int a = 0; a < 3; ++a)
+        if (d[a] != 0) t1 = std::min(t1, ((d[a] > 0 ? 1.0f : 0.0f) - o[a]) / d[a]);
+      const float jitter = axis ? 0.5f : u(rng);
+      const int n = g.march(o, d, 0.0f, t1, dt, jitter, 4096, t.data());
+      std::vector<float> ref;
+      for (int k = 0;; ++k) {
+        const float tk = (jitter + float(k)) * dt;
+        if (!(tk < t1)) break;
+        const float tm = tk + 0.5f * dt;
+        float p[3];
+        for (int a = 0; a < 3; ++a) p[a] = std::clamp(o[a] + tm * d[a], 0.0f, 0.99999f);
+        if (g.occupied(p[0], p[1], p[2])) ref.push_back(tk);
+      }
+      total += int64_t(ref.size());
+      bool same = n == int(ref.size());
+      for (int i = 0; same && i < n; ++i) same = std::fabs(t[2 * i] - ref[size_t(i)]) < 1e-4f;
+      mismatched_rays += !same;
+    }
+    EXPECT_GT(total, 3000) << "the rays should cross the balls";
+    // Rounding can move a midpoint within ~1e-6 of a cell face to the other cell (the march
+    // adds whole steps, the walk multiplies): allow that for a ray in a thousand.
+    EXPECT_LE(mismatched_rays, 3);
   }
 }
 
