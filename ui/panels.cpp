@@ -142,8 +142,10 @@ void draw_training_panel(TrainingPanelState& s, const SessionState& st, UiAction
     ImGui::TextColored(kDimText, "%s", st.message.c_str());
   }
 
-  if (ImGui::SliderFloat("CPU for training", &s.share, 0.05f, 1.0f, "%.2f")) out.training_share = s.share;
-  help_marker("Fraction of the time the training thread runs; the rest is left to rendering the view.");
+  ImGui::SliderFloat("CPU for training", &s.share, 0.05f, 1.0f, "%.2f");
+  help_marker(
+      "Fraction of the time the training thread runs; the rest is left to rendering the view. While the camera "
+      "moves, and until the view has refined to full resolution after it stops, rendering takes at least half.");
 
   if (ImGui::CollapsingHeader("Curves", ImGuiTreeNodeFlags_DefaultOpen)) {
     ImGui::Checkbox("x axis: steps", &s.x_axis_steps);

@@ -53,6 +53,7 @@ constexpr double kUiFrameSeconds = 1.0 / 60.0;
 constexpr double kUiIdleFrameSeconds = 1.0 / 12.0;
 constexpr double kUiRenderingFrameSeconds = 1.0 / 2.0;
 constexpr double kUiIdleAfter = 1.0;  // seconds without input before slowing down
+constexpr float kViewRenderShare = 0.5f;       // CPU kept for rendering until the view has refined
 constexpr double kProbeInterval = 0.5;         // seconds between live re-probes of a new model
 constexpr double kScriptWatchdog = 900.0;      // a script running longer than this is failed
 constexpr const char* kFontPath = "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf";
@@ -194,6 +195,7 @@ class Viewer : public ScriptHost {
   uint64_t m_model_version = 0;
   std::shared_ptr<const RenderFrame> m_frame;
   uint64_t m_uploaded_serial = 0;
+  float m_applied_share = -1;  // the training share last given to the session
   Rect m_image_rect, m_truth_rect;
   bool m_side_by_side = false;
   float m_depth_lo = 0, m_depth_hi = 1, m_samples_max = 64;
@@ -276,7 +278,6 @@ void Viewer::init() {
   m_gl = std::make_unique<GlResources>();
 
   m_session.set_publish_interval(0.5);
-  m_session.set_training_share(m_train_panel.share);
   m_session.set_eval(m_train_panel.eval_seconds, m_train_panel.eval_views);
   m_train_panel.dataset_path = opts.data;
   if (has_extension(opts.data, ".pleno")) {
@@ -710,7 +711,6 @@ void Viewer::apply_actions(const UiActions& act) {
   if (act.step) m_session.step_once();
   if (act.reset) m_session.reset();
   if (act.apply_options) m_session.set_options(*act.apply_options);
-  if (act.training_share) m_session.set_training_share(*act.training_share);
   if (act.set_eval) m_session.set_eval(act.set_eval->first, act.set_eval->second);
   if (act.reset_camera) {
     m_camera.reset();
@@ -775,7 +775,15 @@ void Viewer::update_render_request(const Rect& vp) {
   if (m_dataset) r.background = m_dataset->background;
   r.target_seconds = 1.0 / std::max(1.0f, m_view.target_fps);
   r.max_samples_per_ray = m_view.max_samples_per_ray;
-  r.training_share = m_state && m_state->training ? m_train_panel.share : 0.0f;
+  // While the camera moves and until the still view has refined to full resolution, rendering
+  // gets at least kViewRenderShare of the CPU whatever the slider says; then the slider's split.
+  const bool refined = !r.moving && m_frame && m_frame->full_res_once && m_frame->c2w == r.c2w;
+  const float share = refined ? m_train_panel.share : std::min(m_train_panel.share, 1.0f - kViewRenderShare);
+  if (share != m_applied_share) {
+    m_session.set_training_share(share);
+    m_applied_share = share;
+  }
+  r.training_share = m_state && m_state->training ? share : 0.0f;
   m_worker.submit(r);
 }
 
@@ -1528,7 +1536,6 @@ ScriptHost::Result Viewer::script_command(const ScriptAction& a, int frame) {
     const std::string k = arg(0);
     if (k == "share") {
       m_train_panel.share = float(num(1, 1));
-      m_session.set_training_share(m_train_panel.share);
     } else if (k == "resolution") m_view.max_resolution = int(num(1, 512));
     else if (k == "fps") m_view.target_fps = float(num(1, 12));
     else if (k == "truth") m_view.truth = arg(1) == "blend" ? TruthDisplay::kBlend : arg(1) == "side" ? TruthDisplay::kSideBySide : TruthDisplay::kOff;

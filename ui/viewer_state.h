@@ -76,7 +76,6 @@ struct UiActions {
   std::optional<bool> set_training;
   bool step = false, reset = false;
   std::optional<TrainerOptions> apply_options;
-  std::optional<float> training_share;
   std::optional<std::pair<double, int>> set_eval;
   bool screenshot = false;
   bool reset_camera = false;
