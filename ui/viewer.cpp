@@ -1275,9 +1275,6 @@ void Viewer::update_path(double dt) {
 }
 
 ScriptHost::Result Viewer::path_command(const ScriptAction& a, int frame) {
-  auto arg = [&](size_t i) { return a.arg(i); };
-  auto num = [&](size_t i, double fallback) { return a.num(i, fallback); };
-  auto flag = [&](size_t i) { return a.flag(i); };
   // Runs panel actions and reports the message they left when it is an error.
   auto act = [&](const PathEditorActions& pa) -> Result {
     m_path.message.clear();
@@ -1299,8 +1296,8 @@ ScriptHost::Result Viewer::path_command(const ScriptAction& a, int frame) {
     return act(pa);
   }
   if (v == "path_select") {
-    const int i = int(num(0, 0));
-    if (i < 0 || i >= int(m_path.path.keys.size())) return {true, "no key " + arg(0)};
+    const int i = int(a.num(0, 0));
+    if (i < 0 || i >= int(m_path.path.keys.size())) return {true, "no key " + a.arg(0)};
     m_path.selected = i;
     pa.go_to_key = true;
     return act(pa);
@@ -1314,7 +1311,7 @@ ScriptHost::Result Viewer::path_command(const ScriptAction& a, int frame) {
     return act(pa);
   }
   if (v == "path_move") {
-    pa.move = arg(0) == "up" ? -1 : +1;
+    pa.move = a.arg(0) == "up" ? -1 : +1;
     return act(pa);
   }
   if (v == "path_key_time") {
@@ -1322,7 +1319,7 @@ ScriptHost::Result Viewer::path_command(const ScriptAction& a, int frame) {
     m_path.message.clear();
     m_path.message_error = false;
     try {
-      path_set_key_time(m_path, m_path.selected, num(0, 0));
+      path_set_key_time(m_path, m_path.selected, a.num(0, 0));
     } catch (const std::exception& e) {
       m_path.message = e.what();
       m_path.message_error = true;
@@ -1330,27 +1327,27 @@ ScriptHost::Result Viewer::path_command(const ScriptAction& a, int frame) {
     return {};
   }
   if (v == "path_loop") {
-    path_set_loop(m_path, flag(0));
+    path_set_loop(m_path, a.flag(0));
     return {};
   }
   if (v == "path_constant_speed") {
-    m_path.path.constant_speed = flag(0);
+    m_path.path.constant_speed = a.flag(0);
     path_changed(m_path);
     return {};
   }
   if (v == "path_generate") {  // path_generate orbit|spiral|train N [SECONDS]
-    const std::string kind = arg(0);
+    const std::string kind = a.arg(0);
     m_path.generator = kind == "spiral" ? 1 : kind == "train" ? 2 : 0;
     if (kind != "orbit" && kind != "spiral" && kind != "train") return {true, "expected orbit, spiral or train"};
-    m_path.generate_keys = int(num(1, 36));
-    m_path.generate_seconds = float(num(2, 6));
+    m_path.generate_keys = int(a.num(1, 36));
+    m_path.generate_seconds = float(a.num(2, 6));
     pa.generate = true;
     return act(pa);
   }
   if (v == "path_save" || v == "path_load") {  // path_save FILE [pleno|nerfstudio|instant-ngp]
-    m_path.file = resolve(arg(0));
+    m_path.file = resolve(a.arg(0));
     if (v == "path_save") {
-      m_path.save_format = int(parse_camera_path_format(arg(1).empty() ? "pleno" : arg(1)));
+      m_path.save_format = int(parse_camera_path_format(a.arg(1).empty() ? "pleno" : a.arg(1)));
       pa.save = true;
     } else {
       pa.load = true;
@@ -1358,34 +1355,34 @@ ScriptHost::Result Viewer::path_command(const ScriptAction& a, int frame) {
     return act(pa);
   }
   if (v == "path_scrub") {  // path_scrub T: the view shows the path's camera at T seconds
-    m_path.t = num(0, 0);
+    m_path.t = a.num(0, 0);
     pa.scrubbed = true;
     return act(pa);
   }
   if (v == "path_play") {
-    pa.play = flag(0);
+    pa.play = a.flag(0);
     return act(pa);
   }
   if (v == "path_render") {  // path_render OUT W H FPS SPP [MODES] [png|exr]
-    m_path.render.out = resolve(arg(0));
-    m_path.render.width = int(num(1, 64));
-    m_path.render.height = int(num(2, 48));
-    m_path.render.fps = float(num(3, 30));
-    m_path.render.spp = int(num(4, 1));
-    if (!arg(5).empty()) {
-      const std::vector<FrameMode> modes = parse_frame_modes(arg(5));
+    m_path.render.out = resolve(a.arg(0));
+    m_path.render.width = int(a.num(1, 64));
+    m_path.render.height = int(a.num(2, 48));
+    m_path.render.fps = float(a.num(3, 30));
+    m_path.render.spp = int(a.num(4, 1));
+    if (!a.arg(5).empty()) {
+      const std::vector<FrameMode> modes = parse_frame_modes(a.arg(5));
       for (bool& m : m_path.render.modes) m = false;
       for (FrameMode m : modes) m_path.render.modes[int(m)] = true;
     }
-    m_path.render.format = arg(6) == "exr" ? 1 : 0;
+    m_path.render.format = a.arg(6) == "exr" ? 1 : 0;
     pa.render = true;
     return act(pa);
   }
   if (v == "path_still") {  // path_still OUT W H SPP
-    m_path.render.still_out = resolve(arg(0));
-    m_path.render.width = int(num(1, 64));
-    m_path.render.height = int(num(2, 48));
-    m_path.render.spp = int(num(3, 1));
+    m_path.render.still_out = resolve(a.arg(0));
+    m_path.render.width = int(a.num(1, 64));
+    m_path.render.height = int(a.num(2, 48));
+    m_path.render.spp = int(a.num(3, 1));
     pa.still = true;
     return act(pa);
   }
@@ -1394,22 +1391,22 @@ ScriptHost::Result Viewer::path_command(const ScriptAction& a, int frame) {
     return act(pa);
   }
   if (v == "path_pause_training") {  // path_pause_training on|off: the render's CPU share option
-    m_path.render.pause_training = flag(0);
+    m_path.render.pause_training = a.flag(0);
     return {};
   }
   if (v == "wait_render" || v == "wait_render_frames") {  // wait_render [T]; wait_render_frames N [T]
     const bool frames = v == "wait_render_frames";
-    const double limit = num(frames ? 1 : 0, 120);
+    const double limit = a.num(frames ? 1 : 0, 120);
     if (frame == 0) m_script_wait_start = now_seconds();
     const auto st = m_render_job.status();
     if (!st->running) return {};
-    if (frames && st->progress.done - st->progress.skipped >= int(num(0, 1))) return {};
-    if (now_seconds() - m_script_wait_start > limit) return {true, "the render is still running after " + arg(frames ? 1 : 0) + " s"};
+    if (frames && st->progress.done - st->progress.skipped >= int(a.num(0, 1))) return {};
+    if (now_seconds() - m_script_wait_start > limit) return {true, "the render is still running after " + a.arg(frames ? 1 : 0) + " s"};
     return {false, ""};
   }
   if (v == "expect_render") {  // expect_render ok|cancelled|error [TEXT]
     const auto st = m_render_job.status();
-    const std::string want = arg(0);
+    const std::string want = a.arg(0);
     std::printf("pleno view: script: render %s: %d/%d frames in %.1f s (%.3f s per frame render), %s\n",
                 st->output.c_str(), st->progress.done, st->progress.total, st->result.seconds,
                 st->result.rendered > 0 ? st->result.render_seconds / st->result.rendered : 0.0,
@@ -1417,8 +1414,8 @@ ScriptHost::Result Viewer::path_command(const ScriptAction& a, int frame) {
     if (st->running || !st->finished) return {true, "no finished render"};
     if (want == "error") {
       if (st->error.empty()) return {true, "the render did not fail"};
-      if (!arg(1).empty() && st->error.find(arg(1)) == std::string::npos)
-        return {true, "the error '" + st->error + "' does not mention '" + arg(1) + "'"};
+      if (!a.arg(1).empty() && st->error.find(a.arg(1)) == std::string::npos)
+        return {true, "the error '" + st->error + "' does not mention '" + a.arg(1) + "'"};
       return {};
     }
     if (!st->error.empty()) return {true, "the render failed: " + st->error};
@@ -1427,19 +1424,19 @@ ScriptHost::Result Viewer::path_command(const ScriptAction& a, int frame) {
     return {};
   }
   if (v == "expect_path_keys") {  // expect_path_keys N [loop|open]
-    const int n = int(num(0, 0));
+    const int n = int(a.num(0, 0));
     if (int(m_path.path.keys.size()) != n)
-      return {true, "the path has " + std::to_string(m_path.path.keys.size()) + " keys, expected " + arg(0)};
-    if (arg(1) == "loop" && !m_path.path.loop) return {true, "the path is not a loop"};
-    if (arg(1) == "open" && m_path.path.loop) return {true, "the path is a loop"};
+      return {true, "the path has " + std::to_string(m_path.path.keys.size()) + " keys, expected " + a.arg(0)};
+    if (a.arg(1) == "loop" && !m_path.path.loop) return {true, "the path is not a loop"};
+    if (a.arg(1) == "open" && m_path.path.loop) return {true, "the path is a loop"};
     return {};
   }
   if (v == "expect_key") {  // expect_key I X Y Z T: key I's position and time (within 1e-3)
-    const int i = int(num(0, 0));
-    if (i < 0 || i >= int(m_path.path.keys.size())) return {true, "no key " + arg(0)};
+    const int i = int(a.num(0, 0));
+    if (i < 0 || i >= int(m_path.path.keys.size())) return {true, "no key " + a.arg(0)};
     const CameraKey& k = m_path.path.keys[size_t(i)];
-    const Eigen::Vector3d want(num(1, 0), num(2, 0), num(3, 0));
-    if ((k.position - want).norm() > 1e-3 || std::abs(k.time - num(4, 0)) > 1e-3) {
+    const Eigen::Vector3d want(a.num(1, 0), a.num(2, 0), a.num(3, 0));
+    if ((k.position - want).norm() > 1e-3 || std::abs(k.time - a.num(4, 0)) > 1e-3) {
       char buf[200];
       std::snprintf(buf, sizeof(buf), "key %d is at (%.4f, %.4f, %.4f), time %.4f", i, k.position.x(), k.position.y(),
                     k.position.z(), k.time);
@@ -1458,20 +1455,20 @@ ScriptHost::Result Viewer::path_command(const ScriptAction& a, int frame) {
   }
   if (v == "expect_path_error") {  // expect_path_error TEXT: the editor's last message is that error
     if (!m_path.message_error) return {true, "the editor shows no error"};
-    if (m_path.message.find(arg(0)) == std::string::npos)
-      return {true, "the error '" + m_path.message + "' does not mention '" + arg(0) + "'"};
+    if (m_path.message.find(a.arg(0)) == std::string::npos)
+      return {true, "the error '" + m_path.message + "' does not mention '" + a.arg(0) + "'"};
     std::printf("pleno view: script: editor error shown as expected: %s\n", m_path.message.c_str());
     return {};
   }
   if (v == "expect_file" || v == "expect_no_file") {
-    const std::string path = resolve(arg(0));
+    const std::string path = resolve(a.arg(0));
     const bool exists = std::filesystem::exists(path);
     if (v == "expect_file" && !exists) return {true, "missing: " + path};
     if (v == "expect_no_file" && exists) return {true, "exists: " + path};
     return {};
   }
   if (v == "expect_video") {  // expect_video FILE FRAMES [W H]: counted by ffprobe
-    const std::string path = resolve(arg(0));
+    const std::string path = resolve(a.arg(0));
     if (!std::filesystem::exists(path)) return {true, "missing: " + path};
     const std::string ffprobe = find_program("ffprobe");
     if (ffprobe.empty()) return {true, "ffprobe not found (apt-get install ffmpeg)"};
@@ -1494,8 +1491,8 @@ ScriptHost::Result Viewer::path_command(const ScriptAction& a, int frame) {
     };
     const int frames = field("nb_read_frames"), w = field("width"), h = field("height");
     std::printf("pleno view: script: %s: %d frames, %d x %d (ffprobe)\n", path.c_str(), frames, w, h);
-    if (frames != int(num(1, 0))) return {true, "the video has " + std::to_string(frames) + " frames, expected " + arg(1)};
-    if (a.args.size() >= 4 && (w != int(num(2, 0)) || h != int(num(3, 0))))
+    if (frames != int(a.num(1, 0))) return {true, "the video has " + std::to_string(frames) + " frames, expected " + a.arg(1)};
+    if (a.args.size() >= 4 && (w != int(a.num(2, 0)) || h != int(a.num(3, 0))))
       return {true, "the video is " + std::to_string(w) + " x " + std::to_string(h)};
     return {};
   }
@@ -1511,59 +1508,56 @@ bool Viewer::script_render_refined() {
 bool Viewer::script_session_idle() { return m_state && !m_state->busy; }
 
 ScriptHost::Result Viewer::script_command(const ScriptAction& a, int frame) {
-  auto arg = [&](size_t i) { return a.arg(i); };
-  auto num = [&](size_t i, double fallback) { return a.num(i, fallback); };
-  auto flag = [&](size_t i) { return a.flag(i); };
   Result ok;
   const std::string& v = a.verb;
   if (v == "watchdog") {  // watchdog SECONDS: fail the script only after this long (default 900)
-    if (!(num(0, 0) > 0)) return {true, "watchdog needs a positive number of seconds"};
-    m_script_watchdog = num(0, 0);
+    if (!(a.num(0, 0) > 0)) return {true, "watchdog needs a positive number of seconds"};
+    m_script_watchdog = a.num(0, 0);
     return ok;
   }
   if (v == "quit") {
     m_quit = true;
     return ok;
   }
-  if (v == "mode" || (v == "set" && arg(0) == "mode")) {
-    const std::string key = v == "mode" ? arg(0) : arg(1);
+  if (v == "mode" || (v == "set" && a.arg(0) == "mode")) {
+    const std::string key = v == "mode" ? a.arg(0) : a.arg(1);
     const auto m = render_mode_from_key(key);
     if (!m) return {true, "unknown render mode '" + key + "'"};
     m_view.mode = *m;
     return ok;
   }
   if (v == "set") {
-    const std::string k = arg(0);
+    const std::string k = a.arg(0);
     if (k == "share") {
-      m_train_panel.share = float(num(1, 1));
-    } else if (k == "resolution") m_view.max_resolution = int(num(1, 512));
-    else if (k == "fps") m_view.target_fps = float(num(1, 12));
-    else if (k == "truth") m_view.truth = arg(1) == "blend" ? TruthDisplay::kBlend : arg(1) == "side" ? TruthDisplay::kSideBySide : TruthDisplay::kOff;
-    else if (k == "blend") m_view.blend = float(num(1, 0.5));
+      m_train_panel.share = float(a.num(1, 1));
+    } else if (k == "resolution") m_view.max_resolution = int(a.num(1, 512));
+    else if (k == "fps") m_view.target_fps = float(a.num(1, 12));
+    else if (k == "truth") m_view.truth = a.arg(1) == "blend" ? TruthDisplay::kBlend : a.arg(1) == "side" ? TruthDisplay::kSideBySide : TruthDisplay::kOff;
+    else if (k == "blend") m_view.blend = float(a.num(1, 0.5));
     else if (k == "fov") {
-      m_camera.set_fov(num(1, 40) * M_PI / 180.0);
+      m_camera.set_fov(a.num(1, 40) * M_PI / 180.0);
       m_camera_moved = true;
-    } else if (k == "fly") m_camera.set_fly(flag(1));
-    else if (k == "slice") m_inspect.slice_on = flag(1);
-    else if (k == "slice_axis") m_inspect.slice_axis = arg(1) == "x" ? 0 : arg(1) == "y" ? 1 : 2;
-    else if (k == "slice_pos") m_inspect.slice_offset = float(num(1, 0.5));
-    else if (k == "follow") m_view.follow_training = flag(1);
-    else if (k == "cameras") m_view.show_cameras = flag(1);
-    else if (k == "box") m_view.show_box = flag(1);
-    else if (k == "curves") m_show_curves_window = flag(1);
-    else if (k == "x_steps") m_train_panel.x_axis_steps = flag(1);
-    else if (k == "lobe_scale") m_inspect.lobe_scale = float(num(1, 1));
-    else if (k == "eval") m_session.set_eval(num(1, 4), int(num(2, 2)));
-    else if (k == "path_panel") m_path_window = flag(1);
+    } else if (k == "fly") m_camera.set_fly(a.flag(1));
+    else if (k == "slice") m_inspect.slice_on = a.flag(1);
+    else if (k == "slice_axis") m_inspect.slice_axis = a.arg(1) == "x" ? 0 : a.arg(1) == "y" ? 1 : 2;
+    else if (k == "slice_pos") m_inspect.slice_offset = float(a.num(1, 0.5));
+    else if (k == "follow") m_view.follow_training = a.flag(1);
+    else if (k == "cameras") m_view.show_cameras = a.flag(1);
+    else if (k == "box") m_view.show_box = a.flag(1);
+    else if (k == "curves") m_show_curves_window = a.flag(1);
+    else if (k == "x_steps") m_train_panel.x_axis_steps = a.flag(1);
+    else if (k == "lobe_scale") m_inspect.lobe_scale = float(a.num(1, 1));
+    else if (k == "eval") m_session.set_eval(a.num(1, 4), int(a.num(2, 2)));
+    else if (k == "path_panel") m_path_window = a.flag(1);
     else return {true, "unknown setting '" + k + "'"};
     return ok;
   }
   if (v == "snap") {
-    snap(arg(0) == "test" ? 1 : 0, int(num(1, 0)));
+    snap(a.arg(0) == "test" ? 1 : 0, int(a.num(1, 0)));
     return ok;
   }
   if (v == "camera") {  // camera EX EY EZ TX TY TZ
-    m_camera.set_pose(Eigen::Vector3d(num(0, 0), num(1, -4), num(2, 2)), Eigen::Vector3d(num(3, 0), num(4, 0), num(5, 0)));
+    m_camera.set_pose(Eigen::Vector3d(a.num(0, 0), a.num(1, -4), a.num(2, 2)), Eigen::Vector3d(a.num(3, 0), a.num(4, 0), a.num(5, 0)));
     m_camera_moved = true;
     return ok;
   }
@@ -1580,7 +1574,7 @@ ScriptHost::Result Viewer::script_command(const ScriptAction& a, int frame) {
     return ok;
   }
   if (v == "screenshot" || v == "screenshot_view" || v == "save_render") {
-    const std::string path = resolve(arg(0));
+    const std::string path = resolve(a.arg(0));
     if (path.empty()) return {true, "expected a file name"};
     if (frame == 0) {
       if (v == "screenshot") m_pending_window_shots.push_back({path, std::nullopt});
@@ -1592,20 +1586,20 @@ ScriptHost::Result Viewer::script_command(const ScriptAction& a, int frame) {
     return ok;
   }
   if (v == "load") {
-    m_train_panel.dataset_path = arg(0);
-    m_session.load_dataset(arg(0));
+    m_train_panel.dataset_path = a.arg(0);
+    m_session.load_dataset(a.arg(0));
     return ok;
   }
   if (v == "load_snapshot") {
-    m_session.load_snapshot(resolve(arg(0)), arg(1));
+    m_session.load_snapshot(resolve(a.arg(0)), a.arg(1));
     return ok;
   }
   if (v == "save_snapshot") {
-    m_session.save_snapshot(resolve(arg(0)));
+    m_session.save_snapshot(resolve(a.arg(0)));
     return ok;
   }
   if (v == "train") {
-    m_session.set_training(flag(0));
+    m_session.set_training(a.flag(0));
     return ok;
   }
   if (v == "step") {
@@ -1618,8 +1612,8 @@ ScriptHost::Result Viewer::script_command(const ScriptAction& a, int frame) {
   }
   if (v == "expect_error") {
     if (!m_state || m_state->error.empty()) return {true, "no error is shown"};
-    if (!arg(0).empty() && m_state->error.find(arg(0)) == std::string::npos)
-      return {true, "the error '" + m_state->error + "' does not mention '" + arg(0) + "'"};
+    if (!a.arg(0).empty() && m_state->error.find(a.arg(0)) == std::string::npos)
+      return {true, "the error '" + m_state->error + "' does not mention '" + a.arg(0) + "'"};
     std::printf("pleno view: script: error shown as expected: %s\n", m_state->error.c_str());
     return ok;
   }
@@ -1632,16 +1626,16 @@ ScriptHost::Result Viewer::script_command(const ScriptAction& a, int frame) {
     return ok;
   }
   if (v == "expect_images_differ") {
-    const ImageF x = read_image(resolve(arg(0))), y = read_image(resolve(arg(1)));
-    const double d = image_difference(x, y), need = num(2, 0.002);
-    std::printf("pleno view: script: %s vs %s: mean abs difference %.4f\n", arg(0).c_str(), arg(1).c_str(), d);
+    const ImageF x = read_image(resolve(a.arg(0))), y = read_image(resolve(a.arg(1)));
+    const double d = image_difference(x, y), need = a.num(2, 0.002);
+    std::printf("pleno view: script: %s vs %s: mean abs difference %.4f\n", a.arg(0).c_str(), a.arg(1).c_str(), d);
     if (d < need) return {true, "images differ by " + std::to_string(d) + " < " + std::to_string(need)};
     return ok;
   }
   if (v == "expect_nonempty") {
-    const ImageF x = read_image(resolve(arg(0)));
-    const double s = image_spread(x), need = num(1, 0.01);
-    std::printf("pleno view: script: %s: spread %.4f\n", arg(0).c_str(), s);
+    const ImageF x = read_image(resolve(a.arg(0)));
+    const double s = image_spread(x), need = a.num(1, 0.01);
+    std::printf("pleno view: script: %s: spread %.4f\n", a.arg(0).c_str(), s);
     if (s < need) return {true, "image is nearly constant (spread " + std::to_string(s) + ")"};
     return ok;
   }
@@ -1682,7 +1676,7 @@ ScriptHost::Result Viewer::script_command(const ScriptAction& a, int frame) {
                   st.last_loss, st.last_psnr, st.last_test_psnr, st.samples_per_second, st.samples_per_ray,
                   st.error.empty() ? "" : "see log");
     std::printf("pleno view: report: %s", buf);
-    if (!arg(0).empty()) write_file_atomic(resolve(arg(0)), std::string(buf));
+    if (!a.arg(0).empty()) write_file_atomic(resolve(a.arg(0)), std::string(buf));
     return ok;
   }
   if (v == "image_fit") {  // image_fit pe|none [L]: opens the window and starts a fit
@@ -1690,8 +1684,8 @@ ScriptHost::Result Viewer::script_command(const ScriptAction& a, int frame) {
     if (!m_fit) m_fit = std::make_unique<ImageFitRunner>();
     if (!m_dataset || m_dataset->train.empty()) return {true, "no dataset view to fit"};
     ImageFitConfig c;
-    c.encoding = arg(0) == "none" ? FitEncoding::kNone : FitEncoding::kFrequency;
-    c.pe_octaves = int(num(1, 6));
+    c.encoding = a.arg(0) == "none" ? FitEncoding::kNone : FitEncoding::kFrequency;
+    c.pe_octaves = int(a.num(1, 6));
     m_fit_panel.positional_encoding = c.encoding != FitEncoding::kNone;
     m_fit_panel.octaves = c.pe_octaves;
     m_fit->start(ground_truth_rgb(m_dataset->train[0], m_dataset->background), c,
@@ -1704,11 +1698,11 @@ ScriptHost::Result Viewer::script_command(const ScriptAction& a, int frame) {
     std::printf("pleno view: script: image fit %s: iteration %lld, PSNR %.2f dB\n", snap->label.c_str(),
                 (long long)snap->iteration, snap->psnr);
     if (!snap->error.empty()) return {true, snap->error};
-    if (!(snap->psnr >= num(0, 10))) return {true, "PSNR " + std::to_string(snap->psnr) + " below the bound"};
+    if (!(snap->psnr >= a.num(0, 10))) return {true, "PSNR " + std::to_string(snap->psnr) + " below the bound"};
     return ok;
   }
   if (v == "bench_render") {  // bench_render SIZE N: N full frames of SIZE^2 on the render thread
-    const int size = int(num(0, 256)), n = std::max(1, int(num(1, 5)));
+    const int size = int(a.num(0, 256)), n = std::max(1, int(a.num(1, 5)));
     if (frame == 0) {
       if (!m_model) return {true, "no model to render"};
       {
