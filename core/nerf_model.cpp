@@ -189,7 +189,8 @@ RenderedImage NerfModel::render(const Intrinsics& intr, const Pose& c2w, const R
     for (int64_t r = 0; r < nr; ++r) alive[size_t(r)] = int32_t(r);
     while (!alive.empty()) {
       const int64_t na = int64_t(alive.size());
-      const int steps = int(std::clamp<int64_t>(round_samples / na, kMinRoundSteps, max_per_ray));
+      const int min_steps = std::min(kMinRoundSteps, max_per_ray);
+      const int steps = int(std::clamp<int64_t>(round_samples / na, min_steps, max_per_ray));
       // March up to `steps` more samples of each live ray, into fixed slots, then pack.
       seg.resize(size_t(na) * size_t(steps) * 2);
       m.offsets.assign(size_t(na) + 1, 0);

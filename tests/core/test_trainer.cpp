@@ -86,46 +86,51 @@ TEST(Trainer, RenderWithEarlyTerminationEqualsWholeRays) {
   for (int i = 0; i < 200; ++i) t.step();
   const NerfModel& model = t.model();
   const View& v = small_scene()->test[1];
-  RenderOptions ro;
-  ro.rays_per_batch = 97;  // many batches, and rounds of a few rays
-  const RenderedImage img = model.render(v.intrinsics, v.c2w, ro);
+  for (int max_samples : {1024, 3}) {
+    SCOPED_TRACE(max_samples);
+    RenderOptions ro;
+    ro.rays_per_batch = 97;                // many batches, and rounds of a few rays
+    ro.max_samples_per_ray = max_samples;  // 3: fewer than a round's minimum steps
+    const RenderedImage img = model.render(v.intrinsics, v.c2w, ro);
 
-  const int w = v.intrinsics.width, n = w * v.intrinsics.height;
-  std::vector<Eigen::Vector3f> origins(n), dirs(n);
-  for (int p = 0; p < n; ++p) {
-    const Ray r = pixel_center_ray(v.intrinsics, v.c2w, p % w, p / w);
-    origins[p] = r.origin;
-    dirs[p] = r.direction;
-  }
-  const MarchedRays m = model.march_rays(origins.data(), dirs.data(), nullptr, n, 0.0f, ro.max_samples_per_ray);
-  std::vector<float> pos, sample_dirs;
-  model.sample_inputs(m, origins.data(), dirs.data(), &pos, &sample_dirs);
-  std::vector<float> sigma(m.n_samples()), rgb(m.n_samples() * 3);
-  model.field().forward(pos.data(), sample_dirs.data(), m.n_samples(), model.params().data(), sigma.data(), rgb.data(),
-                        false);
-  CompositeOptions co;
-  co.t_stop = ro.transmittance_stop;
-  co.background = ro.background;
-  const CompositeResult ref = composite(PackedSamples{n, m.offsets.data(), m.t0.data(), m.t1.data()}, sigma.data(),
-                                        rgb.data(), co);
-  double evaluated = 0;
-  int opaque = 0;
-  for (int p = 0; p < n; ++p) {
-    for (int c = 0; c < 3; ++c) ASSERT_NEAR(img.rgb.data[p * 3 + c], ref.rgb[p * 3 + c], 1e-5) << "pixel " << p;
-    ASSERT_NEAR(img.opacity[p], ref.opacity[p], 1e-5) << "pixel " << p;
-    if (ref.opacity[p] > 0.5f) {
-      ASSERT_NEAR(img.depth[p], ref.depth[p] / ref.opacity[p], 1e-4) << "pixel " << p;
+    const int w = v.intrinsics.width, n = w * v.intrinsics.height;
+    std::vector<Eigen::Vector3f> origins(n), dirs(n);
+    for (int p = 0; p < n; ++p) {
+      const Ray r = pixel_center_ray(v.intrinsics, v.c2w, p % w, p / w);
+      origins[p] = r.origin;
+      dirs[p] = r.direction;
     }
-    // Every sample that counted was evaluated, and no sample the whole ray lacks.
-    ASSERT_GE(img.samples[p], ref.n_composited[p]) << "pixel " << p;
-    ASSERT_LE(img.samples[p], m.count(p)) << "pixel " << p;
-    evaluated += img.samples[p];
-    opaque += ref.opacity[p] > 0.999f;
+    const MarchedRays m = model.march_rays(origins.data(), dirs.data(), nullptr, n, 0.0f, ro.max_samples_per_ray);
+    std::vector<float> pos, sample_dirs;
+    model.sample_inputs(m, origins.data(), dirs.data(), &pos, &sample_dirs);
+    std::vector<float> sigma(m.n_samples()), rgb(m.n_samples() * 3);
+    model.field().forward(pos.data(), sample_dirs.data(), m.n_samples(), model.params().data(), sigma.data(),
+                          rgb.data(), false);
+    CompositeOptions co;
+    co.t_stop = ro.transmittance_stop;
+    co.background = ro.background;
+    const CompositeResult ref =
+        composite(PackedSamples{n, m.offsets.data(), m.t0.data(), m.t1.data()}, sigma.data(), rgb.data(), co);
+    double evaluated = 0;
+    int opaque = 0;
+    for (int p = 0; p < n; ++p) {
+      for (int c = 0; c < 3; ++c) ASSERT_NEAR(img.rgb.data[p * 3 + c], ref.rgb[p * 3 + c], 1e-5) << "pixel " << p;
+      ASSERT_NEAR(img.opacity[p], ref.opacity[p], 1e-5) << "pixel " << p;
+      if (ref.opacity[p] > 0.5f) {
+        ASSERT_NEAR(img.depth[p], ref.depth[p] / ref.opacity[p], 1e-4) << "pixel " << p;
+      }
+      // Every sample that counted was evaluated, and no sample the whole ray lacks.
+      ASSERT_GE(img.samples[p], ref.n_composited[p]) << "pixel " << p;
+      ASSERT_LE(img.samples[p], m.count(p)) << "pixel " << p;
+      evaluated += img.samples[p];
+      opaque += ref.opacity[p] > 0.999f;
+    }
+    if (max_samples < 1024) continue;
+    ASSERT_GT(opaque, n / 20) << "the test view should see opaque surfaces";
+    // Measured 80k of 90k after 200 steps of this small scene (59 opaque pixels); 35-45% fewer on
+    // trained lego.
+    EXPECT_LT(evaluated, 0.95 * double(m.n_samples())) << "opaque rays should stop early";
   }
-  ASSERT_GT(opaque, n / 20) << "the test view should see opaque surfaces";
-  // Measured 80k of 90k after 200 steps of this small scene (59 opaque pixels); 35-45% fewer on
-  // trained lego.
-  EXPECT_LT(evaluated, 0.95 * double(m.n_samples())) << "opaque rays should stop early";
 }
 
 TEST(Trainer, SnapshotWithOtherParameterCountIsRefused) {
