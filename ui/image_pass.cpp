@@ -13,6 +13,22 @@ ImagePass::ImagePass()
     : m_shade(k_shader_image_vert, k_shader_image_frag, "image"), m_blit(k_shader_image_vert, k_shader_blit_frag, "blit") {
   glGenVertexArrays(1, &m_vao);  // core profile needs a bound VAO even without attributes
   glGenFramebuffers(1, &m_fbo);
+  attach_targets(1, 1);  // a driver that cannot render to them fails here, at start-up
+}
+
+void ImagePass::attach_targets(int width, int height) {
+  m_shaded.allocate(width, height, GL_RGBA8, false);
+  m_depth.allocate(width, height, GL_R32F, false);
+  glBindFramebuffer(GL_FRAMEBUFFER, m_fbo);
+  glFramebufferTexture2D(GL_FRAMEBUFFER, GL_COLOR_ATTACHMENT0, GL_TEXTURE_2D, m_shaded.id(), 0);
+  glFramebufferTexture2D(GL_FRAMEBUFFER, GL_COLOR_ATTACHMENT1, GL_TEXTURE_2D, m_depth.id(), 0);
+  const GLenum bufs[2] = {GL_COLOR_ATTACHMENT0, GL_COLOR_ATTACHMENT1};
+  glDrawBuffers(2, bufs);
+  const GLenum status = glCheckFramebufferStatus(GL_FRAMEBUFFER);
+  glBindFramebuffer(GL_FRAMEBUFFER, 0);
+  if (status != GL_FRAMEBUFFER_COMPLETE)
+    throw Error(error_text("image pass", "framebuffer (RGBA8 + R32F targets)",
+                           "incomplete, status " + std::to_string(status)));
 }
 
 ImagePass::~ImagePass() {
@@ -46,17 +62,7 @@ void ImagePass::set_truth(const ImageF* rgb) {
 void ImagePass::shade(const RenderFrame& f, const ImagePassParams& p, int y0, int y1) {
   const bool resized = m_shaded.width() != f.width || m_shaded.height() != f.height;
   if (resized) {
-    m_shaded.allocate(f.width, f.height, GL_RGBA8, false);
-    m_depth.allocate(f.width, f.height, GL_R32F, false);
-    glBindFramebuffer(GL_FRAMEBUFFER, m_fbo);
-    glFramebufferTexture2D(GL_FRAMEBUFFER, GL_COLOR_ATTACHMENT0, GL_TEXTURE_2D, m_shaded.id(), 0);
-    glFramebufferTexture2D(GL_FRAMEBUFFER, GL_COLOR_ATTACHMENT1, GL_TEXTURE_2D, m_depth.id(), 0);
-    const GLenum bufs[2] = {GL_COLOR_ATTACHMENT0, GL_COLOR_ATTACHMENT1};
-    glDrawBuffers(2, bufs);
-    const GLenum status = glCheckFramebufferStatus(GL_FRAMEBUFFER);
-    glBindFramebuffer(GL_FRAMEBUFFER, 0);
-    if (status != GL_FRAMEBUFFER_COMPLETE)
-      throw Error(error_text("image pass", "framebuffer", "incomplete (status " + std::to_string(status) + ")"));
+    attach_targets(f.width, f.height);
     y0 = 0;
     y1 = f.height;
   }

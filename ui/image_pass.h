@@ -50,6 +50,9 @@ class ImagePass {
   const Texture& depth() const { return m_depth; }
 
  private:
+  // (Re)allocates the shading targets at width x height and attaches them; throws when the
+  // framebuffer is incomplete.
+  void attach_targets(int width, int height);
   void shade(const RenderFrame& frame, const ImagePassParams& p, int y0, int y1);
   void blit(const Texture& tex);
 
