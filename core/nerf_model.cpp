@@ -191,6 +191,8 @@ RenderedImage NerfModel::render(const Intrinsics& intr, const Pose& c2w, const R
       const int64_t na = int64_t(alive.size());
       const int min_steps = std::min(kMinRoundSteps, max_per_ray);
       const int steps = int(std::clamp<int64_t>(round_samples / na, min_steps, max_per_ray));
+      // Samples a live ray may take this round.
+      auto room_of = [&](int32_t r) { return std::min(steps, max_per_ray - evaluated[size_t(r)]); };
       // March up to `steps` more samples of each live ray, into fixed slots, then pack.
       seg.resize(size_t(na) * size_t(steps) * 2);
       m.offsets.assign(size_t(na) + 1, 0);
@@ -201,7 +203,7 @@ RenderedImage NerfModel::render(const Intrinsics& intr, const Pose& c2w, const R
           const int32_t r = alive[size_t(i)];
           ro[size_t(i)] = origins[size_t(r)];
           rd[size_t(i)] = ray_dirs[size_t(r)];
-          const int room = std::min(steps, max_per_ray - evaluated[size_t(r)]);
+          const int room = room_of(r);
           float* slot = seg.data() + size_t(i) * size_t(steps) * 2;
           // The first round starts at the box with the midpoint jitter; later rounds resume
           // exactly where the last sample ended, on the same step lattice.
@@ -234,7 +236,7 @@ RenderedImage NerfModel::render(const Intrinsics& intr, const Pose& c2w, const R
         for (int64_t i = b; i < e; ++i) {
           const int32_t r = alive[size_t(i)];
           const int64_t sb = m.offsets[size_t(i)], se = m.offsets[size_t(i) + 1];
-          const int room = std::min(steps, max_per_ray - evaluated[size_t(r)]);
+          const int room = room_of(r);  // as it was when marching (evaluated is updated below)
           RayCompositeState& st = state[size_t(r)];
           composite_continue(st, sb, se, m.t0.data(), m.t1.data(), sigma.data(), rgb.data(), opts.transmittance_stop);
           evaluated[size_t(r)] += int(se - sb);

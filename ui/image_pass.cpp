@@ -93,15 +93,19 @@ void ImagePass::shade(const RenderFrame& f, const ImagePassParams& p, int y0, in
               float(f.intrinsics.cy));
   glUniform2f(m_shade.uniform("u_size"), float(f.width), float(f.height));
   glUniform2f(m_shade.uniform("u_clip"), p.z_near, p.z_far);
+  draw_quad();
+
+  glDisable(GL_SCISSOR_TEST);
+  glBindFramebuffer(GL_FRAMEBUFFER, 0);
+  glViewport(viewport[0], viewport[1], viewport[2], viewport[3]);
+}
+
+void ImagePass::draw_quad() {
   glDisable(GL_DEPTH_TEST);
   glDisable(GL_BLEND);
   glBindVertexArray(m_vao);
   glDrawArrays(GL_TRIANGLE_STRIP, 0, 4);
   glBindVertexArray(0);
-
-  glDisable(GL_SCISSOR_TEST);
-  glBindFramebuffer(GL_FRAMEBUFFER, 0);
-  glViewport(viewport[0], viewport[1], viewport[2], viewport[3]);
 }
 
 void ImagePass::blit(const Texture& tex) {
@@ -109,11 +113,7 @@ void ImagePass::blit(const Texture& tex) {
   glActiveTexture(GL_TEXTURE0);
   glBindTexture(GL_TEXTURE_2D, tex.id());
   glUniform1i(m_blit.uniform("u_tex"), 0);
-  glDisable(GL_DEPTH_TEST);
-  glDisable(GL_BLEND);
-  glBindVertexArray(m_vao);
-  glDrawArrays(GL_TRIANGLE_STRIP, 0, 4);
-  glBindVertexArray(0);
+  draw_quad();
 }
 
 void ImagePass::draw(const RenderFrame& f, const ImagePassParams& p) {

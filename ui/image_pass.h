@@ -55,6 +55,7 @@ class ImagePass {
   void attach_targets(int width, int height);
   void shade(const RenderFrame& frame, const ImagePassParams& p, int y0, int y1);
   void blit(const Texture& tex);
+  void draw_quad();  // the viewport-filling quad with the bound program, no depth test or blending
 
   ShaderProgram m_shade, m_blit;
   GLuint m_vao = 0, m_fbo = 0;

@@ -170,6 +170,8 @@ class Viewer : public ScriptHost {
   void build_overlay(GeometryBatch& batch, bool for_render_half);
   void draw_panels(const Rect& left, const Rect& right, UiActions& act);
   void draw_viewport_hud(const Rect& viewport);
+  // The frame shown is the current camera's at full resolution.
+  bool view_refined() const;
   void draw_image_fit();
   // Camera path editor and render jobs (ui/path_editor.h).
   void apply_path_actions(const PathEditorActions& act);
@@ -777,7 +779,7 @@ void Viewer::update_render_request(const Rect& vp) {
   r.max_samples_per_ray = m_view.max_samples_per_ray;
   // While the camera moves and until the still view has refined to full resolution, rendering
   // gets at least kViewRenderShare of the CPU whatever the slider says; then the slider's split.
-  const bool refined = !r.moving && m_frame && m_frame->full_res_once && m_frame->c2w == r.c2w;
+  const bool refined = !r.moving && view_refined();
   const float share = refined ? m_train_panel.share : std::min(m_train_panel.share, 1.0f - kViewRenderShare);
   if (share != m_applied_share) {
     m_session.set_training_share(share);
@@ -1499,10 +1501,11 @@ ScriptHost::Result Viewer::path_command(const ScriptAction& a, int frame) {
   return {true, "unknown action"};
 }
 
-bool Viewer::script_render_refined() {
-  if (!m_frame || !m_model) return false;
+bool Viewer::script_render_refined() { return m_model && view_refined(); }
+
+bool Viewer::view_refined() const {
   // Full resolution reached for the current camera (training may already be re-rendering it).
-  return m_frame->full_res_once && m_frame->c2w == m_camera.pose();
+  return m_frame && m_frame->full_res_once && m_frame->c2w == m_camera.pose();
 }
 
 bool Viewer::script_session_idle() { return m_state && !m_state->busy; }
