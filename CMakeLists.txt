@@ -47,7 +47,7 @@ find_package(CLI11 REQUIRED)
 find_package(glm REQUIRED)
 
 # ---- core: no GL, GLFW or ImGui (tests/check_core_no_gl.cmake enforces it) ----
-file(GLOB PLENO_CORE_SOURCES CONFIGURE_DEPENDS core/*.cpp)
+file(GLOB_RECURSE PLENO_CORE_SOURCES CONFIGURE_DEPENDS core/*.cpp)
 add_library(pleno_core STATIC ${PLENO_CORE_SOURCES} third_party/stb_image_impl.cpp)
 target_include_directories(pleno_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_include_directories(pleno_core SYSTEM PRIVATE /usr/include/stb)

@@ -9,17 +9,17 @@
 
 #include "app/commands.h"
 #include "app/progress.h"
-#include "core/field.h"
-#include "core/dataset_io.h"
-#include "core/error.h"
-#include "core/evaluate.h"
-#include "core/file_util.h"
-#include "core/image_io.h"
-#include "core/log.h"
-#include "core/resolved_config.h"
-#include "core/plot.h"
-#include "core/thread_pool.h"
-#include "core/trainer.h"
+#include "core/nerf/field.h"
+#include "core/data/dataset_io.h"
+#include "core/util/error.h"
+#include "core/nerf/evaluate.h"
+#include "core/util/file_util.h"
+#include "core/image/image_io.h"
+#include "core/util/log.h"
+#include "core/nerf/resolved_config.h"
+#include "core/image/plot.h"
+#include "core/util/thread_pool.h"
+#include "core/nerf/trainer.h"
 
 namespace pleno::app {
 

@@ -3,11 +3,11 @@
 
 #include "app/commands.h"
 #include "app/progress.h"
-#include "core/dataset_io.h"
-#include "core/error.h"
-#include "core/evaluate.h"
-#include "core/snapshot.h"
-#include "core/trainer.h"
+#include "core/data/dataset_io.h"
+#include "core/util/error.h"
+#include "core/nerf/evaluate.h"
+#include "core/nerf/snapshot.h"
+#include "core/nerf/trainer.h"
 
 namespace pleno::app {
 

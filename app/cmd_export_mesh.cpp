@@ -12,16 +12,16 @@
 #include <sstream>
 
 #include "app/commands.h"
-#include "core/camera_path.h"
-#include "core/dataset_io.h"
-#include "core/error.h"
-#include "core/file_util.h"
-#include "core/log.h"
-#include "core/mesh.h"
-#include "core/mesh_export.h"
-#include "core/snapshot.h"
-#include "core/thread_pool.h"
-#include "core/trainer.h"
+#include "core/camera/camera_path.h"
+#include "core/data/dataset_io.h"
+#include "core/util/error.h"
+#include "core/util/file_util.h"
+#include "core/util/log.h"
+#include "core/mesh/mesh.h"
+#include "core/export/mesh_export.h"
+#include "core/nerf/snapshot.h"
+#include "core/util/thread_pool.h"
+#include "core/nerf/trainer.h"
 
 namespace pleno::app {
 

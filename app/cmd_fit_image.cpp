@@ -9,12 +9,13 @@
 #include <memory>
 
 #include "app/commands.h"
-#include "core/error.h"
-#include "core/image_fit.h"
-#include "core/image_io.h"
-#include "core/log.h"
-#include "core/plot.h"
-#include "core/thread_pool.h"
+#include "core/image/metrics.h"
+#include "core/util/error.h"
+#include "core/study/image_fit.h"
+#include "core/image/image_io.h"
+#include "core/util/log.h"
+#include "core/image/plot.h"
+#include "core/util/thread_pool.h"
 
 namespace pleno::app {
 

@@ -6,8 +6,8 @@
 #include <memory>
 
 #include "app/commands.h"
-#include "core/builtin_scene.h"
-#include "core/dataset_blender.h"
+#include "core/data/builtin_scene.h"
+#include "core/data/dataset_blender.h"
 
 namespace pleno::app {
 

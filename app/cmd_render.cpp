@@ -8,13 +8,13 @@
 
 #include "app/commands.h"
 #include "app/progress.h"
-#include "core/camera_path.h"
-#include "core/dataset_io.h"
-#include "core/error.h"
-#include "core/log.h"
-#include "core/render_frames.h"
-#include "core/snapshot.h"
-#include "core/trainer.h"
+#include "core/camera/camera_path.h"
+#include "core/data/dataset_io.h"
+#include "core/util/error.h"
+#include "core/util/log.h"
+#include "core/export/render_frames.h"
+#include "core/nerf/snapshot.h"
+#include "core/nerf/trainer.h"
 
 namespace pleno::app {
 

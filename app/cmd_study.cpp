@@ -1,12 +1,12 @@
-// pleno study quadrature: rendering error against cost on analytic fields (core/quadrature_study.h).
+// pleno study quadrature: rendering error against cost on analytic fields (core/study/quadrature_study.h).
 #include <cstdio>
 #include <filesystem>
 #include <memory>
 #include <string>
 
 #include "app/commands.h"
-#include "core/file_util.h"
-#include "core/quadrature_study.h"
+#include "core/util/file_util.h"
+#include "core/study/quadrature_study.h"
 
 namespace pleno::app {
 

@@ -9,7 +9,7 @@
 #include <vector>
 
 #include "app/commands.h"
-#include "core/error.h"
+#include "core/util/error.h"
 
 namespace pleno::app {
 

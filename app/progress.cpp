@@ -6,7 +6,7 @@
 #include <cstdio>
 #include <memory>
 
-#include "core/log.h"
+#include "core/util/log.h"
 
 namespace pleno::app {
 

@@ -12,8 +12,8 @@
 #include <vector>
 
 #include "bench/bench_points.h"
-#include "core/encoding.h"
-#include "core/thread_pool.h"
+#include "core/nn/encoding.h"
+#include "core/util/thread_pool.h"
 
 namespace pleno {
 namespace {

@@ -16,9 +16,9 @@
 #include <vector>
 
 #include "bench/bench_points.h"
-#include "core/field.h"
-#include "core/mlp.h"
-#include "core/thread_pool.h"
+#include "core/nerf/field.h"
+#include "core/nn/mlp.h"
+#include "core/util/thread_pool.h"
 
 namespace pleno {
 namespace {

@@ -12,9 +12,9 @@
 #include <cstdlib>
 #include <ctime>
 
-#include "core/image_fit.h"
-#include "core/image_io.h"
-#include "core/thread_pool.h"
+#include "core/study/image_fit.h"
+#include "core/image/image_io.h"
+#include "core/util/thread_pool.h"
 
 namespace {
 

@@ -9,7 +9,7 @@
 #include <fstream>
 #include <string>
 
-#include "core/marching_cubes.h"
+#include "core/mesh/marching_cubes.h"
 
 namespace {
 

@@ -13,8 +13,8 @@
 #include <random>
 #include <vector>
 
-#include "core/mlp.h"
-#include "core/thread_pool.h"
+#include "core/nn/mlp.h"
+#include "core/util/thread_pool.h"
 
 #if defined(__x86_64__)
 #include <immintrin.h>

@@ -6,8 +6,8 @@
 #include <random>
 #include <vector>
 
-#include "core/sampler.h"
-#include "core/volume_renderer.h"
+#include "core/render/sampler.h"
+#include "core/render/volume_renderer.h"
 
 namespace {
 

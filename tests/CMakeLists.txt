@@ -2,7 +2,7 @@ find_package(GTest REQUIRED)
 include(GoogleTest)
 
 # Unit tests of core/, one executable, each TEST registered with ctest.
-file(GLOB PLENO_CORE_TESTS CONFIGURE_DEPENDS core/*.cpp)
+file(GLOB_RECURSE PLENO_CORE_TESTS CONFIGURE_DEPENDS core/*.cpp)
 add_executable(pleno_core_tests ${PLENO_CORE_TESTS})
 target_compile_options(pleno_core_tests PRIVATE ${PLENO_WARNINGS})
 # OpenEXR: the bad-input corpus (tests/bad_input_corpus.h) writes deep and multi-part files.
@@ -25,6 +25,9 @@ gtest_discover_tests(pleno_cli_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600
 # core/ must never include GL, GLFW or ImGui.
 add_test(NAME core_has_no_gl_includes
   COMMAND ${CMAKE_COMMAND} -DCORE_DIR=${CMAKE_SOURCE_DIR}/core -P ${CMAKE_CURRENT_SOURCE_DIR}/check_core_no_gl.cmake)
+# core/'s folders form a DAG (docs/ARCHITECTURE.md): each may include only the folders below it.
+add_test(NAME core_folder_rule
+  COMMAND ${CMAKE_COMMAND} -DCORE_DIR=${CMAKE_SOURCE_DIR}/core -P ${CMAKE_CURRENT_SOURCE_DIR}/check_core_layers.cmake)
 
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/gui/CMakeLists.txt AND PLENO_BUILD_UI)
   add_subdirectory(gui)

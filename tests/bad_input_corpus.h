@@ -2,7 +2,7 @@
 // The bad-input corpus: datasets (Blender, instant-ngp, nerfstudio, COLMAP text and binary) and
 // snapshots that are broken in one way each, generated into a test's own folder (nothing from
 // ../shared). Every entry says which fragments the error must contain: the file, the entry and
-// what was expected. Used by tests/core/test_bad_input.cpp (through the library) and
+// what was expected. Used by tests/core/nerf/test_bad_input.cpp (through the library) and
 // tests/app/test_bad_input_cli.cpp (through `pleno train` / `pleno eval`).
 //
 // Each entry starts from a fixture that loads (tests check the fixtures too), so it fails for the
@@ -28,10 +28,10 @@
 #include <string>
 #include <vector>
 
-#include "core/crc32.h"
-#include "core/field.h"
-#include "core/image_io.h"
-#include "core/snapshot.h"
+#include "core/util/crc32.h"
+#include "core/nerf/field.h"
+#include "core/image/image_io.h"
+#include "core/nerf/snapshot.h"
 
 namespace pleno::test {
 

@@ -1,13 +1,13 @@
 #pragma once
 // The viewer's camera: orbit around a target (drag to rotate, pan, wheel to zoom) or fly
-// (WASD + mouse look, Q/E down/up, wheel changes speed). Poses follow core/camera.h: OpenGL
+// (WASD + mouse look, Q/E down/up, wheel changes speed). Poses follow core/camera/camera.h: OpenGL
 // camera axes (-z forward, +y up), world units. A pose snapped from a dataset view is kept
 // exactly (roll and intrinsics included) until the user moves the camera.
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 #include <optional>
 
-#include "core/camera.h"
+#include "core/camera/camera.h"
 
 namespace pleno::ui {
 

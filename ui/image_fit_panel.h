@@ -6,7 +6,7 @@
 #include <optional>
 #include <string>
 
-#include "core/image_fit.h"
+#include "core/study/image_fit.h"
 #include "ui/image_fit_runner.h"
 
 namespace pleno::ui {

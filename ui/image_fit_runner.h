@@ -10,8 +10,8 @@
 #include <thread>
 #include <vector>
 
-#include "core/image.h"
-#include "core/image_fit.h"
+#include "core/image/image.h"
+#include "core/study/image_fit.h"
 
 namespace pleno::ui {
 

@@ -3,7 +3,7 @@
 #include <algorithm>
 #include <cmath>
 
-#include "core/error.h"
+#include "core/util/error.h"
 #include "pleno_shaders.h"
 #include "ui/camera_controller.h"
 

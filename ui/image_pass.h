@@ -7,7 +7,7 @@
 // Main thread only.
 #include <string>
 
-#include "core/image.h"
+#include "core/image/image.h"
 #include "ui/gl_util.h"
 #include "ui/render_worker.h"
 #include "ui/viewer_state.h"

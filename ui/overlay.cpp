@@ -2,7 +2,7 @@
 
 #include <cstddef>
 
-#include "core/rays.h"
+#include "core/camera/rays.h"
 #include "pleno_shaders.h"
 
 namespace pleno::ui {

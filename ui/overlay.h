@@ -8,7 +8,7 @@
 #include <Eigen/Geometry>
 #include <vector>
 
-#include "core/camera.h"
+#include "core/camera/camera.h"
 #include "ui/gl_util.h"
 
 namespace pleno::ui {

@@ -4,7 +4,7 @@
 // the camera or GL state itself.
 #include <imgui.h>
 
-#include "core/session.h"
+#include "core/nerf/session.h"
 #include "ui/frame_stats.h"
 #include "ui/render_worker.h"
 #include "ui/viewer_state.h"

@@ -7,7 +7,7 @@
 #include <cmath>
 #include <cstdio>
 
-#include "core/error.h"
+#include "core/util/error.h"
 
 namespace pleno::ui {
 

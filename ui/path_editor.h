@@ -1,7 +1,7 @@
 #pragma once
 // The viewer's camera-path editor: keys taken from the current view, edited, reordered and
 // retimed, paths generated (orbit, spiral, along the training cameras), loaded and saved
-// (core/camera_path.h does the spline and the files), a scrub slider and play that drive the
+// (core/camera/camera_path.h does the spline and the files), a scrub slider and play that drive the
 // main view, the path drawn in the scene, and the Render-video / Save-still settings. The panel
 // is a plain function over PathEditorState; what needs the viewer (the camera, the session, the
 // render thread) comes back as PathEditorActions.
@@ -11,8 +11,8 @@
 #include <string>
 #include <vector>
 
-#include "core/camera_path.h"
-#include "core/dataset.h"
+#include "core/camera/camera_path.h"
+#include "core/data/dataset.h"
 #include "ui/overlay.h"
 #include "ui/render_job_runner.h"
 

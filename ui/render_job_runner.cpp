@@ -2,9 +2,9 @@
 
 #include <filesystem>
 
-#include "core/error.h"
-#include "core/log.h"
-#include "core/video_writer.h"
+#include "core/util/error.h"
+#include "core/util/log.h"
+#include "core/image/video_writer.h"
 
 namespace fs = std::filesystem;
 

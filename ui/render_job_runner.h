@@ -1,6 +1,6 @@
 #pragma once
 // The viewer's Render-video and Save-still work on a thread of its own, so the UI thread never
-// waits for a frame. Both go through core/render_frames.h's run_render_job: a still is a
+// waits for a frame. Both go through core/export/render_frames.h's run_render_job: a still is a
 // one-frame job along a one-key path, rendered into a scratch folder beside the output whose
 // frame file is then renamed to the output (same sub-pixel pattern, compositing and EXR channels
 // as a video's frames).
@@ -13,8 +13,8 @@
 #include <string>
 #include <thread>
 
-#include "core/nerf_model.h"
-#include "core/render_frames.h"
+#include "core/nerf/nerf_model.h"
+#include "core/export/render_frames.h"
 
 namespace pleno::ui {
 

@@ -8,11 +8,11 @@
 #include <pthread.h>
 #endif
 
-#include "core/log.h"
-#include "core/memory.h"
-#include "core/rays.h"
+#include "core/util/log.h"
+#include "core/util/memory.h"
+#include "core/camera/rays.h"
 #include "ui/camera_controller.h"
-#include "ui/probes.h"
+#include "core/nerf/probes.h"
 
 namespace pleno::ui {
 

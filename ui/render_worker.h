@@ -23,8 +23,8 @@
 #include <thread>
 #include <vector>
 
-#include "core/camera.h"
-#include "core/nerf_model.h"
+#include "core/camera/camera.h"
+#include "core/nerf/nerf_model.h"
 
 namespace pleno::ui {
 

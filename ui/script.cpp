@@ -3,7 +3,7 @@
 #include <cstdio>
 #include <sstream>
 
-#include "core/error.h"
+#include "core/util/error.h"
 #include "ui/gl.h"
 
 namespace pleno::ui {

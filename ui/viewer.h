@@ -3,7 +3,7 @@
 // panel and the inspectors, driving one pleno::Session. Entry point for `pleno view`.
 #include <string>
 
-#include "core/error.h"
+#include "core/util/error.h"
 
 namespace pleno::ui {
 

@@ -8,8 +8,8 @@
 #include <string>
 #include <utility>
 
-#include "core/trainer.h"
-#include "ui/probes.h"
+#include "core/nerf/trainer.h"
+#include "core/nerf/probes.h"
 
 namespace pleno::ui {
 

@@ -6,7 +6,7 @@
 #include <algorithm>
 #include <filesystem>
 
-#include "core/log.h"
+#include "core/util/log.h"
 #include "tests/app/run_pleno.h"
 #include "tests/bad_input_corpus.h"
 #include "tests/temp_dir.h"

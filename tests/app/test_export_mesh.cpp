@@ -9,12 +9,12 @@
 #include <memory>
 #include <regex>
 
-#include "core/camera_path.h"
-#include "core/dataset_io.h"
-#include "core/marching_cubes.h"
-#include "core/mesh.h"
-#include "core/snapshot.h"
-#include "core/trainer.h"
+#include "core/camera/camera_path.h"
+#include "core/data/dataset_io.h"
+#include "core/mesh/marching_cubes.h"
+#include "core/mesh/mesh.h"
+#include "core/nerf/snapshot.h"
+#include "core/nerf/trainer.h"
 #include "tests/app/run_pleno.h"
 #include "tests/temp_dir.h"
 

@@ -1,5 +1,5 @@
 // Faults seen from the command line: a full disk while `pleno train` saves its snapshot or
-// `pleno eval` writes frames (injected with PLENO_FAULT_WRITE_AFTER_BYTES, core/fault_injection.h)
+// `pleno eval` writes frames (injected with PLENO_FAULT_WRITE_AFTER_BYTES, core/util/fault_injection.h)
 // exits 1 with the file named and the previous snapshot intact; `pleno train --save-every`
 // killed with SIGKILL at random moments always leaves a snapshot that loads.
 #include <gtest/gtest.h>
@@ -16,12 +16,12 @@
 #include <random>
 #include <thread>
 
-#include "core/dataset_io.h"
-#include "core/error.h"
-#include "core/image_io.h"
-#include "core/nerf_model.h"
-#include "core/snapshot.h"
-#include "core/trainer.h"
+#include "core/data/dataset_io.h"
+#include "core/util/error.h"
+#include "core/image/image_io.h"
+#include "core/nerf/nerf_model.h"
+#include "core/nerf/snapshot.h"
+#include "core/nerf/trainer.h"
 #include "tests/app/run_pleno.h"
 #include "tests/bad_input_corpus.h"
 #include "tests/temp_dir.h"

@@ -13,7 +13,7 @@
 #include <fstream>
 #include <string>
 
-#include "core/dataset_blender.h"
+#include "core/data/dataset_blender.h"
 
 namespace fs = std::filesystem;
 

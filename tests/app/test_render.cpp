@@ -8,9 +8,9 @@
 #include <fstream>
 #include <string>
 
-#include "core/camera_path.h"
-#include "core/image_io.h"
-#include "core/video_writer.h"
+#include "core/camera/camera_path.h"
+#include "core/image/image_io.h"
+#include "core/image/video_writer.h"
 #include "tests/app/run_pleno.h"
 #include "tests/temp_dir.h"
 

@@ -3,9 +3,9 @@
 // capture normalisation.
 #include <algorithm>
 
-#include "core/dataset_colmap.h"
-#include "core/image.h"
-#include "core/image_io.h"
+#include "core/data/dataset_colmap.h"
+#include "core/image/image.h"
+#include "core/image/image_io.h"
 #include "tests/fuzz/fuzz_targets.h"
 #include "tests/fuzz/fuzz_util.h"
 

@@ -3,7 +3,7 @@
 // run: `image` for PNG and JPEG (stb), `exr` for OpenEXR.
 #include <cstring>
 
-#include "core/image_io.h"
+#include "core/image/image_io.h"
 #include "tests/fuzz/fuzz_targets.h"
 #include "tests/fuzz/fuzz_util.h"
 

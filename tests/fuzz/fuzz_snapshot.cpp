@@ -6,11 +6,11 @@
 #include <string>
 #include <vector>
 
-#include "core/crc32.h"
-#include "core/dataset.h"
-#include "core/nerf_model.h"
-#include "core/snapshot.h"
-#include "core/trainer.h"
+#include "core/util/crc32.h"
+#include "core/data/dataset.h"
+#include "core/nerf/nerf_model.h"
+#include "core/nerf/snapshot.h"
+#include "core/nerf/trainer.h"
 #include "tests/fuzz/fuzz_targets.h"
 #include "tests/fuzz/fuzz_util.h"
 

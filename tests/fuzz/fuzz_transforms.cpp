@@ -1,8 +1,8 @@
 // Fuzz target: transforms.json as the instant-ngp / nerfstudio loader and the Blender loader
 // read it. Only the JSON is fuzzed; the images it may name are the valid fixtures (fuzz_util.h),
 // so inputs that name them get past image loading into intrinsics, poses and the scene box.
-#include "core/dataset_blender.h"
-#include "core/dataset_transforms.h"
+#include "core/data/dataset_blender.h"
+#include "core/data/dataset_transforms.h"
 #include "tests/fuzz/fuzz_targets.h"
 #include "tests/fuzz/fuzz_util.h"
 

@@ -8,9 +8,9 @@
 #include <limits>
 #include <vector>
 
-#include "core/image.h"
-#include "core/image_io.h"
-#include "core/log.h"
+#include "core/image/image.h"
+#include "core/image/image_io.h"
+#include "core/util/log.h"
 
 namespace fs = std::filesystem;
 

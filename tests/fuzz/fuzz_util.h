@@ -45,7 +45,7 @@ void note_outcome(const char* what, const char* message);
 #include <exception>
 #include <new>
 
-#include "core/error.h"
+#include "core/util/error.h"
 
 namespace pleno::fuzz {
 

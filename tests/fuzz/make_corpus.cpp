@@ -15,12 +15,12 @@
 #include <string>
 #include <vector>
 
-#include "core/dataset.h"
-#include "core/image.h"
-#include "core/image_io.h"
-#include "core/log.h"
-#include "core/snapshot.h"
-#include "core/trainer.h"
+#include "core/data/dataset.h"
+#include "core/image/image.h"
+#include "core/image/image_io.h"
+#include "core/util/log.h"
+#include "core/nerf/snapshot.h"
+#include "core/nerf/trainer.h"
 
 namespace fs = std::filesystem;
 using json = nlohmann::json;

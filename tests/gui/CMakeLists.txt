@@ -33,7 +33,7 @@ pleno_gui_test(gui_bad_dataset bad_dataset.script)
 file(WRITE ${CMAKE_CURRENT_BINARY_DIR}/bad_dataset_reflection/transforms.json
   "{\"fl_x\": 20, \"w\": 16, \"h\": 12, \"frames\": [{\"file_path\": \"images/0.png\", "
   "\"transform_matrix\": [[-1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 4], [0, 0, 0, 1]]}]}\n")
-# A training step that throws (core/fault_injection.h) shows the error; the viewer keeps running.
+# A training step that throws (core/util/fault_injection.h) shows the error; the viewer keeps running.
 pleno_gui_test(gui_step_fault step_fault.script)
 set_property(TEST gui_step_fault APPEND PROPERTY ENVIRONMENT "PLENO_FAULT_STEP_AFTER=3")
 # The camera-path editor: keys, orbit, save/reload, a video counted by ffprobe, cancel, bad output.

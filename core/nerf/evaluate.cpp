@@ -1,0 +1,70 @@
+#include "core/nerf/evaluate.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+
+#include "core/image/image_io.h"
+#include "core/image/metrics.h"
+
+namespace pleno {
+
+ImageF ground_truth_rgb(const View& view, const Eigen::Vector3f& bg) {
+  ImageF out(view.width(), view.height(), 3);
+  const bool has_alpha = view.channels() == 4;
+  for (int y = 0; y < view.height(); ++y)
+    for (int x = 0; x < view.width(); ++x) {
+      const float a = has_alpha ? view.value(x, y, 3) : 1.0f;
+      for (int c = 0; c < 3; ++c) out.at(x, y, c) = view.value(x, y, c) * a + bg[c] * (1.0f - a);
+    }
+  return out;
+}
+
+EvalResult evaluate(const NerfModel& model, const Dataset& data, const std::vector<View>& views,
+                    const EvalOptions& opts) {
+  EvalResult result;
+  RenderOptions ro;
+  ro.background = data.background;
+  const size_t n = opts.max_views > 0 ? std::min(views.size(), size_t(opts.max_views)) : views.size();
+  double samples = 0, rays = 0;
+  const auto t_start = std::chrono::steady_clock::now();
+  for (size_t i = 0; i < n; ++i) {
+    const View& v = views[i];
+    const auto t0 = std::chrono::steady_clock::now();
+    RenderedImage r = model.render(v.intrinsics, v.c2w, ro);
+    const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    ImageF gt = ground_truth_rgb(v, data.background);
+    ViewScore s;
+    s.name = v.name;
+    s.psnr = std::min(100.0, image_psnr(r.rgb, gt));
+    s.ssim = image_ssim(r.rgb, gt);
+    s.render_seconds = secs;
+    for (float k : r.samples) samples += k;
+    rays += double(r.samples.size());
+    result.views.push_back(s);
+    if (!opts.image_dir.empty()) {
+      std::string stem = v.name;
+      std::replace(stem.begin(), stem.end(), '/', '_');
+      write_image(opts.image_dir + "/" + stem + ".png", r.rgb);
+      ImageF err(gt.width, gt.height, 3);
+      for (size_t k = 0; k < err.data.size(); ++k) err.data[k] = std::min(1.0f, 4.0f * std::abs(r.rgb.data[k] - gt.data[k]));
+      write_image(opts.image_dir + "/" + stem + "_error.png", err);
+    }
+    if (opts.progress)
+      opts.progress(i + 1, n, std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count());
+  }
+  for (const auto& s : result.views) {
+    result.mean_psnr += s.psnr;
+    result.mean_ssim += s.ssim;
+    result.mean_render_seconds += s.render_seconds;
+  }
+  if (!result.views.empty()) {
+    result.mean_psnr /= double(result.views.size());
+    result.mean_ssim /= double(result.views.size());
+    result.mean_render_seconds /= double(result.views.size());
+  }
+  result.mean_samples_per_ray = rays > 0 ? samples / rays : 0;
+  return result;
+}
+
+}  // namespace pleno

@@ -1,0 +1,39 @@
+#pragma once
+// Evaluation of a model on a dataset split: renders every view, composites the ground truth on
+// the dataset background and reports PSNR and SSIM per view and their means.
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "core/data/dataset.h"
+#include "core/nerf/nerf_model.h"
+
+namespace pleno {
+
+struct ViewScore {
+  std::string name;
+  double psnr = 0, ssim = 0;
+  double render_seconds = 0;
+};
+
+struct EvalResult {
+  std::vector<ViewScore> views;
+  double mean_psnr = 0, mean_ssim = 0;   // PSNR averaged per view, as the NeRF papers (capped at 100 dB)
+  double mean_render_seconds = 0;
+  double mean_samples_per_ray = 0;
+};
+
+// The view's pixels as float RGB composited on `background`.
+ImageF ground_truth_rgb(const View& view, const Eigen::Vector3f& background);
+
+struct EvalOptions {
+  int max_views = 0;                 // 0 = all
+  std::string image_dir;             // when set, writes <name>.png renders and <name>_error.png here
+  // Called after each view with (views done, views in all, seconds so far), for progress lines.
+  std::function<void(size_t, size_t, double)> progress;
+};
+
+EvalResult evaluate(const NerfModel& model, const Dataset& data, const std::vector<View>& views,
+                    const EvalOptions& opts = {});
+
+}  // namespace pleno

@@ -1,0 +1,360 @@
+#include "core/nerf/nerf_model.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "core/util/error.h"
+#include "core/camera/rays.h"
+#include "core/render/sampler.h"
+#include "core/util/thread_pool.h"
+#include "core/render/volume_renderer.h"
+
+namespace pleno {
+
+NerfModel::NerfModel(const nlohmann::json& field_config, const Eigen::AlignedBox3d& aabb, int occupancy_resolution,
+                     int occupancy_cascades)
+    : m_field(make_field(field_config)),
+      m_sampling(m_field->sampling()),
+      m_aabb(aabb),
+      m_grid(m_sampling.hierarchical() ? 1 : occupancy_resolution, m_sampling.hierarchical() ? 1 : occupancy_cascades) {
+  if (aabb.isEmpty() || !(aabb.sizes().minCoeff() > 0)) throw Error(error_text("", "aabb", "expected a non-empty scene box"));
+  m_box = aabb.cast<float>();
+  m_min = aabb.min().cast<float>();
+  m_inv_size = aabb.sizes().cast<float>().cwiseInverse();
+  // sqrt(3) / 1024 of the inner cube's side (the whole box with one cascade), as instant-ngp.
+  m_step = float(std::sqrt(3.0) / 1024.0 * aabb.sizes().maxCoeff() / double(1 << (m_grid.cascades() - 1)));
+  m_cone = m_grid.cascades() > 1 ? 1.0f / 256.0f : 0.0f;
+  m_params.assign(m_field->n_params() * (hierarchical() ? 2 : 1), 0.0f);
+  init_params(1);
+}
+
+NerfModel::NerfModel(const NerfModel& o)
+    : m_field(make_field(o.m_field->config())),
+      m_sampling(o.m_sampling),
+      m_aabb(o.m_aabb),
+      m_box(o.m_box),
+      m_min(o.m_min),
+      m_inv_size(o.m_inv_size),
+      m_step(o.m_step),
+      m_cone(o.m_cone),
+      m_params(o.m_params),
+      m_grid(o.m_grid) {}
+
+std::vector<ParamGroup> NerfModel::param_groups() const {
+  std::vector<ParamGroup> out = m_field->param_groups();
+  if (hierarchical()) append_param_groups(&out, m_field->param_groups(), m_field->n_params(), "coarse");
+  return out;
+}
+
+void NerfModel::init_params(uint64_t seed) {
+  m_field->init_params(m_params.data(), seed);
+  if (hierarchical()) m_field->init_params(m_params.data() + m_field->n_params(), seed + 1000);
+}
+
+Eigen::Vector3f NerfModel::to_unit(const Eigen::Vector3f& p) const { return (p - m_min).cwiseProduct(m_inv_size); }
+
+int NerfModel::march(const Eigen::Vector3f& origin, const Eigen::Vector3f& dir, float near, float jitter,
+                     int max_samples, float* t_out) const {
+  const RayInterval hit = intersect_aabb(origin, dir, m_box, near);
+  if (hit.empty()) return 0;
+  // The grid marches in box units per world t.
+  const Eigen::Vector3f o = to_unit(origin);
+  const Eigen::Vector3f d = dir.cwiseProduct(m_inv_size);
+  const float t0 = hit.t_near, t1 = hit.t_far;
+  return m_grid.march(o.data(), d.data(), t0, t1, m_step, jitter, max_samples, t_out, m_cone);
+}
+
+void NerfModel::density_world(const float* pos_world, int64_t n, float* sigma) const {
+  std::vector<float> unit(static_cast<size_t>(n) * 3);
+  for (int64_t i = 0; i < n; ++i)
+    for (int a = 0; a < 3; ++a) unit[i * 3 + a] = (pos_world[i * 3 + a] - m_min[a]) * m_inv_size[a];
+  m_field->density(unit.data(), n, m_params.data(), sigma);
+}
+
+void NerfModel::update_grid(uint64_t seed, float decay, float fraction) {
+  if (hierarchical()) return;
+  m_grid.update([&](const float* pos, int64_t n, float* sigma) { m_field->density(pos, n, m_params.data(), sigma); },
+                m_step, seed, decay, fraction);
+}
+
+void MarchedRays::truncate(int64_t n) {
+  if (n >= n_rays()) return;
+  offsets.resize(size_t(n) + 1);
+  t0.resize(size_t(offsets.back()));
+  t1.resize(size_t(offsets.back()));
+}
+
+MarchedRays NerfModel::march_rays(const Eigen::Vector3f* origins, const Eigen::Vector3f* dirs, const float* jitter,
+                                  int64_t n, float near, int max_samples) const {
+  MarchedRays out;
+  out.offsets.assign(size_t(n) + 1, 0);
+  ThreadPool& pool = ThreadPool::global();
+  // Each thread appends its (contiguous) rays' samples to its own buffer; the buffers are then
+  // concatenated in thread order, which is ray order.
+  std::vector<std::vector<float>> bufs(size_t(pool.size()));
+  std::vector<int64_t> first_ray(size_t(pool.size()), -1);
+  pool.parallel_for(n, [&](int64_t b, int64_t e, int t) {
+    std::vector<float>& buf = bufs[size_t(t)];
+    std::vector<float> scratch(size_t(max_samples) * 2);
+    first_ray[size_t(t)] = b;
+    for (int64_t r = b; r < e; ++r) {
+      const int c = march(origins[r], dirs[r], near, jitter ? jitter[r] : 0.5f, max_samples, scratch.data());
+      out.offsets[size_t(r) + 1] = c;
+      buf.insert(buf.end(), scratch.begin(), scratch.begin() + 2 * c);
+    }
+  }, 64);
+  for (int64_t r = 0; r < n; ++r) out.offsets[size_t(r) + 1] += out.offsets[size_t(r)];
+  out.t0.resize(size_t(out.n_samples()));
+  out.t1.resize(size_t(out.n_samples()));
+  pool.run_on_all([&](int t) {
+    if (first_ray[size_t(t)] < 0) return;
+    const std::vector<float>& buf = bufs[size_t(t)];
+    const int64_t base = out.offsets[size_t(first_ray[size_t(t)])];
+    for (size_t k = 0; k < buf.size() / 2; ++k) {
+      out.t0[size_t(base) + k] = buf[2 * k];
+      out.t1[size_t(base) + k] = buf[2 * k + 1];
+    }
+  });
+  return out;
+}
+
+namespace {
+// Field inputs of every sample s of every ray r: the box position (clamped to [0, 1]^3) at
+// t_of(s) along the ray, and the ray's direction.
+template <class TOf>
+void fill_sample_inputs(const NerfModel& model, const std::vector<int64_t>& offsets, TOf t_of,
+                        const Eigen::Vector3f* origins, const Eigen::Vector3f* dirs, std::vector<float>* pos,
+                        std::vector<float>* sample_dirs) {
+  const int64_t ns = offsets.back();
+  pos->resize(size_t(ns) * 3);
+  sample_dirs->resize(size_t(ns) * 3);
+  float* p_out = pos->data();
+  float* d_out = sample_dirs->data();
+  ThreadPool::global().parallel_for(int64_t(offsets.size()) - 1, [&](int64_t b, int64_t e, int) {
+    for (int64_t r = b; r < e; ++r)
+      for (int64_t s = offsets[size_t(r)]; s < offsets[size_t(r) + 1]; ++s) {
+        const Eigen::Vector3f p = model.to_unit(origins[r] + dirs[r] * t_of(s));
+        for (int a = 0; a < 3; ++a) {
+          p_out[s * 3 + a] = std::clamp(p[a], 0.0f, 1.0f);
+          d_out[s * 3 + a] = dirs[r][a];
+        }
+      }
+  }, 64);
+}
+}  // namespace
+
+void NerfModel::sample_inputs(const MarchedRays& m, const Eigen::Vector3f* origins, const Eigen::Vector3f* dirs,
+                              std::vector<float>* pos, std::vector<float>* sample_dirs) const {
+  fill_sample_inputs(*this, m.offsets, [&](int64_t s) { return 0.5f * (m.t0[size_t(s)] + m.t1[size_t(s)]); },
+                     origins, dirs, pos, sample_dirs);
+}
+
+RenderedImage NerfModel::render(const Intrinsics& intr, const Pose& c2w, const RenderOptions& opts) const {
+  if (hierarchical()) return render_hierarchical(intr, c2w, opts);
+  const int w = intr.width, h = intr.height;
+  RenderedImage out;
+  out.rgb = ImageF(w, h, 3);
+  out.opacity.assign(size_t(w) * h, 0.0f);
+  out.depth.assign(size_t(w) * h, std::numeric_limits<float>::infinity());
+  out.samples.assign(size_t(w) * h, 0.0f);
+  const int64_t n_pixels = int64_t(w) * h;
+  ThreadPool& pool = ThreadPool::global();
+  // Rays are marched and evaluated in rounds of a few samples each, and a ray leaves the
+  // rounds once it is opaque (transmittance below transmittance_stop) or has nothing more in
+  // the grid: the samples behind a surface (about 40% of what marching whole rays finds on a
+  // trained lego) are never marched or evaluated. Every round takes about round_samples
+  // samples in all (more per ray as rays finish), so the field still gets large batches.
+  const int64_t round_samples = std::max<int64_t>(4096, int64_t(opts.rays_per_batch) * 8);
+  constexpr int kMinRoundSteps = 8;
+  const int max_per_ray = std::max(1, opts.max_samples_per_ray);
+  std::vector<float> pos, dirs, sigma, rgb, seg;
+  std::vector<Eigen::Vector3f> ro, rd;  // origins and directions of the live rays
+  MarchedRays m;                        // this round's samples of the live rays
+  for (int64_t begin = 0; begin < n_pixels; begin += opts.rays_per_batch) {
+    const int64_t nr = std::min<int64_t>(opts.rays_per_batch, n_pixels - begin);
+    std::vector<Eigen::Vector3f> origins(static_cast<size_t>(nr)), ray_dirs(static_cast<size_t>(nr));
+    pool.parallel_for(nr, [&](int64_t b, int64_t e, int) {
+      for (int64_t r = b; r < e; ++r) {
+        const int64_t p = begin + r;
+        const Ray ray = pixel_center_ray(intr, c2w, int(p % w), int(p / w));
+        origins[size_t(r)] = ray.origin;
+        ray_dirs[size_t(r)] = ray.direction;
+      }
+    }, 256);
+    std::vector<RayCompositeState> state(static_cast<size_t>(nr));
+    std::vector<float> t_resume(static_cast<size_t>(nr), -1.0f);  // < 0: not marched yet
+    std::vector<int> evaluated(static_cast<size_t>(nr), 0);
+    std::vector<int32_t> alive(static_cast<size_t>(nr));
+    for (int64_t r = 0; r < nr; ++r) alive[size_t(r)] = int32_t(r);
+    while (!alive.empty()) {
+      const int64_t na = int64_t(alive.size());
+      const int min_steps = std::min(kMinRoundSteps, max_per_ray);
+      const int steps = int(std::clamp<int64_t>(round_samples / na, min_steps, max_per_ray));
+      // Samples a live ray may take this round.
+      auto room_of = [&](int32_t r) { return std::min(steps, max_per_ray - evaluated[size_t(r)]); };
+      // March up to `steps` more samples of each live ray, into fixed slots, then pack.
+      seg.resize(size_t(na) * size_t(steps) * 2);
+      m.offsets.assign(size_t(na) + 1, 0);
+      ro.resize(size_t(na));
+      rd.resize(size_t(na));
+      pool.parallel_for(na, [&](int64_t b, int64_t e, int) {
+        for (int64_t i = b; i < e; ++i) {
+          const int32_t r = alive[size_t(i)];
+          ro[size_t(i)] = origins[size_t(r)];
+          rd[size_t(i)] = ray_dirs[size_t(r)];
+          const int room = room_of(r);
+          float* slot = seg.data() + size_t(i) * size_t(steps) * 2;
+          // The first round starts at the box with the midpoint jitter; later rounds resume
+          // exactly where the last sample ended, on the same step lattice.
+          const float t = t_resume[size_t(r)];
+          m.offsets[size_t(i) + 1] = t < 0.0f ? march(ro[size_t(i)], rd[size_t(i)], 0.0f, 0.5f, room, slot)
+                                               : march(ro[size_t(i)], rd[size_t(i)], t, 0.0f, room, slot);
+        }
+      }, 64);
+      for (int64_t i = 0; i < na; ++i) m.offsets[size_t(i) + 1] += m.offsets[size_t(i)];
+      const int64_t ns = m.n_samples();
+      m.t0.resize(size_t(ns));
+      m.t1.resize(size_t(ns));
+      pool.parallel_for(na, [&](int64_t b, int64_t e, int) {
+        for (int64_t i = b; i < e; ++i) {
+          const float* slot = seg.data() + size_t(i) * size_t(steps) * 2;
+          for (int64_t s = m.offsets[size_t(i)], k = 0; s < m.offsets[size_t(i) + 1]; ++s, ++k) {
+            m.t0[size_t(s)] = slot[2 * k];
+            m.t1[size_t(s)] = slot[2 * k + 1];
+          }
+        }
+      }, 64);
+      sample_inputs(m, ro.data(), rd.data(), &pos, &dirs);
+      sigma.resize(size_t(ns));
+      rgb.resize(size_t(ns) * 3);
+      if (ns > 0) m_field->forward(pos.data(), dirs.data(), ns, m_params.data(), sigma.data(), rgb.data(), false);
+      // Composite the round onto each ray; a ray is done when opaque, or when marching found
+      // fewer samples than it had room for (the grid has nothing more along it).
+      std::vector<uint8_t> done(static_cast<size_t>(na), 0);
+      pool.parallel_for(na, [&](int64_t b, int64_t e, int) {
+        for (int64_t i = b; i < e; ++i) {
+          const int32_t r = alive[size_t(i)];
+          const int64_t sb = m.offsets[size_t(i)], se = m.offsets[size_t(i) + 1];
+          const int room = room_of(r);  // as it was when marching (evaluated is updated below)
+          RayCompositeState& st = state[size_t(r)];
+          composite_continue(st, sb, se, m.t0.data(), m.t1.data(), sigma.data(), rgb.data(), opts.transmittance_stop);
+          evaluated[size_t(r)] += int(se - sb);
+          if (se > sb) t_resume[size_t(r)] = m.t1[size_t(se - 1)];
+          done[size_t(i)] = st.stopped || se - sb < room || evaluated[size_t(r)] >= max_per_ray;
+        }
+      }, 64);
+      size_t keep = 0;
+      for (size_t i = 0; i < alive.size(); ++i)
+        if (!done[i]) alive[keep++] = alive[i];
+      alive.resize(keep);
+    }
+    for (int64_t r = 0; r < nr; ++r) {
+      const size_t p = size_t(begin + r);
+      composite_finish(state[size_t(r)], opts.background.data(), &out.rgb.data[p * 3], &out.opacity[p], &out.depth[p]);
+      // Mean hit distance (the composited depth is unnormalised).
+      if (out.opacity[p] > 0) out.depth[p] /= out.opacity[p];
+      out.samples[p] = float(evaluated[size_t(r)]);
+    }
+  }
+  return out;
+}
+
+SampleBuffer NerfModel::coarse_samples(const Eigen::Vector3f* origins, const Eigen::Vector3f* dirs, int64_t n,
+                                       float near, bool jitter, uint64_t seed) const {
+  std::vector<RayInterval> iv(static_cast<size_t>(n));
+  ThreadPool::global().parallel_for(
+      n,
+      [&](int64_t b, int64_t e, int) {
+        for (int64_t r = b; r < e; ++r) iv[size_t(r)] = intersect_aabb(origins[r], dirs[r], m_box, near);
+      },
+      256);
+  StratifiedOptions so;
+  so.n_samples = m_sampling.n_coarse;
+  so.jitter = jitter;
+  so.seed = seed;
+  return sample_stratified(iv, so);
+}
+
+SampleBuffer NerfModel::fine_samples(const SampleBuffer& coarse, const float* coarse_weights, bool jitter,
+                                     uint64_t seed) const {
+  // NeRF's pdf: weights + epsilon, normalised per ray (a ray that sees nothing samples uniformly).
+  std::vector<float> w(coarse_weights, coarse_weights + coarse.n_samples());
+  for (float& v : w) v = std::max(0.0f, v) + m_sampling.pdf_epsilon;
+  ImportanceOptions io;
+  io.n_samples = m_sampling.n_fine;
+  io.jitter = jitter;
+  io.seed = seed;
+  io.uniform_mix = 0.0f;
+  return sample_importance(coarse.view(), w.data(), io);
+}
+
+void NerfModel::sample_inputs(const SampleBuffer& sb, const Eigen::Vector3f* origins, const Eigen::Vector3f* dirs,
+                              std::vector<float>* pos, std::vector<float>* sample_dirs) const {
+  fill_sample_inputs(*this, sb.offsets, [&](int64_t s) { return sb.t[size_t(s)]; }, origins, dirs, pos, sample_dirs);
+}
+
+RenderedImage NerfModel::render_hierarchical(const Intrinsics& intr, const Pose& c2w, const RenderOptions& opts) const {
+  const int w = intr.width, h = intr.height;
+  RenderedImage out;
+  out.rgb = ImageF(w, h, 3);
+  out.opacity.assign(size_t(w) * h, 0.0f);
+  out.depth.assign(size_t(w) * h, std::numeric_limits<float>::infinity());
+  out.samples.assign(size_t(w) * h, 0.0f);
+  const int64_t n_pixels = int64_t(w) * h;
+  // Each ray costs 2 n_coarse + n_fine network evaluations: batches of rays small enough that
+  // their samples' buffers stay a few tens of MB.
+  const int64_t batch = std::clamp<int64_t>((int64_t(1) << 18) / std::max(1, m_sampling.evaluations_per_ray()), 1,
+                                            std::max(1, opts.rays_per_batch));
+  CompositeOptions copts;
+  copts.t_stop = opts.transmittance_stop;
+  copts.background = opts.background;
+  std::vector<float> pos, dirs, sigma, rgb, weights, ray_rgb(size_t(batch) * 3);
+  for (int64_t begin = 0; begin < n_pixels; begin += batch) {
+    const int64_t nr = std::min<int64_t>(batch, n_pixels - begin);
+    std::vector<Eigen::Vector3f> origins(static_cast<size_t>(nr)), ray_dirs(static_cast<size_t>(nr));
+    ThreadPool::global().parallel_for(
+        nr,
+        [&](int64_t b, int64_t e, int) {
+          for (int64_t r = b; r < e; ++r) {
+            const int64_t p = begin + r;
+            const Ray ray = pixel_center_ray(intr, c2w, int(p % w), int(p / w));
+            origins[size_t(r)] = ray.origin;
+            ray_dirs[size_t(r)] = ray.direction;
+          }
+        },
+        256);
+    // Coarse pass: only its weights are used (they place the fine samples).
+    const SampleBuffer coarse = coarse_samples(origins.data(), ray_dirs.data(), nr, 0.0f, false, 0);
+    const int64_t nc = coarse.n_samples();
+    sample_inputs(coarse, origins.data(), ray_dirs.data(), &pos, &dirs);
+    sigma.resize(size_t(nc));
+    rgb.resize(size_t(nc) * 3);
+    weights.resize(size_t(nc));
+    if (nc > 0) m_field->forward(pos.data(), dirs.data(), nc, coarse_params(), sigma.data(), rgb.data(), false);
+    CompositeOutputs cw;
+    cw.rgb = ray_rgb.data();
+    cw.weights = weights.data();
+    composite_forward(coarse.view(), sigma.data(), rgb.data(), copts, cw);
+    // Fine pass: the image.
+    const SampleBuffer fine = fine_samples(coarse, weights.data(), false, 0);
+    const int64_t nf = fine.n_samples();
+    sample_inputs(fine, origins.data(), ray_dirs.data(), &pos, &dirs);
+    sigma.resize(size_t(nf));
+    rgb.resize(size_t(nf) * 3);
+    if (nf > 0) m_field->forward(pos.data(), dirs.data(), nf, m_params.data(), sigma.data(), rgb.data(), false);
+    CompositeOutputs couts;
+    couts.rgb = &out.rgb.data[size_t(begin) * 3];
+    couts.opacity = &out.opacity[size_t(begin)];
+    couts.depth = &out.depth[size_t(begin)];
+    composite_forward(fine.view(), sigma.data(), rgb.data(), copts, couts);
+    for (int64_t r = 0; r < nr; ++r) {
+      const int64_t p = begin + r;
+      if (out.opacity[size_t(p)] > 0) out.depth[size_t(p)] /= out.opacity[size_t(p)];
+      out.samples[size_t(p)] = float(coarse.count(r) + fine.count(r));
+    }
+  }
+  return out;
+}
+
+}  // namespace pleno

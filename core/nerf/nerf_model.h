@@ -1,0 +1,133 @@
+#pragma once
+// A trained (or training) radiance field with everything needed to render it: the field
+// network and its parameters, the occupancy grid that says where to sample, and the scene box
+// that maps world space onto the field's [0, 1]^3.
+//
+// Two ways of placing samples, chosen by the field (Field::sampling()):
+//  - occupancy marching (ngp): fixed steps through the occupied cells of the grid;
+//  - hierarchical sampling (nerf): n_coarse stratified samples over the ray's interval in the
+//    scene box, evaluated by a coarse copy of the network; n_fine samples drawn by inverse CDF
+//    from the coarse weights (+ pdf_epsilon each) split the coarse segments, and the fine
+//    network is evaluated at the midpoints of all of them (core/render/sampler.h). The grid is unused
+//    (kept at one always-occupied cell) and never updated.
+#include <Eigen/Geometry>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <vector>
+
+#include "core/camera/camera.h"
+#include "core/nerf/field.h"
+#include "core/image/image.h"
+#include "core/render/occupancy_grid.h"
+#include "core/render/volume_renderer.h"
+
+namespace pleno {
+
+struct RenderOptions {
+  Eigen::Vector3f background{1.0f, 1.0f, 1.0f};
+  float transmittance_stop = 1e-4f;  // early ray termination
+  int max_samples_per_ray = 1024;
+  int rays_per_batch = 1 << 14;      // rays marched and evaluated together
+};
+
+struct RenderedImage {
+  ImageF rgb;                  // [h, w, 3], composited on the background
+  std::vector<float> opacity;  // [h * w]
+  std::vector<float> depth;    // [h * w], mean hit distance (composited depth / opacity); +inf where opacity is 0
+  std::vector<float> samples;  // [h * w], field evaluations spent on each pixel
+};
+
+// Samples of many rays marched through the occupancy grid, packed per ray (CSR).
+struct MarchedRays {
+  std::vector<int64_t> offsets{0};  // [n_rays + 1]
+  std::vector<float> t0, t1;        // [n_samples], world t of each segment
+
+  int64_t n_rays() const { return int64_t(offsets.size()) - 1; }
+  int64_t n_samples() const { return offsets.back(); }
+  int count(int64_t ray) const { return int(offsets[size_t(ray) + 1] - offsets[size_t(ray)]); }
+  // Keeps the first n rays.
+  void truncate(int64_t n);
+};
+
+class NerfModel {
+ public:
+  // occupancy_cascades > 1 (scenes whose box is 2^(cascades-1) times their content, see
+  // OccupancyGrid): the fine step covers the inner cube and rays cone-step outside it.
+  NerfModel(const nlohmann::json& field_config, const Eigen::AlignedBox3d& aabb, int occupancy_resolution = 128,
+            int occupancy_cascades = 1);
+  NerfModel(const NerfModel& other);
+
+  // The field (for hierarchical models the fine network; the coarse one is the same Field
+  // evaluated with coarse_params()).
+  const Field& field() const { return *m_field; }
+  const FieldSampling& sampling() const { return m_sampling; }
+  bool hierarchical() const { return m_sampling.hierarchical(); }
+  // Parameters: the field's [field().n_params()], followed for hierarchical models by the
+  // coarse copy's [field().n_params()]. params().data() is always the field's (fine) network.
+  const Eigen::AlignedBox3d& aabb() const { return m_aabb; }
+  std::vector<float>& params() { return m_params; }
+  const std::vector<float>& params() const { return m_params; }
+  const float* coarse_params() const { return hierarchical() ? m_params.data() + m_field->n_params() : nullptr; }
+  // Groups of params() for the optimiser (the coarse copy's prefixed "coarse.").
+  std::vector<ParamGroup> param_groups() const;
+  // Deterministic initialisation of every network from seed (the coarse copy from seed + 1000).
+  void init_params(uint64_t seed);
+  OccupancyGrid& grid() { return m_grid; }
+  const OccupancyGrid& grid() const { return m_grid; }
+
+  // Marching step in world units: sqrt(3) / 1024 of the box's largest side (instant-ngp).
+  float step_size() const { return m_step; }
+  // Cone-stepping angle (step / distance) outside the inner cascade: 1/256 with cascades, else 0.
+  float cone() const { return m_cone; }
+  // World point -> field box [0, 1]^3.
+  Eigen::Vector3f to_unit(const Eigen::Vector3f& p) const;
+
+  // Marches one ray through the occupancy grid: writes (t0, t1) pairs and returns their count.
+  int march(const Eigen::Vector3f& origin, const Eigen::Vector3f& dir, float near, float jitter, int max_samples,
+            float* t_out) const;
+
+  // Marches n rays (world origins, unit directions; jitter in [0, 1) per ray, or null for the
+  // segment midpoints) in parallel. Memory grows with the samples found, not n * max_samples.
+  MarchedRays march_rays(const Eigen::Vector3f* origins, const Eigen::Vector3f* dirs, const float* jitter, int64_t n,
+                         float near, int max_samples) const;
+  // Field inputs of every marched sample: box positions [n_samples, 3] (segment midpoints) and
+  // directions [n_samples, 3].
+  void sample_inputs(const MarchedRays& marched, const Eigen::Vector3f* origins, const Eigen::Vector3f* dirs,
+                     std::vector<float>* pos, std::vector<float>* sample_dirs) const;
+
+  // Hierarchical sampling (hierarchical() only). Coarse: n_coarse stratified segments over each
+  // ray's interval in the box (from `near`), evaluated at a uniform point of each stratum when
+  // jitter (training), else at the midpoints; rays that miss the box get none. Fine: n_fine
+  // inverse-CDF positions from the coarse weights [coarse.n_samples()] (plus pdf_epsilon each)
+  // split the coarse segments (stratified when jitter, else at (j + 0.5) / n_fine), evaluated at
+  // the midpoints; at most n_coarse + n_fine per ray. Pure functions of (seed, ray index).
+  SampleBuffer coarse_samples(const Eigen::Vector3f* origins, const Eigen::Vector3f* dirs, int64_t n, float near,
+                              bool jitter, uint64_t seed) const;
+  SampleBuffer fine_samples(const SampleBuffer& coarse, const float* coarse_weights, bool jitter, uint64_t seed) const;
+  // Field inputs of sampled segments (evaluated at s.t): box positions [n_samples, 3] and
+  // directions [n_samples, 3].
+  void sample_inputs(const SampleBuffer& s, const Eigen::Vector3f* origins, const Eigen::Vector3f* dirs,
+                     std::vector<float>* pos, std::vector<float>* sample_dirs) const;
+
+  RenderedImage render(const Intrinsics& intr, const Pose& c2w, const RenderOptions& opts = {}) const;
+
+  // Density at world points (for slices, meshing, the grid update).
+  void density_world(const float* pos_world, int64_t n, float* sigma) const;
+  // Refreshes the occupancy grid from the field (no-op for hierarchical models).
+  void update_grid(uint64_t seed, float decay, float fraction);
+
+ private:
+  RenderedImage render_hierarchical(const Intrinsics& intr, const Pose& c2w, const RenderOptions& opts) const;
+
+  std::unique_ptr<Field> m_field;
+  FieldSampling m_sampling;
+  Eigen::AlignedBox3d m_aabb;
+  Eigen::AlignedBox3f m_box;
+  Eigen::Vector3f m_min, m_inv_size;
+  float m_step;
+  float m_cone = 0.0f;
+  std::vector<float> m_params;
+  OccupancyGrid m_grid;
+};
+
+}  // namespace pleno

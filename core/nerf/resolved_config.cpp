@@ -1,0 +1,126 @@
+#include "core/nerf/resolved_config.h"
+
+#include <algorithm>
+#include <map>
+#include <string>
+
+#include "core/util/log.h"
+#include "core/nerf/trainer.h"
+
+namespace pleno {
+
+namespace {
+
+// A float as the shortest double that prints back to it (0.01f is 0.01, not 0.009999999776).
+double tidy(float f) { return std::stod(strprintf("%.7g", double(f))); }
+
+const char* camera_model_name(CameraModel m) {
+  switch (m) {
+    case CameraModel::kPinhole: return "pinhole";
+    case CameraModel::kOpenCV: return "opencv";
+    case CameraModel::kFisheye: return "fisheye";
+  }
+  return "?";
+}
+
+}  // namespace
+
+ResolvedConfig resolve_training_config(const Trainer& trainer) {
+  const Dataset& ds = trainer.dataset();
+  const NerfModel& model = trainer.model();
+  const TrainerOptions& o = trainer.options();
+  ResolvedConfig r;
+  nlohmann::json& j = r.json;
+  auto line = [&](const std::string& s) { r.lines.push_back(s); };
+
+  // Cameras: which lens models the rays need.
+  std::map<std::string, int> models;
+  int distorted = 0, rgba = 0, sizes_differ = 0;
+  std::vector<const View*> all;
+  for (const auto* split : {&ds.train, &ds.val, &ds.test})
+    for (const View& v : *split) all.push_back(&v);
+  for (const View* v : all) {
+    const bool lens = v->intrinsics.model != CameraModel::kPinhole && !v->intrinsics.distortion.is_zero();
+    ++models[lens ? camera_model_name(v->intrinsics.model) : "pinhole"];
+    distorted += lens;
+    rgba += v->channels() == 4;
+    sizes_differ += v->width() != all.front()->width() || v->height() != all.front()->height();
+  }
+  j["dataset"] = {{"source", ds.source},
+                  {"train_views", ds.train.size()},
+                  {"val_views", ds.val.size()},
+                  {"test_views", ds.test.size()},
+                  {"aabb", {ds.aabb.min().x(), ds.aabb.min().y(), ds.aabb.min().z(), ds.aabb.max().x(),
+                            ds.aabb.max().y(), ds.aabb.max().z()}},
+                  {"aabb_scale", ds.aabb_scale},
+                  {"near", ds.near},
+                  {"camera_models", models}};
+  line(strprintf("dataset: %zu train / %zu test views, box [%.3g, %.3g] x [%.3g, %.3g] x [%.3g, %.3g], aabb_scale %g",
+                 ds.train.size(), ds.test.size(), ds.aabb.min().x(), ds.aabb.max().x(), ds.aabb.min().y(),
+                 ds.aabb.max().y(), ds.aabb.min().z(), ds.aabb.max().z(), ds.aabb_scale));
+  if (distorted == 0) {
+    line("lens distortion: left out (every camera is an undistorted pinhole: rays are generated in closed form)");
+  } else {
+    line(strprintf("lens distortion: used for %d of %zu views (rays undistorted per pixel)", distorted, all.size()));
+  }
+  if (sizes_differ) line(strprintf("image sizes: %d views differ from the first (per-view intrinsics)", sizes_differ));
+
+  // Background.
+  const bool random_bg = o.random_background && rgba > 0;
+  j["random_background"] = random_bg;
+  if (rgba == 0)
+    line("random background: left out (no view has an alpha channel)");
+  else
+    line(random_bg ? "random background: used while training (RGBA views; evaluation composites on the dataset's "
+                     "background)"
+                   : "random background: off (asked), RGBA views train on the dataset's background");
+
+  // Field.
+  const nlohmann::json field = model.field().config();
+  j["model"] = o.model;
+  j["field"] = field;
+  j["field_params"] = model.params().size();
+  line(strprintf("model: %s, %zu parameters", o.model.c_str(), model.params().size()));
+  line(model.field().view_dependent() ? "view dependence: used (colour depends on the direction)"
+                                      : "view dependence: left out (turned off: colour ignores the direction)");
+
+  // Sampling.
+  if (model.hierarchical()) {
+    // No grid and no marching step: every ray is sampled over its whole interval in the box.
+    const FieldSampling& fs = model.sampling();
+    const int rays = int(std::clamp<int64_t>(o.target_samples / (fs.n_coarse + fs.n_fine), 1,
+                                             std::max(1, o.hierarchical_max_rays)));
+    j["sampling"] = {{"type", "hierarchical"}, {"n_coarse", fs.n_coarse}, {"n_fine", fs.n_fine},
+                     {"pdf_epsilon", tidy(fs.pdf_epsilon)}};
+    line(strprintf("sampling: hierarchical, %d coarse (stratified, coarse network) + %d fine (inverse CDF) per ray; "
+                   "occupancy grid left out (no empty-space skipping)",
+                   fs.n_coarse, fs.n_fine));
+    j["batch"] = {{"rays", rays}, {"samples_per_ray", fs.n_coarse + fs.n_fine},
+                  {"network_evaluations_per_ray", fs.evaluations_per_ray()},
+                  {"transmittance_stop", tidy(o.transmittance_stop)}};
+    line(strprintf("batch: %d rays per step (%d samples, %d network evaluations each)", rays,
+                   fs.n_coarse + fs.n_fine, fs.evaluations_per_ray()));
+  } else {
+    const OccupancyGrid& grid = model.grid();
+    j["occupancy"] = {{"resolution", grid.resolution()},
+                      {"cascades", grid.cascades()},
+                      {"update_every", o.occupancy_every},
+                      {"warmup_steps", o.occupancy_warmup},
+                      {"decay", tidy(o.occupancy_decay)}};
+    j["step_size"] = tidy(model.step_size());
+    line(strprintf("occupancy grid: %d^3, %d cascade%s%s; step %.4g world units", grid.resolution(), grid.cascades(),
+                   grid.cascades() == 1 ? "" : "s",
+                   grid.cascades() == 1 ? " (no cascades: bounded object, aabb_scale 1)" : "", model.step_size()));
+    j["batch"] = {{"target_samples", o.target_samples}, {"max_rays", o.max_rays},
+                  {"max_samples_per_ray", o.max_samples_per_ray}, {"transmittance_stop", tidy(o.transmittance_stop)}};
+    line(strprintf("batch: %lld samples per step (at most %d rays); rays stop at transmittance %g",
+                   static_cast<long long>(o.target_samples), o.max_rays, o.transmittance_stop));
+  }
+  j["optimiser"] = {{"lr", tidy(o.lr)}, {"beta1", tidy(o.beta1)}, {"beta2", tidy(o.beta2)}, {"eps", tidy(o.eps)},
+                    {"weight_decay", tidy(o.weight_decay)}};
+  line(strprintf("optimiser: Adam lr %g, betas %g / %g, weight decay %g (MLP weights only)", o.lr, o.beta1, o.beta2,
+                 o.weight_decay));
+  return r;
+}
+
+}  // namespace pleno

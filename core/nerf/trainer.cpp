@@ -1,0 +1,444 @@
+#include "core/nerf/trainer.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstring>
+#include <random>
+
+#include "core/util/error.h"
+#include "core/util/log.h"
+#include "core/image/metrics.h"
+#include "core/camera/rays.h"
+#include "core/render/sampler.h"
+#include "core/util/thread_pool.h"
+#include "core/render/volume_renderer.h"
+
+namespace pleno {
+
+nlohmann::json TrainerOptions::to_json() const {
+  return {{"model", model},
+          {"field_overrides", field_overrides},
+          {"target_samples", target_samples},
+          {"max_rays", max_rays},
+          {"hierarchical_max_rays", hierarchical_max_rays},
+          {"max_samples_per_ray", max_samples_per_ray},
+          {"occupancy_resolution", occupancy_resolution},
+          {"occupancy_every", occupancy_every},
+          {"occupancy_warmup", occupancy_warmup},
+          {"occupancy_decay", occupancy_decay},
+          {"lr", lr},
+          {"beta1", beta1},
+          {"beta2", beta2},
+          {"eps", eps},
+          {"weight_decay", weight_decay},
+          {"random_background", random_background},
+          {"transmittance_stop", transmittance_stop},
+          {"seed", seed}};
+}
+
+TrainerOptions TrainerOptions::from_json(const nlohmann::json& j) {
+  TrainerOptions o;
+  o.model = j.value("model", o.model);
+  o.field_overrides = j.value("field_overrides", o.field_overrides);
+  o.target_samples = j.value("target_samples", o.target_samples);
+  o.max_rays = j.value("max_rays", o.max_rays);
+  o.hierarchical_max_rays = j.value("hierarchical_max_rays", o.hierarchical_max_rays);
+  o.max_samples_per_ray = j.value("max_samples_per_ray", o.max_samples_per_ray);
+  o.occupancy_resolution = j.value("occupancy_resolution", o.occupancy_resolution);
+  o.occupancy_every = j.value("occupancy_every", o.occupancy_every);
+  o.occupancy_warmup = j.value("occupancy_warmup", o.occupancy_warmup);
+  o.occupancy_decay = j.value("occupancy_decay", o.occupancy_decay);
+  // Snapshots from before the per-model default stored the learning rate they trained with.
+  o.lr = j.value("lr", o.lr);
+  o.beta1 = j.value("beta1", o.beta1);
+  o.beta2 = j.value("beta2", o.beta2);
+  o.eps = j.value("eps", o.eps);
+  o.weight_decay = j.value("weight_decay", o.weight_decay);
+  o.random_background = j.value("random_background", o.random_background);
+  o.transmittance_stop = j.value("transmittance_stop", o.transmittance_stop);
+  o.seed = j.value("seed", o.seed);
+  return o;
+}
+
+namespace {
+
+nlohmann::json field_config_for(const TrainerOptions& o) {
+  nlohmann::json cfg = default_field_config(o.model);
+  cfg.merge_patch(o.field_overrides);
+  return cfg;
+}
+
+AdamConfig adam_options(const TrainerOptions& o) {
+  AdamConfig a;
+  a.lr = o.lr;
+  a.beta1 = o.beta1;
+  a.beta2 = o.beta2;
+  a.eps = o.eps;
+  a.weight_decay = o.weight_decay;
+  return a;
+}
+
+// Per-ray random stream independent of thread scheduling: (seed, step, ray).
+uint64_t mix(uint64_t a, uint64_t b) {
+  uint64_t x = a * 0x9E3779B97F4A7C15ull ^ (b + 0x632BE59BD9B4E019ull + (a << 6) + (a >> 2));
+  x ^= x >> 31;
+  x *= 0xBF58476D1CE4E5B9ull;
+  x ^= x >> 27;
+  return x;
+}
+
+// The optimiser state as the snapshot's float section: [4 header words][m][v][sparse entry
+// steps]; integers are stored bit for bit (memcpy), not converted.
+std::vector<float> pack_adam_state(const Adam& adam) {
+  std::vector<float> out;
+  auto put_u32 = [&](uint32_t v) {
+    float f;
+    std::memcpy(&f, &v, 4);
+    out.push_back(f);
+  };
+  put_u32(uint32_t(adam.steps()));
+  put_u32(uint32_t(adam.steps() >> 32));
+  put_u32(uint32_t(adam.skipped_steps()));
+  put_u32(uint32_t(adam.skipped_steps() >> 32));
+  out.insert(out.end(), adam.first_moment().begin(), adam.first_moment().end());
+  out.insert(out.end(), adam.second_moment().begin(), adam.second_moment().end());
+  for (uint32_t e : adam.sparse_entry_steps()) put_u32(e);
+  return out;
+}
+
+void unpack_adam_state(const std::vector<float>& in, Adam* adam) {
+  const size_t n = adam->n_params(), ne = adam->sparse_entry_steps().size();
+  if (in.size() != 4 + 2 * n + ne)
+    throw Error(error_text("snapshot", "optimizer_state", "size " + std::to_string(in.size()) + " does not match the model (expected " +
+                                                               std::to_string(4 + 2 * n + ne) + ")"));
+  auto get_u32 = [&](size_t i) {
+    uint32_t v;
+    std::memcpy(&v, &in[i], 4);
+    return v;
+  };
+  const int64_t steps = int64_t(get_u32(0)) | (int64_t(get_u32(1)) << 32);
+  const int64_t skipped = int64_t(get_u32(2)) | (int64_t(get_u32(3)) << 32);
+  std::vector<float> m(in.begin() + 4, in.begin() + 4 + long(n)), v(in.begin() + 4 + long(n), in.begin() + 4 + 2 * long(n));
+  std::vector<uint32_t> e(ne);
+  for (size_t i = 0; i < ne; ++i) e[i] = get_u32(4 + 2 * n + i);
+  adam->set_state(steps, skipped, std::move(m), std::move(v), std::move(e));
+}
+
+// One step's training rays: random pixels of random training views, jittered within the pixel,
+// with their targets composited on the background (random per ray for RGBA data when asked).
+struct TrainingRays {
+  std::vector<Eigen::Vector3f> origins, dirs, target, background;  // [n], world space
+  std::vector<float> jitter;                                       // [n], in [0, 1)
+};
+
+TrainingRays sample_training_rays(const Dataset& data, const TrainerOptions& options, int n, uint64_t step_seed) {
+  TrainingRays t;
+  t.origins.resize(size_t(n));
+  t.dirs.resize(size_t(n));
+  t.target.resize(size_t(n));
+  t.background.resize(size_t(n));
+  t.jitter.resize(size_t(n));
+  ThreadPool::global().parallel_for(
+      n,
+      [&](int64_t b, int64_t e, int) {
+        for (int64_t r = b; r < e; ++r) {
+          std::mt19937_64 rng(mix(step_seed, uint64_t(r)));
+          std::uniform_real_distribution<float> u(0.0f, 1.0f);
+          const View& v = data.train[size_t(rng() % data.train.size())];
+          const int x = int(rng() % uint64_t(v.width())), y = int(rng() % uint64_t(v.height()));
+          const Ray ray = pixel_ray(v.intrinsics, v.c2w, x + u(rng), y + u(rng));
+          t.origins[r] = ray.origin;
+          t.dirs[r] = ray.direction;
+          Eigen::Vector3f bg = data.background;
+          if (options.random_background && v.channels() == 4) bg = Eigen::Vector3f(u(rng), u(rng), u(rng));
+          const float alpha = v.channels() == 4 ? v.value(x, y, 3) : 1.0f;
+          for (int c = 0; c < 3; ++c) t.target[r][c] = v.value(x, y, c) * alpha + bg[c] * (1.0f - alpha);
+          t.background[r] = bg;
+          t.jitter[r] = u(rng);
+        }
+      },
+      64);
+  return t;
+}
+
+}  // namespace
+
+// nerf: the paper's 5e-4 is tuned for 300k steps of 4096 rays; within minutes on two cores (tens
+// to hundreds of steps of 256 rays) 2e-3 learns faster (lego_half, 40 steps: 15.7 dB training
+// PSNR against 13.0 at 5e-4), and 1e-2 collapses (5.5 dB).
+float default_learning_rate(const std::string& model) { return model == "nerf" ? 2e-3f : 1e-2f; }
+
+Trainer::Trainer(std::shared_ptr<const Dataset> dataset, const TrainerOptions& options)
+    : m_dataset(std::move(dataset)), m_options(options) {
+  if (!m_dataset || m_dataset->train.empty()) throw Error("trainer: the dataset has no training views");
+  if (!(m_options.lr > 0)) m_options.lr = default_learning_rate(m_options.model);
+  // One occupancy cascade per doubling of the box over the scene's content (instant-ngp).
+  const int cascades = std::clamp(1 + int(std::ceil(std::log2(std::max(1.0, m_dataset->aabb_scale)) - 1e-9)), 1, 8);
+  m_model = std::make_unique<NerfModel>(field_config_for(m_options), m_dataset->aabb, m_options.occupancy_resolution,
+                                        cascades);
+  m_model->init_params(m_options.seed + 1);
+  init();
+}
+
+Trainer::Trainer(std::shared_ptr<const Dataset> dataset, const Snapshot& snap) : m_dataset(std::move(dataset)) {
+  if (!m_dataset || m_dataset->train.empty()) throw Error("trainer: the dataset has no training views");
+  m_options = TrainerOptions::from_json(snap.config.value("trainer", nlohmann::json::object()));
+  if (!(m_options.lr > 0)) m_options.lr = default_learning_rate(m_options.model);
+  m_model = model_from_snapshot(snap);
+  m_step = snap.config.value("step", int64_t(0));
+  m_samples_per_ray = snap.config.value("samples_per_ray", 16.0);
+  init();
+  if (!snap.optimizer_state.empty()) unpack_adam_state(snap.optimizer_state, m_adam.get());
+}
+
+void Trainer::init() {
+  m_adam = std::make_unique<Adam>(m_model->params().size(), m_model->param_groups(), adam_options(m_options));
+  m_grads.assign(m_model->params().size(), 0.0f);
+}
+
+Snapshot Trainer::snapshot() const {
+  Snapshot s;
+  s.config = {{"field", m_model->field().config()},
+              {"trainer", m_options.to_json()},
+              {"aabb", {m_model->aabb().min().x(), m_model->aabb().min().y(), m_model->aabb().min().z(),
+                        m_model->aabb().max().x(), m_model->aabb().max().y(), m_model->aabb().max().z()}},
+              {"step", m_step},
+              {"samples_per_ray", m_samples_per_ray},
+              {"dataset", m_dataset->source}};
+  s.params = m_model->params();
+  s.optimizer_state = pack_adam_state(*m_adam);
+  s.occupancy_resolution = m_model->grid().resolution();
+  s.occupancy_cascades = m_model->grid().cascades();
+  s.occupancy_updates = m_model->grid().updates();
+  s.occupancy = m_model->grid().values();
+  return s;
+}
+
+std::unique_ptr<NerfModel> model_from_snapshot(const Snapshot& snap) {
+  const nlohmann::json& c = snap.config;
+  if (!c.contains("field") || !c.contains("aabb") || !c["aabb"].is_array() || c["aabb"].size() != 6)
+    throw Error(error_text("snapshot", "config", "missing \"field\" or a 6-number \"aabb\""));
+  Eigen::AlignedBox3d box(Eigen::Vector3d(c["aabb"][0], c["aabb"][1], c["aabb"][2]),
+                          Eigen::Vector3d(c["aabb"][3], c["aabb"][4], c["aabb"][5]));
+  auto model = std::make_unique<NerfModel>(c["field"], box, std::max(1, snap.occupancy_resolution),
+                                           snap.occupancy_resolution > 0 ? snap.occupancy_cascades : 1);
+  if (snap.params.size() != model->params().size())
+    throw Error(error_text("snapshot", "params",
+                           "holds " + std::to_string(snap.params.size()) + " parameters but its field config needs " +
+                               std::to_string(model->params().size())));
+  model->params() = snap.params;
+  if (snap.occupancy_resolution > 0) model->grid().set_state(snap.occupancy, snap.occupancy_updates);
+  return model;
+}
+
+StepStats Trainer::step() {
+  if (m_model->hierarchical()) return step_hierarchical();
+  const auto t_start = std::chrono::steady_clock::now();
+  StepStats stats;
+  NerfModel& model = *m_model;
+  const Dataset& data = *m_dataset;
+  const int max_s = m_options.max_samples_per_ray;
+  const int n_rays_marched = int(std::clamp<double>(
+      double(m_options.target_samples) / std::max(1.0, m_samples_per_ray), 64.0, double(m_options.max_rays)));
+  const uint64_t step_seed = mix(m_options.seed, uint64_t(m_step));
+
+  // 1. Rays: random pixels of random training views, jittered within the pixel; targets.
+  TrainingRays rays = sample_training_rays(data, m_options, n_rays_marched, step_seed);
+  const std::vector<Eigen::Vector3f>&origins = rays.origins, &dirs = rays.dirs, &target = rays.target,
+        &background = rays.background;
+  const std::vector<float>& jitter = rays.jitter;
+  MarchedRays marched = model.march_rays(origins.data(), dirs.data(), jitter.data(), n_rays_marched, float(data.near), max_s);
+  const double marched_per_ray = double(marched.n_samples()) / n_rays_marched;
+
+  // 2. Keep only as many rays as fit the sample budget (the running estimate of samples per ray
+  //    is off while the grid changes; early on every cell is occupied).
+  int n_rays = 1;
+  while (n_rays < n_rays_marched && marched.offsets[size_t(n_rays) + 1] <= m_options.target_samples) ++n_rays;
+  marched.truncate(n_rays);
+  const std::vector<int64_t>& offsets = marched.offsets;
+  const int64_t ns = marched.n_samples();
+  std::vector<float> pos, sdir;
+  model.sample_inputs(marched, origins.data(), dirs.data(), &pos, &sdir);
+
+  // 3. In chunks of whole rays (about kChunkSamples samples each, which bounds the memory of the
+  //    forward contexts and keeps them in cache): field forward, composite, loss and its gradient,
+  //    composite backward, field backward adding into the gradient. The chunks' sum is the whole
+  //    batch's gradient.
+  constexpr int64_t kChunkSamples = int64_t(1) << 16;
+  if (ns > 0) std::fill(m_grads.begin(), m_grads.end(), 0.0f);
+  double loss = 0;
+  const float loss_scale = 2.0f / (3.0f * float(n_rays));  // d/dpred of the mean over rays and channels
+  std::vector<float> sigma, rgb, d_sigma, d_rgb, bg_flat, pred, d_pred;
+  std::vector<int64_t> chunk_offsets;
+  CompositeOptions copts;
+  copts.t_stop = m_options.transmittance_stop;
+  for (int r0 = 0; r0 < n_rays;) {
+    int r1 = r0 + 1;
+    while (r1 < n_rays && offsets[size_t(r1) + 1] - offsets[size_t(r0)] <= kChunkSamples) ++r1;
+    const int nr = r1 - r0;
+    const int64_t s0 = offsets[size_t(r0)], cs = offsets[size_t(r1)] - s0;
+    chunk_offsets.resize(size_t(nr) + 1);
+    for (int k = 0; k <= nr; ++k) chunk_offsets[size_t(k)] = offsets[size_t(r0 + k)] - s0;
+    sigma.resize(size_t(cs));
+    rgb.resize(size_t(cs) * 3);
+    d_sigma.resize(size_t(cs));
+    d_rgb.resize(size_t(cs) * 3);
+    bg_flat.resize(size_t(nr) * 3);
+    pred.resize(size_t(nr) * 3);
+    d_pred.resize(size_t(nr) * 3);
+    for (int k = 0; k < nr; ++k)
+      for (int c = 0; c < 3; ++c) bg_flat[size_t(k) * 3 + c] = background[size_t(r0 + k)][c];
+    const float* cpos = pos.data() + s0 * 3;
+    const float* cdir = sdir.data() + s0 * 3;
+    std::unique_ptr<FieldContext> ctx;
+    if (cs > 0) ctx = model.field().forward(cpos, cdir, cs, model.params().data(), sigma.data(), rgb.data(), true);
+    const PackedSamples packed{nr, chunk_offsets.data(), marched.t0.data() + s0, marched.t1.data() + s0};
+    copts.background_per_ray = bg_flat.data();
+    CompositeOutputs couts;
+    couts.rgb = pred.data();
+    composite_forward(packed, sigma.data(), rgb.data(), copts, couts);
+    for (int k = 0; k < nr; ++k)
+      for (int c = 0; c < 3; ++c) {
+        const float diff = pred[size_t(k) * 3 + c] - target[size_t(r0 + k)][c];
+        loss += double(diff) * diff;
+        d_pred[size_t(k) * 3 + c] = loss_scale * diff;
+      }
+    if (cs > 0) {
+      composite_backward(packed, sigma.data(), rgb.data(), copts, d_pred.data(), nullptr, nullptr, d_sigma.data(),
+                         d_rgb.data());
+      model.field().backward(ctx.get(), cpos, cdir, cs, model.params().data(), d_sigma.data(), d_rgb.data(),
+                             m_grads.data());
+    }
+    r0 = r1;
+  }
+  loss /= 3.0 * n_rays;
+
+  stats.rays = n_rays;
+  stats.samples = ns;
+  stats.loss = loss;
+  stats.psnr = psnr_from_mse(loss);
+
+  // 4. One optimiser step, skipped when the loss or any gradient is non-finite (Adam refuses
+  //    those) or when no ray hit the scene box.
+  bool applied = false;
+  if (ns > 0 && std::isfinite(loss)) applied = m_adam->step(model.params().data(), m_grads.data());
+  if (!applied) {
+    ++m_skipped;
+    stats.skipped = true;
+  }
+  ++m_step;
+
+  // 5. Batch sizing and the occupancy grid.
+  m_samples_per_ray = 0.8 * m_samples_per_ray + 0.2 * std::max(1.0, marched_per_ray);
+  if (m_step % m_options.occupancy_every == 0) {
+    const float fraction = m_step < m_options.occupancy_warmup ? 1.0f : 0.25f;
+    model.update_grid(mix(step_seed, 0xC0FFEE), m_options.occupancy_decay, fraction);
+  }
+  stats.step = m_step;
+  stats.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
+  return stats;
+}
+
+StepStats Trainer::step_hierarchical() {
+  const auto t_start = std::chrono::steady_clock::now();
+  StepStats stats;
+  NerfModel& model = *m_model;
+  const Field& field = model.field();
+  const FieldSampling& fs = model.sampling();
+  const int n_rays = int(std::clamp<int64_t>(m_options.target_samples / (fs.n_coarse + fs.n_fine), 1,
+                                             std::max(1, m_options.hierarchical_max_rays)));
+  const uint64_t step_seed = mix(m_options.seed, uint64_t(m_step));
+  const TrainingRays rays = sample_training_rays(*m_dataset, m_options, n_rays, step_seed);
+  const SampleBuffer coarse_all = model.coarse_samples(rays.origins.data(), rays.dirs.data(), n_rays,
+                                                       float(m_dataset->near), true, mix(step_seed, 0xC0A25Eull));
+
+  // In chunks of whole rays (about kChunkEvaluations network evaluations each: the fine pass's
+  // forward context is ~13 kB per sample at the default width): coarse forward, composite,
+  // loss, backward into the coarse copy's gradient; fine samples from the coarse weights (no
+  // gradient flows through their placement, as in the paper); fine forward, composite, loss,
+  // backward into the field's gradient.
+  constexpr int kChunkEvaluations = 1 << 13;
+  const int chunk_rays = std::max(1, kChunkEvaluations / fs.evaluations_per_ray());
+  std::fill(m_grads.begin(), m_grads.end(), 0.0f);
+  float* grads_fine = m_grads.data();
+  float* grads_coarse = m_grads.data() + field.n_params();
+  const float loss_scale = 2.0f / (3.0f * float(n_rays));  // d/dpred of the mean over rays and channels
+  double loss_coarse = 0, loss_fine = 0;
+  int64_t n_evaluations = 0;
+  CompositeOptions copts;
+  copts.t_stop = m_options.transmittance_stop;
+  std::vector<float> pos, sdir, sigma, rgb, d_sigma, d_rgb, weights, bg_flat, pred, d_pred;
+  // The pass of one network over `s` (rays r0 ..): forward, composite, loss (added to *loss),
+  // backward (added to d_params). Writes the composited weights when asked.
+  auto pass = [&](const SampleBuffer& s, int r0, const float* params, float* d_params, double* loss, float* w_out) {
+    const int64_t nr = s.n_rays(), ns = s.n_samples();
+    model.sample_inputs(s, rays.origins.data() + r0, rays.dirs.data() + r0, &pos, &sdir);
+    sigma.resize(size_t(ns));
+    rgb.resize(size_t(ns) * 3);
+    d_sigma.resize(size_t(ns));
+    d_rgb.resize(size_t(ns) * 3);
+    std::unique_ptr<FieldContext> ctx;
+    if (ns > 0) ctx = field.forward(pos.data(), sdir.data(), ns, params, sigma.data(), rgb.data(), true);
+    CompositeOutputs couts;
+    couts.rgb = pred.data();
+    couts.weights = w_out;
+    composite_forward(s.view(), sigma.data(), rgb.data(), copts, couts);
+    for (int64_t k = 0; k < nr; ++k)
+      for (int c = 0; c < 3; ++c) {
+        const float diff = pred[size_t(k) * 3 + c] - rays.target[size_t(r0 + k)][c];
+        *loss += double(diff) * diff;
+        d_pred[size_t(k) * 3 + c] = loss_scale * diff;
+      }
+    if (ns > 0) {
+      composite_backward(s.view(), sigma.data(), rgb.data(), copts, d_pred.data(), nullptr, nullptr, d_sigma.data(),
+                         d_rgb.data());
+      field.backward(ctx.get(), pos.data(), sdir.data(), ns, params, d_sigma.data(), d_rgb.data(), d_params);
+    }
+    n_evaluations += ns;
+  };
+  for (int r0 = 0; r0 < n_rays; r0 += chunk_rays) {
+    const int r1 = std::min(n_rays, r0 + chunk_rays), nr = r1 - r0;
+    // This chunk's coarse samples as their own buffer (offsets from 0).
+    SampleBuffer coarse;
+    const int64_t s0 = coarse_all.offsets[size_t(r0)], s1 = coarse_all.offsets[size_t(r1)];
+    coarse.offsets.resize(size_t(nr) + 1);
+    for (int k = 0; k <= nr; ++k) coarse.offsets[size_t(k)] = coarse_all.offsets[size_t(r0 + k)] - s0;
+    coarse.t0.assign(coarse_all.t0.begin() + s0, coarse_all.t0.begin() + s1);
+    coarse.t1.assign(coarse_all.t1.begin() + s0, coarse_all.t1.begin() + s1);
+    coarse.t.assign(coarse_all.t.begin() + s0, coarse_all.t.begin() + s1);
+    bg_flat.resize(size_t(nr) * 3);
+    for (int k = 0; k < nr; ++k)
+      for (int c = 0; c < 3; ++c) bg_flat[size_t(k) * 3 + c] = rays.background[size_t(r0 + k)][c];
+    copts.background_per_ray = bg_flat.data();
+    pred.resize(size_t(nr) * 3);
+    d_pred.resize(size_t(nr) * 3);
+    weights.resize(size_t(coarse.n_samples()));
+    pass(coarse, r0, model.coarse_params(), grads_coarse, &loss_coarse, weights.data());
+    const SampleBuffer fine =
+        model.fine_samples(coarse, weights.data(), true, mix(step_seed ^ 0xF12Eull, uint64_t(r0)));
+    pass(fine, r0, model.params().data(), grads_fine, &loss_fine, nullptr);
+  }
+  loss_coarse /= 3.0 * n_rays;
+  loss_fine /= 3.0 * n_rays;
+
+  // The fine render is the model's image: its error is what the step reports.
+  stats.rays = n_rays;
+  stats.samples = n_evaluations;
+  stats.loss = loss_fine;
+  stats.psnr = psnr_from_mse(loss_fine);
+  bool applied = false;
+  if (n_evaluations > 0 && std::isfinite(loss_coarse + loss_fine))
+    applied = m_adam->step(model.params().data(), m_grads.data());
+  if (!applied) {
+    ++m_skipped;
+    stats.skipped = true;
+  }
+  ++m_step;
+  m_samples_per_ray = double(n_evaluations) / n_rays;
+  stats.step = m_step;
+  stats.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
+  return stats;
+}
+
+}  // namespace pleno

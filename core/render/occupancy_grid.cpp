@@ -1,0 +1,232 @@
+#include "core/render/occupancy_grid.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <random>
+
+#include "core/util/error.h"
+#include "core/util/thread_pool.h"
+
+namespace pleno {
+
+OccupancyGrid::OccupancyGrid(int resolution, int cascades) : m_res(resolution), m_cascades(cascades) {
+  if (resolution < 1 || resolution > 1024) throw Error(error_text("", "occupancy.resolution", "expected 1..1024"));
+  if (cascades < 1 || cascades > 8) throw Error(error_text("", "occupancy.cascades", "expected 1..8"));
+  if (cascades > 1 && resolution % 4 != 0)
+    throw Error(error_text("", "occupancy.resolution", "expected a multiple of 4 with several cascades"));
+  m_values.assign(size_t(cell_count()), 0.0f);
+  m_bits.assign(size_t((cell_count() + 63) / 64), 0);
+  fill(true);
+}
+
+void OccupancyGrid::fill(bool occupied) {
+  std::fill(m_bits.begin(), m_bits.end(), occupied ? ~uint64_t(0) : 0);
+  rebuild_blocks();
+}
+
+void OccupancyGrid::rebuild_blocks() {
+  if (!blocks_align()) return;
+  const int r = m_res / kBlock;
+  m_blocks.assign(size_t(cell_count() / (kBlock * kBlock * kBlock)), 0);
+  for (int c = 0; c < m_cascades; ++c)
+    for (int z = 0; z < m_res; ++z)
+      for (int y = 0; y < m_res; ++y)
+        for (int x = 0; x < m_res; ++x)
+          if (occupied_cell(x, y, z, c))
+            m_blocks[size_t(((int64_t(c) * r + z / kBlock) * r + y / kBlock) * r + x / kBlock)] = 1;
+}
+
+void OccupancyGrid::set_state(std::vector<float> values, int updates) {
+  if (int64_t(values.size()) != cell_count())
+    throw Error(error_text("", "occupancy", "holds " + std::to_string(values.size()) + " values; expected " +
+                                               std::to_string(cell_count()) + " (" + std::to_string(m_cascades) +
+                                               " cascades of " + std::to_string(m_res) + "^3)"));
+  m_values = std::move(values);
+  m_updates = updates;
+  if (m_updates > 0)
+    rebuild_bits();
+  else
+    fill(true);
+}
+
+bool OccupancyGrid::hidden(int x, int y, int z, int c) const {
+  if (c + 1 >= m_cascades) return false;
+  auto inner = [&](int v) { return 4 * v >= m_res && 4 * (v + 1) <= 3 * m_res; };
+  return inner(x) && inner(y) && inner(z);
+}
+
+int OccupancyGrid::cascade_of(float x, float y, float z) const {
+  const float m = 2.0f * std::max({std::fabs(x - 0.5f), std::fabs(y - 0.5f), std::fabs(z - 0.5f)});
+  int k = 0;
+  float side = 0.5f;  // side of cascade k + 1
+  while (k + 1 < m_cascades && m < side) {
+    ++k;
+    side *= 0.5f;
+  }
+  return k;
+}
+
+void OccupancyGrid::cell_of(float x, float y, float z, int c, int* cell) const {
+  const float p[3] = {x, y, z};
+  if (c == 0) {
+    for (int a = 0; a < 3; ++a) cell[a] = std::clamp(int(p[a] * float(m_res)), 0, m_res - 1);
+    return;
+  }
+  const float scale = float(1 << c) * float(m_res);
+  for (int a = 0; a < 3; ++a) cell[a] = std::clamp(int(std::floor((p[a] - 0.5f) * scale + 0.5f * m_res)), 0, m_res - 1);
+}
+
+void OccupancyGrid::update(const DensityFn& density, float step, uint64_t seed, float decay, float fraction) {
+  const int64_t n = cell_count();
+  // Which cells get a fresh density sample this time: all used cells, or a deterministic
+  // random subset of them.
+  std::vector<int64_t> cells;
+  std::mt19937_64 pick(seed ^ 0x9E3779B97F4A7C15ull);
+  std::uniform_real_distribution<float> u01(0.0f, 1.0f);
+  cells.reserve(size_t(fraction >= 1.0f ? n : n * fraction * 1.1 + 64));
+  for (int64_t i = 0; i < n; ++i) {
+    if (hidden(i)) continue;
+    if (fraction >= 1.0f || u01(pick) < fraction) cells.push_back(i);
+  }
+  std::vector<float> fresh(size_t(n), 0.0f);
+  // Evaluated in chunks so the callback sees batches big enough to parallelise.
+  const int64_t chunk = int64_t(1) << 16;
+  const int64_t m = int64_t(cells.size());
+  std::vector<float> pos(static_cast<size_t>(chunk) * 3), sigma(static_cast<size_t>(chunk));
+  for (int64_t begin = 0; begin < m; begin += chunk) {
+    const int64_t count = std::min(chunk, m - begin);
+    std::mt19937 rng(static_cast<uint32_t>(seed * 2654435761u + uint64_t(begin / chunk)));
+    std::uniform_real_distribution<float> u(0.0f, 1.0f);
+    for (int64_t k = 0; k < count; ++k) {
+      int c, x, y, z;
+      coords(cells[size_t(begin + k)], &c, &x, &y, &z);
+      // Cell-local point in cascade c, mapped into the box: 0.5 + (q - 0.5) * 2^-c.
+      const float inv = 1.0f / (float(m_res) * float(1 << c)), half = 0.5f - 0.5f / float(1 << c);
+      pos[k * 3 + 0] = half + (x + u(rng)) * inv;
+      pos[k * 3 + 1] = half + (y + u(rng)) * inv;
+      pos[k * 3 + 2] = half + (z + u(rng)) * inv;
+    }
+    density(pos.data(), count, sigma.data());
+    for (int64_t k = 0; k < count; ++k) {
+      float s = sigma[k];
+      if (!std::isfinite(s) || s < 0) s = s > 0 ? 1e30f : 0.0f;
+      fresh[size_t(cells[size_t(begin + k)])] = std::min(s * step, 1e6f);
+    }
+  }
+  for (int64_t i = 0; i < n; ++i) m_values[size_t(i)] = std::max(m_values[size_t(i)] * decay, fresh[size_t(i)]);
+  ++m_updates;
+  rebuild_bits();
+}
+
+void OccupancyGrid::rebuild_bits() {
+  double sum = 0;
+  int64_t n_used = 0;
+  for (int64_t i = 0; i < cell_count(); ++i)
+    if (m_cascades == 1 || !hidden(i)) {
+      sum += m_values[size_t(i)];
+      ++n_used;
+    }
+  const double mean = sum / double(std::max<int64_t>(1, n_used));
+  m_threshold = static_cast<float>(std::min<double>(kMaxThreshold, mean));
+  std::fill(m_bits.begin(), m_bits.end(), 0);
+  bool any = false;
+  for (int64_t i = 0; i < cell_count(); ++i)
+    if (m_values[size_t(i)] > m_threshold && (m_cascades == 1 || !hidden(i))) {
+      m_bits[size_t(i >> 6)] |= uint64_t(1) << (i & 63);
+      any = true;
+    }
+  // A grid whose every value equals the mean (e.g. all zero) would be empty: keep it all
+  // occupied instead, so training can never lock itself out of the scene.
+  if (!any) {
+    fill(true);
+    return;
+  }
+  rebuild_blocks();
+}
+
+bool OccupancyGrid::occupied(float x, float y, float z) const {
+  if (!(x >= 0 && x < 1 && y >= 0 && y < 1 && z >= 0 && z < 1)) return false;
+  const int c = cascade_of(x, y, z);
+  int cell[3];
+  cell_of(x, y, z, c, cell);
+  return occupied_cell(cell[0], cell[1], cell[2], c);
+}
+
+double OccupancyGrid::occupied_fraction() const {
+  if (m_cascades == 1) {
+    int64_t c = 0;
+    for (uint64_t b : m_bits) c += __builtin_popcountll(b);
+    // Bits past cell_count() in the last word are never set by rebuild_bits but are by fill().
+    c = std::min(c, cell_count());
+    return double(c) / double(cell_count());
+  }
+  double volume = 0;
+  for (int c = 0; c < m_cascades; ++c) {
+    const double cell_volume = std::pow(1.0 / (double(m_res) * double(1 << c)), 3);
+    for (int z = 0; z < m_res; ++z)
+      for (int y = 0; y < m_res; ++y)
+        for (int x = 0; x < m_res; ++x)
+          if (occupied_cell(x, y, z, c) && !hidden(x, y, z, c)) volume += cell_volume;
+  }
+  return volume;
+}
+
+int OccupancyGrid::march(const float o[3], const float d[3], float t0, float t1, float dt, float jitter,
+                         int max_samples, float* t_out, float cone) const {
+  int count = 0;
+  if (!(t1 > t0) || !(dt > 0)) return 0;
+  // Step at t: fixed, or cone stepping outside the innermost cascade.
+  auto step_at = [&](float t) {
+    if (cone <= 0.0f) return dt;
+    const int k = cascade_of(o[0] + t * d[0], o[1] + t * d[1], o[2] + t * d[2]);
+    if (k + 1 >= m_cascades) return dt;
+    return std::clamp(t * cone, dt, dt * float(1 << (m_cascades - 1 - k)));
+  };
+  float t = t0 + jitter * step_at(t0);
+  while (t < t1 && count < max_samples) {
+    const float h = step_at(t);
+    const float tm = t + 0.5f * h;
+    const float p[3] = {o[0] + tm * d[0], o[1] + tm * d[1], o[2] + tm * d[2]};
+    const int k = m_cascades == 1 ? 0 : cascade_of(p[0], p[1], p[2]);
+    int c[3];
+    cell_of(p[0], p[1], p[2], k, c);
+    if (occupied_cell(c[0], c[1], c[2], k)) {
+      t_out[2 * count] = t;
+      t_out[2 * count + 1] = std::min(t + h, t1);
+      ++count;
+      t += h;
+      continue;
+    }
+    if (hidden(c[0], c[1], c[2], k)) {
+      // A midpoint on a cascade's boundary rounded into the cell under the finer cascade: this
+      // sample is empty, the next is in the finer cascade (jumping this coarse cell would skip
+      // the finer cascade's first cells).
+      t += h;
+      continue;
+    }
+    // Where the ray leaves this cell, or its whole block when the block is empty (faces of
+    // cascade k's cells in box units; blocks are either hidden or not as a whole).
+    const int span = occupied_block(c[0], c[1], c[2], k) ? 1 : kBlock;
+    const float cells = float(m_res) * float(1 << k), lo = 0.5f - 0.5f / float(1 << k);
+    float t_exit = std::numeric_limits<float>::infinity();
+    for (int a = 0; a < 3; ++a) {
+      const int first = c[a] / span * span;  // the lowest cell of the span along this axis
+      if (d[a] > 0)
+        t_exit = std::min(t_exit, tm + (lo + float(first + span) / cells - p[a]) / d[a]);
+      else if (d[a] < 0)
+        t_exit = std::min(t_exit, tm + (lo + float(first) / cells - p[a]) / d[a]);
+    }
+    if (!std::isfinite(t_exit)) break;
+    if (cone <= 0.0f) {
+      // Stay on the step lattice t0 + jitter*dt + k*dt.
+      const float steps = std::ceil((t_exit - 0.5f * dt - t) / dt);
+      t += std::max(1.0f, steps) * dt;
+    } else {
+      t = std::max(t_exit, t + 1e-3f * h);
+    }
+  }
+  return count;
+}
+
+}  // namespace pleno

@@ -1,0 +1,162 @@
+// Training end to end on a small built-in scene: deterministic, learns, snapshots round-trip.
+#include "core/nerf/trainer.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <filesystem>
+
+#include "core/data/dataset_io.h"
+#include "core/util/error.h"
+#include "core/nerf/evaluate.h"
+#include "core/camera/rays.h"
+#include "core/nerf/snapshot.h"
+#include "core/util/thread_pool.h"
+
+namespace pleno {
+namespace {
+
+std::shared_ptr<const Dataset> small_scene() {
+  static std::shared_ptr<const Dataset> data =
+      std::make_shared<const Dataset>(load_dataset("builtin:default?size=32&views=24&test_views=4&supersample=2"));
+  return data;
+}
+
+TrainerOptions small_options() {
+  TrainerOptions o;
+  o.target_samples = 1 << 13;
+  o.occupancy_resolution = 32;
+  // A smaller hash table keeps the test fast; the recipe is otherwise the default.
+  o.field_overrides = {{"grid", {{"log2_hashmap_size", 15}, {"n_levels", 8}, {"finest_resolution", 256}}}};
+  o.seed = 3;
+  return o;
+}
+
+TEST(Trainer, LearnsTheBuiltinScene) {
+  Trainer t(small_scene(), small_options());
+  double first = 0, last = 0;
+  for (int i = 0; i < 300; ++i) {
+    StepStats s = t.step();
+    ASSERT_TRUE(std::isfinite(s.loss));
+    if (i < 10) first += s.loss / 10;
+    if (i >= 290) last += s.loss / 10;
+  }
+  EXPECT_LT(last, 0.35 * first);
+  EvalResult er = evaluate(t.model(), *small_scene(), small_scene()->test);
+  // Stated target for this configuration (measured ~24 dB); a broken gradient stays near 10 dB.
+  EXPECT_GT(er.mean_psnr, 18.0) << "test PSNR after 300 steps";
+  EXPECT_EQ(t.skipped_steps(), 0);
+  // The grid has learnt where the empty space is.
+  EXPECT_LT(t.model().grid().occupied_fraction(), 0.6);
+}
+
+TEST(Trainer, SameSeedSameParameters) {
+  Trainer a(small_scene(), small_options()), b(small_scene(), small_options());
+  for (int i = 0; i < 20; ++i) {
+    a.step();
+    b.step();
+  }
+  EXPECT_EQ(a.model().params(), b.model().params());
+}
+
+TEST(Trainer, SnapshotRendersIdenticallyAndResumes) {
+  Trainer t(small_scene(), small_options());
+  for (int i = 0; i < 40; ++i) t.step();
+  Snapshot snap = t.snapshot();
+  std::vector<uint8_t> bytes = serialize_snapshot(snap);
+  Snapshot back = parse_snapshot(bytes.data(), bytes.size(), "mem");
+  std::unique_ptr<NerfModel> m = model_from_snapshot(back);
+  const View& v = small_scene()->test[0];
+  RenderedImage a = t.model().render(v.intrinsics, v.c2w), b = m->render(v.intrinsics, v.c2w);
+  EXPECT_EQ(a.rgb.data, b.rgb.data);
+  EXPECT_EQ(a.depth, b.depth);
+  // Resuming continues exactly where the original goes.
+  Trainer resumed(small_scene(), back);
+  EXPECT_EQ(resumed.steps(), 40);
+  t.step();
+  resumed.step();
+  EXPECT_EQ(t.model().params(), resumed.model().params());
+}
+
+// Rendering stops marching a ray once it is opaque: the image is the one compositing every
+// marched sample of every whole ray gives (composite_forward stops at the same sample), for
+// fewer field evaluations.
+TEST(Trainer, RenderWithEarlyTerminationEqualsWholeRays) {
+  Trainer t(small_scene(), small_options());
+  for (int i = 0; i < 200; ++i) t.step();
+  const NerfModel& model = t.model();
+  const View& v = small_scene()->test[1];
+  for (int max_samples : {1024, 3}) {
+    SCOPED_TRACE(max_samples);
+    RenderOptions ro;
+    ro.rays_per_batch = 97;                // many batches, and rounds of a few rays
+    ro.max_samples_per_ray = max_samples;  // 3: fewer than a round's minimum steps
+    const RenderedImage img = model.render(v.intrinsics, v.c2w, ro);
+
+    const int w = v.intrinsics.width, n = w * v.intrinsics.height;
+    std::vector<Eigen::Vector3f> origins(n), dirs(n);
+    for (int p = 0; p < n; ++p) {
+      const Ray r = pixel_center_ray(v.intrinsics, v.c2w, p % w, p / w);
+      origins[p] = r.origin;
+      dirs[p] = r.direction;
+    }
+    const MarchedRays m = model.march_rays(origins.data(), dirs.data(), nullptr, n, 0.0f, ro.max_samples_per_ray);
+    std::vector<float> pos, sample_dirs;
+    model.sample_inputs(m, origins.data(), dirs.data(), &pos, &sample_dirs);
+    std::vector<float> sigma(m.n_samples()), rgb(m.n_samples() * 3);
+    model.field().forward(pos.data(), sample_dirs.data(), m.n_samples(), model.params().data(), sigma.data(),
+                          rgb.data(), false);
+    CompositeOptions co;
+    co.t_stop = ro.transmittance_stop;
+    co.background = ro.background;
+    const CompositeResult ref =
+        composite(PackedSamples{n, m.offsets.data(), m.t0.data(), m.t1.data()}, sigma.data(), rgb.data(), co);
+    double evaluated = 0;
+    int opaque = 0;
+    for (int p = 0; p < n; ++p) {
+      for (int c = 0; c < 3; ++c) ASSERT_NEAR(img.rgb.data[p * 3 + c], ref.rgb[p * 3 + c], 1e-5) << "pixel " << p;
+      ASSERT_NEAR(img.opacity[p], ref.opacity[p], 1e-5) << "pixel " << p;
+      if (ref.opacity[p] > 0.5f) {
+        ASSERT_NEAR(img.depth[p], ref.depth[p] / ref.opacity[p], 1e-4) << "pixel " << p;
+      }
+      // Every sample that counted was evaluated, and no sample the whole ray lacks.
+      ASSERT_GE(img.samples[p], ref.n_composited[p]) << "pixel " << p;
+      ASSERT_LE(img.samples[p], m.count(p)) << "pixel " << p;
+      evaluated += img.samples[p];
+      opaque += ref.opacity[p] > 0.999f;
+    }
+    if (max_samples < 1024) continue;
+    ASSERT_GT(opaque, n / 20) << "the test view should see opaque surfaces";
+    // Measured 80k of 90k after 200 steps of this small scene (59 opaque pixels); 35-45% fewer on
+    // trained lego.
+    EXPECT_LT(evaluated, 0.95 * double(m.n_samples())) << "opaque rays should stop early";
+  }
+}
+
+TEST(Trainer, SnapshotWithOtherParameterCountIsRefused) {
+  Trainer t(small_scene(), small_options());
+  Snapshot snap = t.snapshot();
+  snap.params.pop_back();
+  EXPECT_THROW(model_from_snapshot(snap), Error);
+}
+
+TEST(Trainer, BatchWhereEveryRayMissesTakesNoStep) {
+  // Cameras looking away from the box: no ray enters it.
+  auto data = std::make_shared<Dataset>(*small_scene());
+  for (auto& v : data->train) {
+    Pose p = v.c2w;
+    p.col(2) = -p.col(2);  // flip the viewing direction (camera now looks away from the scene)
+    p.col(0) = -p.col(0);
+    v.c2w = p;
+  }
+  Trainer t(data, small_options());
+  const std::vector<float> before = t.model().params();
+  StepStats s = t.step();
+  EXPECT_TRUE(std::isfinite(s.loss));
+  EXPECT_EQ(s.samples, 0);
+  EXPECT_TRUE(s.skipped);
+  EXPECT_EQ(t.model().params(), before);
+}
+
+}  // namespace
+}  // namespace pleno

@@ -1,0 +1,175 @@
+#include "core/nn/optimizer.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstring>
+#include <limits>
+#include <random>
+
+#include "core/util/error.h"
+#include "core/util/thread_pool.h"
+
+namespace pleno {
+namespace {
+
+TEST(Adam, FirstTwoStepsMatchHandComputation) {
+  AdamConfig c;
+  c.lr = 0.1f;
+  c.beta1 = 0.9f;
+  c.beta2 = 0.99f;
+  c.eps = 1e-8f;
+  Adam adam(2, {}, c);
+  std::vector<float> p = {1.0f, -2.0f};
+  std::vector<float> g1 = {0.5f, -4.0f}, g2 = {-1.0f, 2.0f};
+  ASSERT_TRUE(adam.step(p.data(), g1.data()));
+  // Step 1: m_hat = g, v_hat = g^2 -> p -= lr * sign(g) (up to eps).
+  EXPECT_NEAR(p[0], 1.0 - 0.1, 1e-6);
+  EXPECT_NEAR(p[1], -2.0 + 0.1, 1e-6);
+  ASSERT_TRUE(adam.step(p.data(), g2.data()));
+  for (int i = 0; i < 2; ++i) {
+    const double m = 0.9 * (0.1 * g1[i]) + 0.1 * g2[i];
+    const double v = 0.99 * (0.01 * g1[i] * g1[i]) + 0.01 * g2[i] * g2[i];
+    const double mh = m / (1 - 0.81), vh = v / (1 - 0.9801);
+    const double p1 = (i == 0 ? 0.9 : -1.9);
+    EXPECT_NEAR(p[i], p1 - 0.1 * mh / (std::sqrt(vh) + 1e-8), 1e-6) << i;
+  }
+  EXPECT_EQ(adam.steps(), 2);
+}
+
+TEST(Adam, WeightDecayOnlyOnDecayGroups) {
+  AdamConfig c;
+  c.lr = 0.01f;
+  c.weight_decay = 0.5f;
+  Adam adam(4, {ParamGroup{0, 2, true, false, "w"}, ParamGroup{2, 2, false, false, "b"}}, c);
+  std::vector<float> p = {1, 1, 1, 1}, g = {0, 0, 0, 0};
+  adam.step(p.data(), g.data());
+  // Decayed entries see g = 0.5 * p > 0 and move down by lr; the others have zero gradient and
+  // (dense group) m = v = 0 -> no move.
+  EXPECT_NEAR(p[0], 0.99f, 1e-6);
+  EXPECT_NEAR(p[1], 0.99f, 1e-6);
+  EXPECT_EQ(p[2], 1.0f);
+  EXPECT_EQ(p[3], 1.0f);
+}
+
+TEST(Adam, SparseGroupSkipsZeroGradientEntriesAndKeepsOwnStepCount) {
+  AdamConfig c;
+  c.lr = 0.1f;
+  c.eps = 1e-12f;
+  Adam adam(3, {ParamGroup{0, 2, false, true, "table"}}, c);
+  std::vector<float> p = {0, 0, 0};
+  std::vector<float> g_a = {1.0f, 0.0f, 1.0f};
+  for (int k = 0; k < 5; ++k) ASSERT_TRUE(adam.step(p.data(), g_a.data()));
+  EXPECT_EQ(p[1], 0.0f);  // never touched: unchanged
+  EXPECT_EQ(adam.first_moment()[1], 0.0f);
+  EXPECT_EQ(adam.second_moment()[1], 0.0f);
+  EXPECT_EQ(adam.sparse_entry_steps()[0], 5u);
+  EXPECT_EQ(adam.sparse_entry_steps()[1], 0u);
+  // Dense entry 2 with zero gradient keeps decaying its moments and moving.
+  std::vector<float> g_b = {0.0f, 1.0f, 0.0f};
+  const float p0 = p[0], m0 = adam.first_moment()[0], v0 = adam.second_moment()[0];
+  const float p2 = p[2], m2 = adam.first_moment()[2];
+  ASSERT_TRUE(adam.step(p.data(), g_b.data()));
+  EXPECT_EQ(p[0], p0);
+  EXPECT_EQ(adam.first_moment()[0], m0);
+  EXPECT_EQ(adam.second_moment()[0], v0);
+  EXPECT_NE(p[2], p2);
+  EXPECT_NEAR(adam.first_moment()[2], 0.9f * m2, 1e-7);
+  // Entry 1's first update uses ITS step 1: exactly lr * sign(g).
+  EXPECT_NEAR(p[1], -0.1f, 1e-6);
+  EXPECT_EQ(adam.sparse_entry_steps()[1], 1u);
+}
+
+TEST(Adam, NonFiniteGradientSkipsTheWholeStep) {
+  Adam adam(3, {}, AdamConfig{});
+  std::vector<float> p = {1, 2, 3};
+  std::vector<float> good = {1, 1, 1};
+  ASSERT_TRUE(adam.step(p.data(), good.data()));
+  const std::vector<float> p_before = p, m_before = adam.first_moment(), v_before = adam.second_moment();
+  for (float badv : {std::numeric_limits<float>::quiet_NaN(), std::numeric_limits<float>::infinity(),
+                     -std::numeric_limits<float>::infinity()}) {
+    std::vector<float> bad = {1, badv, 1};
+    EXPECT_FALSE(adam.step(p.data(), bad.data()));
+  }
+  EXPECT_EQ(p, p_before);
+  EXPECT_EQ(adam.first_moment(), m_before);
+  EXPECT_EQ(adam.second_moment(), v_before);
+  EXPECT_EQ(adam.steps(), 1);
+  EXPECT_EQ(adam.skipped_steps(), 3);
+  EXPECT_TRUE(adam.step(p.data(), good.data()));
+  EXPECT_EQ(adam.steps(), 2);
+}
+
+TEST(Adam, BitIdenticalForAnyThreadCountOnLargeVectors) {
+  const size_t n = 200000;
+  std::vector<float> result[3];
+  int k = 0;
+  for (int threads : {1, 2, 3}) {
+    ThreadPool::set_global_threads(threads);
+    Adam adam(n, {ParamGroup{0, n / 2, true, false, "w"}, ParamGroup{n / 2, n / 2, false, true, "t"}},
+              AdamConfig{});
+    std::vector<float> p(n, 0.5f), g(n);
+    std::mt19937 rng(4);
+    std::uniform_real_distribution<float> u(-1, 1);
+    for (int s = 0; s < 3; ++s) {
+      for (size_t i = 0; i < n; ++i) g[i] = (i % 3 == 0) ? 0.0f : u(rng);
+      adam.step(p.data(), g.data());
+    }
+    result[k++] = p;
+  }
+  ThreadPool::set_global_threads(0);
+  EXPECT_EQ(0, std::memcmp(result[0].data(), result[1].data(), n * sizeof(float)));
+  EXPECT_EQ(0, std::memcmp(result[0].data(), result[2].data(), n * sizeof(float)));
+}
+
+TEST(LrSchedule, ConstantStepExponential) {
+  LrSchedule s;
+  EXPECT_EQ(s.factor(12345), 1.0);
+  s.type = LrScheduleType::kStep;
+  s.interval = 100;
+  s.gamma = 0.5;
+  EXPECT_EQ(s.factor(0), 1.0);
+  EXPECT_EQ(s.factor(99), 1.0);
+  EXPECT_EQ(s.factor(100), 0.5);
+  EXPECT_EQ(s.factor(250), 0.25);
+  s.start = 50;
+  EXPECT_EQ(s.factor(149), 1.0);
+  EXPECT_EQ(s.factor(150), 0.5);
+  s.type = LrScheduleType::kExponential;
+  s.start = 0;
+  EXPECT_NEAR(s.factor(50), std::sqrt(0.5), 1e-12);
+  EXPECT_NEAR(s.factor(200), 0.25, 1e-12);
+}
+
+TEST(Adam, ScheduleScalesTheStep) {
+  AdamConfig c;
+  c.lr = 0.1f;
+  c.schedule.type = LrScheduleType::kStep;
+  c.schedule.interval = 1;
+  c.schedule.gamma = 0.5;
+  Adam adam(1, {}, c);
+  EXPECT_NEAR(adam.learning_rate(), 0.1, 1e-7);
+  std::vector<float> p = {0}, g = {1};
+  adam.step(p.data(), g.data());  // lr 0.1, update = lr
+  EXPECT_NEAR(p[0], -0.1f, 1e-6);
+  EXPECT_NEAR(adam.learning_rate(), 0.05, 1e-7);
+  adam.step(p.data(), g.data());  // constant gradient: m_hat = v_hat^0.5 = 1 -> update = lr
+  EXPECT_NEAR(p[0], -0.15f, 1e-6);
+}
+
+TEST(Adam, ConfigJsonRoundTripAndErrors) {
+  AdamConfig c = adam_config_from_json(
+      {{"lr", 0.02}, {"beta2", 0.999}, {"schedule", {{"type", "exponential"}, {"interval", 500}, {"gamma", 0.33}}}});
+  EXPECT_FLOAT_EQ(c.lr, 0.02f);
+  EXPECT_FLOAT_EQ(c.beta2, 0.999f);
+  EXPECT_FLOAT_EQ(c.eps, 1e-15f);
+  EXPECT_EQ(c.schedule.type, LrScheduleType::kExponential);
+  AdamConfig d = adam_config_from_json(to_json(c));
+  EXPECT_EQ(to_json(d), to_json(c));
+  EXPECT_THROW(adam_config_from_json({{"beta1", 1.0}}), Error);
+  EXPECT_THROW(adam_config_from_json({{"schedule", {{"type", "cosine"}}}}), Error);
+  EXPECT_THROW(Adam(4, {ParamGroup{0, 3, false, false, "a"}, ParamGroup{2, 2, false, false, "b"}}, AdamConfig{}), Error);
+}
+
+}  // namespace
+}  // namespace pleno

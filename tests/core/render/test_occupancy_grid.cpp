@@ -1,0 +1,224 @@
+#include "core/render/occupancy_grid.h"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <random>
+#include <vector>
+
+#include "core/util/error.h"
+
+namespace pleno {
+namespace {
+
+// A ball of density 100 at the centre of the box, radius 0.2.
+void ball(const float* p, int64_t n, float* sigma) {
+  for (int64_t i = 0; i < n; ++i) {
+    const float dx = p[3 * i] - 0.5f, dy = p[3 * i + 1] - 0.5f, dz = p[3 * i + 2] - 0.5f;
+    sigma[i] = dx * dx + dy * dy + dz * dz < 0.04f ? 100.0f : 0.0f;
+  }
+}
+
+TEST(OccupancyGrid, StartsFullAndLearnsABall) {
+  OccupancyGrid g(32);
+  EXPECT_DOUBLE_EQ(g.occupied_fraction(), 1.0);
+  g.update(ball, 0.01f, 1);
+  EXPECT_TRUE(g.occupied(0.5f, 0.5f, 0.5f));
+  EXPECT_FALSE(g.occupied(0.05f, 0.05f, 0.05f));
+  const double ball_fraction = 4.0 / 3.0 * M_PI * 0.008;
+  EXPECT_NEAR(g.occupied_fraction(), ball_fraction, 0.02);
+}
+
+TEST(OccupancyGrid, NeverCollapsesToEmpty) {
+  OccupancyGrid g(16);
+  g.update([](const float*, int64_t n, float* s) { std::fill(s, s + n, 0.0f); }, 0.01f, 1);
+  EXPECT_GT(g.occupied_fraction(), 0.0);
+  // A faint field (below the fixed threshold everywhere): the mean-based threshold keeps its
+  // densest cells.
+  g.update([](const float* p, int64_t n, float* s) {
+    for (int64_t i = 0; i < n; ++i) s[i] = p[3 * i] > 0.5f ? 1e-3f : 0.0f;
+  }, 0.01f, 2, 0.0f);
+  EXPECT_TRUE(g.occupied(0.9f, 0.5f, 0.5f));
+  EXPECT_FALSE(g.occupied(0.1f, 0.5f, 0.5f));
+}
+
+TEST(OccupancyGrid, MarchSkipsEmptySpaceButNotTheBall) {
+  OccupancyGrid g(64);
+  g.update(ball, 0.01f, 3);
+  const float o[3] = {0.0f, 0.5f, 0.5f}, d[3] = {1.0f, 0.0f, 0.0f};
+  std::vector<float> t(2 * 4096);
+  const float dt = 1.0f / 512;
+  int n = g.march(o, d, 0.0f, 1.0f, dt, 0.5f, 4096, t.data());
+  ASSERT_GT(n, 0);
+  // All samples inside the occupied span (ball: x in [0.3, 0.7], padded by a cell).
+  for (int i = 0; i < n; ++i) {
+    EXPECT_GT(t[2 * i], 0.3f - 2.0f / 64);
+    EXPECT_LT(t[2 * i + 1], 0.7f + 2.0f / 64);
+  }
+  // And the ball itself is covered continuously at the fixed step.
+  EXPECT_NEAR(n * dt, 0.4f, 3.0f / 64);
+  // Full grid marches the whole segment.
+  OccupancyGrid full(64);
+  EXPECT_EQ(full.march(o, d, 0.0f, 1.0f, dt, 0.0f, 4096, t.data()), 512);
+}
+
+TEST(OccupancyGrid, UpdateIsDeterministic) {
+  OccupancyGrid a(16), b(16);
+  a.update(ball, 0.01f, 7, 0.95f, 0.5f);
+  b.update(ball, 0.01f, 7, 0.95f, 0.5f);
+  EXPECT_EQ(a.values(), b.values());
+}
+
+
+// A small ball (radius 0.05 box units) at the centre: a 32^3 grid alone sees it in ~3 cells
+// across; with 3 cascades the innermost sees it at 4x finer cells.
+void small_ball(const float* p, int64_t n, float* sigma) {
+  for (int64_t i = 0; i < n; ++i) {
+    const float dx = p[3 * i] - 0.5f, dy = p[3 * i + 1] - 0.5f, dz = p[3 * i + 2] - 0.5f;
+    sigma[i] = dx * dx + dy * dy + dz * dz < 0.0025f ? 100.0f : 0.0f;
+  }
+}
+
+TEST(OccupancyGrid, CascadesLookUpTheFinestContainingLevel) {
+  OccupancyGrid g(32, 3);
+  EXPECT_EQ(g.cell_count(), 3 * 32 * 32 * 32);
+  EXPECT_EQ(g.cascade_of(0.5f, 0.5f, 0.5f), 2);
+  EXPECT_EQ(g.cascade_of(0.05f, 0.5f, 0.5f), 0);   // outside the middle half
+  EXPECT_EQ(g.cascade_of(0.3f, 0.5f, 0.5f), 1);    // inside [0.25, 0.75), outside [0.375, 0.625)
+  EXPECT_EQ(g.cascade_of(0.4f, 0.6f, 0.5f), 2);
+  EXPECT_DOUBLE_EQ(g.occupied_fraction(), 1.0);
+}
+
+TEST(OccupancyGrid, CascadesResolveASmallObjectFiner) {
+  const double truth = 4.0 / 3.0 * M_PI * 0.05 * 0.05 * 0.05;
+  OccupancyGrid single(32), cascaded(32, 3);
+  single.update(small_ball, 0.01f, 1);
+  cascaded.update(small_ball, 0.01f, 1);
+  EXPECT_TRUE(cascaded.occupied(0.5f, 0.5f, 0.5f));
+  EXPECT_FALSE(cascaded.occupied(0.58f, 0.5f, 0.5f));
+  EXPECT_FALSE(cascaded.occupied(0.1f, 0.9f, 0.5f));
+  const double err_single = std::fabs(single.occupied_fraction() - truth);
+  const double err_cascaded = std::fabs(cascaded.occupied_fraction() - truth);
+  EXPECT_LT(err_cascaded, 0.5 * err_single);
+  EXPECT_NEAR(cascaded.occupied_fraction(), truth, 0.6 * truth);
+}
+
+TEST(OccupancyGrid, ConeSteppingGrowsOutsideTheInnerCascadeOnly) {
+  OccupancyGrid g(32, 3);  // full: every cell occupied
+  const float o[3] = {-1.0f, 0.5f, 0.5f}, d[3] = {1.0f, 0.0f, 0.0f};
+  const float dt = 1.0f / 1024;
+  std::vector<float> t(2 * 8192);
+  const int n = g.march(o, d, 1.0f, 2.0f, dt, 0.0f, 8192, t.data(), 1.0f / 64);
+  ASSERT_GT(n, 0);
+  const int fixed = g.march(o, d, 1.0f, 2.0f, dt, 0.0f, 8192, t.data() + 0, 0.0f);
+  EXPECT_EQ(fixed, 1024);
+  const int n2 = g.march(o, d, 1.0f, 2.0f, dt, 0.0f, 8192, t.data(), 1.0f / 64);
+  EXPECT_EQ(n, n2);
+  EXPECT_LT(n, fixed);
+  float covered = 0;
+  for (int i = 0; i < n; ++i) {
+    const float a = t[2 * i], b = t[2 * i + 1];
+    covered += b - a;
+    const float x = o[0] + a;  // box x where the step was chosen
+    if (i > 0) {
+      EXPECT_NEAR(a, t[2 * i - 1], 1e-5f) << "no gaps in a full grid";
+    }
+    const int k = g.cascade_of(x, 0.5f, 0.5f);
+    if (k == 2) {
+      EXPECT_NEAR(b - a, dt, 1e-6f) << "fixed step inside the inner cascade, x=" << x;
+    } else {
+      EXPECT_LE(b - a, dt * float(1 << (2 - k)) * 1.0001f) << x;
+    }
+  }
+  EXPECT_NEAR(covered, 1.0f, 2 * dt * 4);
+}
+
+TEST(OccupancyGrid, CascadedMarchSkipsEmptySpace) {
+  OccupancyGrid g(32, 3);
+  g.update(small_ball, 0.01f, 3);
+  const float o[3] = {0.0f, 0.5f, 0.5f}, d[3] = {1.0f, 0.0f, 0.0f};
+  std::vector<float> t(2 * 4096);
+  const float dt = 1.0f / 1024;
+  for (float cone : {0.0f, 1.0f / 256}) {
+    const int n = g.march(o, d, 0.0f, 1.0f, dt, 0.5f, 4096, t.data(), cone);
+    ASSERT_GT(n, 0);
+    // Innermost cells are 1/128 wide: samples stay within a cell of the ball (x in [0.45, 0.55]).
+    for (int i = 0; i < n; ++i) {
+      EXPECT_GT(t[2 * i], 0.45f - 1.5f / 128) << cone;
+      EXPECT_LT(t[2 * i + 1], 0.55f + 1.5f / 128) << cone;
+    }
+    EXPECT_NEAR(n * dt, 0.1f, 3.0f / 128) << cone;
+  }
+}
+
+// Three small balls: most 8^3 blocks of the grid are empty, a few are partly occupied.
+void balls(const float* p, int64_t n, float* sigma) {
+  const float c[3][3] = {{0.3f, 0.3f, 0.4f}, {0.62f, 0.55f, 0.5f}, {0.5f, 0.75f, 0.7f}};
+  for (int64_t i = 0; i < n; ++i) {
+    sigma[i] = 0;
+    for (const auto& b : c) {
+      const float dx = p[3 * i] - b[0], dy = p[3 * i + 1] - b[1], dz = p[3 * i + 2] - b[2];
+      if (dx * dx + dy * dy + dz * dz < 0.0064f) sigma[i] = 100.0f;
+    }
+  }
+}
+
+// The fixed-step march (empty cells and empty 8^3 blocks jumped over) emits exactly the lattice
+// points t0 + (jitter + k) dt whose segment midpoint lies in an occupied cell, as walking the
+// lattice one step at a time finds them.
+TEST(OccupancyGrid, MarchEqualsAStepByStepWalkOfTheLattice) {
+  for (int cascades : {1, 2}) {
+    SCOPED_TRACE(cascades);
+    OccupancyGrid g(cascades == 1 ? 64 : 32, cascades);
+    g.update(balls, 0.01f, 3);
+    ASSERT_LT(g.occupied_fraction(), 0.05);
+    std::mt19937 rng(11);
+    std::uniform_real_distribution<float> u(0.0f, 1.0f);
+    const float dt = 1.0f / 1024;
+    std::vector<float> t(2 * 4096);
+    int64_t total = 0, mismatched_rays = 0;
+    for (int ray = 0; ray < 3000; ++ray) {
+      // From a point in the box, in a random direction, to the box's far side; every third ray
+      // from a face along an axis, whose midpoints land exactly on cascade boundaries.
+      const bool axis = ray % 3 == 0;
+      const float o[3] = {axis ? 0.0f : u(rng), u(rng), u(rng)};
+      float d[3] = {axis ? 1.0f : u(rng) - 0.5f, axis ? 0.0f : u(rng) - 0.5f, axis ? 0.0f : u(rng) - 0.5f};
+      const float len = std::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+      for (float& v : d) v /= len;
+      float t1 = 1e9f;
+      for (int a = 0; a < 3; ++a)
+        if (d[a] != 0) t1 = std::min(t1, ((d[a] > 0 ? 1.0f : 0.0f) - o[a]) / d[a]);
+      const float jitter = axis ? 0.5f : u(rng);
+      const int n = g.march(o, d, 0.0f, t1, dt, jitter, 4096, t.data());
+      std::vector<float> ref;
+      for (int k = 0;; ++k) {
+        const float tk = (jitter + float(k)) * dt;
+        if (!(tk < t1)) break;
+        const float tm = tk + 0.5f * dt;
+        float p[3];
+        for (int a = 0; a < 3; ++a) p[a] = std::clamp(o[a] + tm * d[a], 0.0f, 0.99999f);
+        if (g.occupied(p[0], p[1], p[2])) ref.push_back(tk);
+      }
+      total += int64_t(ref.size());
+      bool same = n == int(ref.size());
+      for (int i = 0; same && i < n; ++i) same = std::fabs(t[2 * i] - ref[size_t(i)]) < 1e-4f;
+      mismatched_rays += !same;
+    }
+    EXPECT_GT(total, 3000) << "the rays should cross the balls";
+    // Rounding can move a midpoint within ~1e-6 of a cell face to the other cell (the march
+    // adds whole steps, the walk multiplies): allow that for a ray in a thousand.
+    EXPECT_LE(mismatched_rays, 3);
+  }
+}
+
+TEST(OccupancyGrid, StateSizeMustMatchCascades) {
+  OccupancyGrid g(16, 2);
+  EXPECT_THROW(g.set_state(std::vector<float>(16 * 16 * 16, 0.0f), 1), Error);
+  g.set_state(std::vector<float>(2 * 16 * 16 * 16, 0.0f), 1);
+  EXPECT_GT(g.occupied_fraction(), 0.0);
+  EXPECT_THROW(OccupancyGrid(30, 2), Error);
+}
+
+}  // namespace
+}  // namespace pleno
