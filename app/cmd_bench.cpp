@@ -73,7 +73,7 @@ void write_psnr_plot(const std::string& path, const std::vector<BenchRow>& rows,
     ours.x.push_back(r.seconds);
     ours.y.push_back(r.psnr);
   }
-  // Published, full-resolution lego on an RTX 3090 (DESIGN.md section 6): for orientation only.
+  // Published, full-resolution lego on an RTX 3090 (docs/ARCHITECTURE.md section 6): for orientation only.
   PlotSeries ngp;
   ngp.name = "Instant-NGP, RTX 3090 (published)";
   ngp.x = {1, 5, 15, 60, 300};

@@ -1,4 +1,4 @@
-// The "ngp" field (instant-ngp's NeRF recipe, DESIGN.md section 6):
+// The "ngp" field (instant-ngp's NeRF recipe, docs/ARCHITECTURE.md section 6):
 //   features = hash_grid(pos)                      [n, L*F]
 //   h        = density_mlp(features)               [n, 16], sigma = trunc_exp(h[:, 0])
 //   rgb      = colour_mlp(concat(h, sh(dir)))      [n, 3], sigmoid

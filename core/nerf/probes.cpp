@@ -33,7 +33,7 @@ RayProfile probe_ray(const NerfModel& model, const Eigen::Vector3f& origin, cons
   out.transmittance.resize(n);
   out.weight.resize(n);
   out.rgb.resize(n);
-  // T from the running optical depth in double, alpha by expm1 (DESIGN.md numerics).
+  // T from the running optical depth in double, alpha by expm1 (docs/ARCHITECTURE.md section 4).
   double tau_sum = 0, wsum = 0, wt = 0;
   for (int i = 0; i < n; ++i) {
     const double s = std::isfinite(sigma[i]) ? std::max(0.0f, sigma[i]) : 0.0;

@@ -11,7 +11,7 @@
 
 namespace pleno {
 
-// The instant-ngp NeRF position encoding (DESIGN.md section 6): L=16, F=2, T=19, base 16,
+// The instant-ngp NeRF position encoding (docs/ARCHITECTURE.md section 6): L=16, F=2, T=19, base 16,
 // finest 2048. Used for training; too big for the finite-difference test, which uses the small
 // registered configs instead.
 nlohmann::json instant_ngp_hash_grid_config();

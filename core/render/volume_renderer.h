@@ -6,7 +6,7 @@
 // world units; t1_i = +inf is an unbounded last segment) with density sigma_i (1 / world unit)
 // and colour c_i, constant over the segment. Segments may leave gaps (skipped empty space).
 //
-// Numerics (DESIGN.md section 4):
+// Numerics (docs/ARCHITECTURE.md section 4):
 //   sigma_i   <- sigma_i clamped to [0, FLT_MAX]; NaN and negative read as 0
 //   tau_i      = sigma_i * delta_i, delta_i = t1_i - t0_i, defined as 0 whenever sigma_i = 0 or
 //                delta_i <= 0 (so inf * 0 never forms: sigma = inf with delta = 0 gives 0, sigma = 0
