@@ -7,6 +7,7 @@
 #include "app/commands.h"
 #include "app/train_run.h"
 #ifdef PLENO_HAVE_UI
+#include "ui/script_verbs.h"
 #include "ui/viewer.h"
 #endif
 
@@ -41,10 +42,15 @@ struct ViewArgs {
   int width = 1600, height = 1000;
   std::string screenshot_dir = "screenshots";
   bool no_train = false;
+  bool script_help = false;
 };
 
 int run_view(const ViewArgs& a) {
 #ifdef PLENO_HAVE_UI
+  if (a.script_help) {
+    std::fputs(ui::script_help_text().c_str(), stdout);
+    return 0;
+  }
   if (!have_display()) {
     if (!a.script.empty()) {
       std::fprintf(stderr, "pleno view: --script needs a display (run it under xvfb-run)\n");
@@ -66,7 +72,7 @@ int run_view(const ViewArgs& a) {
     return run_headless(a.data, std::string("the viewer cannot open a window (") + e.what() + ")");
   }
 #else
-  if (!a.script.empty()) {
+  if (!a.script.empty() || a.script_help) {
     std::fprintf(stderr, "pleno view: this build has no viewer (PLENO_BUILD_UI=OFF)\n");
     return 1;
   }
@@ -83,7 +89,8 @@ Action add_view_command(CLI::App& root) {
   auto args = std::make_shared<ViewArgs>();
   sub->add_option("data", args->data, "Dataset (folder, transforms.json, builtin:default) or a .pleno snapshot")
       ->capture_default_str();
-  sub->add_option("--script", args->script, "Replay a GUI script (see ui/script.h) and exit when it ends");
+  sub->add_option("--script", args->script, "Replay a GUI script (verbs: --script-help) and exit when it ends");
+  sub->add_flag("--script-help", args->script_help, "List the script verbs with their arguments, and exit");
   sub->add_option("--width", args->width, "Window width, pixels")->capture_default_str()->check(CLI::Range(320, 8192));
   sub->add_option("--height", args->height, "Window height, pixels")->capture_default_str()->check(CLI::Range(240, 8192));
   sub->add_option("--screenshot-dir", args->screenshot_dir, "Where screenshots (and script file names) go")

@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <optional>
 
 #include "core/util/error.h"
 
@@ -467,5 +468,397 @@ void add_path_geometry(GeometryBatch& b, PathEditorState& s, float scale) {
     b.frustum(cam.intrinsics(w, h), cam.c2w, 1.3f * depth, Eigen::Vector4f(1.0f, 1.0f, 1.0f, 1.0f));
   }
 }
+
+// ---- actions ----
+
+namespace {
+
+// Vertical field of view the controller shows (a snapped camera's own, else the free camera's).
+double view_fov_y(const CameraController& c) {
+  const CameraState& st = c.state();
+  if (st.snapped_intrinsics && st.snapped_intrinsics->fy > 0)
+    return 2.0 * std::atan(0.5 * st.snapped_intrinsics->height / st.snapped_intrinsics->fy);
+  return st.fov_y;
+}
+
+}  // namespace
+
+void apply_path_actions(PathEditorHost& host, const PathEditorActions& a) {
+  PathEditorState& s = host.path_editor();
+  const CameraController& camera = host.camera();
+  auto note = [&](const std::string& m) {
+    s.message = m;
+    s.message_error = false;
+  };
+  const bool has_sel = s.selected >= 0 && s.selected < int(s.path.keys.size());
+  const double fov = view_fov_y(camera);
+  try {
+    if (a.add_key) {
+      const int i = path_insert_key(s, camera.pose(), fov, s.selected);
+      note("added key " + std::to_string(i));
+    }
+    if (a.set_key_to_view && has_sel) {
+      CameraKey& k = s.path.keys[size_t(s.selected)];
+      k = CameraKey::from_pose(camera.pose(), fov, k.time);
+      path_changed(s);
+      note("key " + std::to_string(s.selected) + " set to the view");
+    }
+    if (a.delete_key && has_sel) path_delete_key(s, s.selected);
+    if (a.move != 0 && has_sel) path_move_key(s, s.selected, a.move);
+    if (a.go_to_key && s.selected >= 0 && s.selected < int(s.path.keys.size())) {
+      const CameraKey& k = s.path.keys[size_t(s.selected)];
+      CameraSample cam;
+      cam.c2w = k.pose();
+      cam.fov_y = k.fov_y;
+      host.show_camera(cam.c2w, cam.intrinsics(s.render.width, s.render.height));
+      s.preview = false;
+      s.playing = false;
+    }
+    if (a.clear) path_replace(s, CameraPath{});
+    if (a.generate) {
+      PathGenerateInputs in;
+      in.target = camera.state().target;
+      in.eye = camera.pose().col(3);
+      in.up = camera.state().world_up;
+      in.fov_y = fov;
+      in.dataset = host.dataset();
+      path_replace(s, generate_camera_path(PathGenerator(s.generator), s.generate_keys, s.generate_seconds,
+                                           s.orbit_elevation_deg, in));
+      note("generated " + std::to_string(s.path.keys.size()) + " keys");
+    }
+    if (a.load) {
+      CameraPath p = load_camera_path(s.file);
+      if (p.width > 0 && p.height > 0) {
+        s.render.width = p.width;
+        s.render.height = p.height;
+      }
+      if (p.fps > 0) s.render.fps = float(p.fps);
+      path_replace(s, std::move(p));
+      note("loaded " + std::to_string(s.path.keys.size()) + " keys from " + s.file);
+    }
+    if (a.save) {
+      CameraPath p = s.path;
+      p.width = s.render.width;
+      p.height = s.render.height;
+      p.fps = s.render.fps;
+      validate_camera_path(p, s.file);
+      save_camera_path(s.file, p, CameraPathFormat(std::clamp(s.save_format, 0, 2)));
+      note("saved " + std::to_string(p.keys.size()) + " keys to " + s.file);
+    }
+    if (a.scrubbed) preview_path_at(host, s.t);
+    if (a.play) {
+      s.playing = *a.play;
+      const PathSpline* sp = path_spline(s);
+      if (s.playing && sp && !s.path.loop && s.t >= sp->duration()) s.t = 0;
+      if (s.playing) preview_path_at(host, s.t);
+    }
+    if (a.cancel) host.cancel_render();
+    if (a.render || a.still) {
+      if (!host.has_model()) throw Error("no trained model to render yet");
+      if (host.render_status()->running) throw Error("a render is already running: cancel it first");
+      const Eigen::Vector3f bg = host.background();
+      bool started = false;
+      if (a.render) {
+        started = host.start_video(make_render_job(s, bg));
+      } else {
+        StillJob job;
+        job.c2w = camera.pose();
+        job.fov_y = fov;
+        job.width = s.render.width;
+        job.height = s.render.height;
+        job.spp = s.render.spp;
+        job.background = bg;
+        job.out = s.render.still_out;
+        started = host.start_still(std::move(job));
+      }
+      if (started && s.render.pause_training) host.pause_training_for_render();
+      note(started ? (a.render ? "rendering " + s.render.out : "rendering a still to " + s.render.still_out)
+                   : "a render is already running");
+    }
+  } catch (const std::exception& e) {
+    s.message = e.what();
+    s.message_error = true;
+  }
+}
+
+void preview_path_at(PathEditorHost& host, double t) {
+  PathEditorState& s = host.path_editor();
+  const PathSpline* sp = path_spline(s);
+  if (!sp) return;
+  s.t = std::clamp(t, 0.0, sp->duration());
+  const CameraSample cam = sp->at(sp->start_time() + s.t);
+  // The preview shows the video's framing: its aspect and the path's field of view.
+  host.show_camera(cam.c2w, cam.intrinsics(s.render.width, s.render.height));
+  s.preview = true;
+}
+
+void advance_path_preview(PathEditorHost& host, double dt) {
+  PathEditorState& s = host.path_editor();
+  // Dragging or flying leaves the path's camera: the view is the user's again.
+  if (s.preview && !host.camera().snapped()) {
+    s.preview = false;
+    s.playing = false;
+  }
+  if (!s.playing) return;
+  const PathSpline* sp = path_spline(s);
+  if (!sp || !(sp->duration() > 0)) {
+    s.playing = false;
+    return;
+  }
+  // Real time, but a slow UI frame does not skip more than a quarter second.
+  double t = s.t + std::clamp(dt, 0.0, 0.25);
+  if (t > sp->duration()) {
+    if (s.path.loop) {
+      t = std::fmod(t, sp->duration());
+    } else {
+      t = sp->duration();
+      s.playing = false;
+    }
+  }
+  preview_path_at(host, t);
+}
+
+// ---- script verbs ----
+
+namespace {
+
+using Result = ScriptHost::Result;
+
+// Runs panel actions and reports the message they left when it is an error.
+Result act(PathEditorHost& host, const PathEditorActions& pa) {
+  PathEditorState& s = host.path_editor();
+  s.message.clear();
+  s.message_error = false;
+  apply_path_actions(host, pa);
+  if (s.message_error) return {true, s.message};
+  if (!s.message.empty()) std::printf("pleno view: script: %s\n", s.message.c_str());
+  return {};
+}
+
+// Actions with one flag set.
+PathEditorActions only(bool PathEditorActions::*flag) {
+  PathEditorActions pa;
+  pa.*flag = true;
+  return pa;
+}
+
+// The panel action `flag` as a verb.
+template <bool PathEditorActions::*flag>
+Result panel_action(PathEditorHost& host, const ScriptAction&, int) {
+  return act(host, only(flag));
+}
+
+// A key index argument that names an existing key (else the error).
+std::optional<int> key_index(PathEditorState& s, const ScriptAction& a) {
+  const int i = int(a.num(0, 0));
+  if (i < 0 || i >= int(s.path.keys.size())) return std::nullopt;
+  return i;
+}
+
+// wait_render [T] and wait_render_frames N [T]: until the render ends (or has N frames).
+Result wait_render(PathEditorHost& host, const ScriptAction& a, int frame, bool frames) {
+  PathEditorState& s = host.path_editor();
+  const double limit = a.num(frames ? 1 : 0, 120);
+  if (frame == 0) s.script_wait_start = host.now_seconds();
+  const auto st = host.render_status();
+  if (!st->running) return {};
+  if (frames && st->progress.done - st->progress.skipped >= int(a.num(0, 1))) return {};
+  if (host.now_seconds() - s.script_wait_start > limit)
+    return {true, "the render is still running after " + a.arg(frames ? 1 : 0) + " s"};
+  return {false, ""};
+}
+
+const ScriptVerb<PathEditorHost> kPathVerbs[] = {
+    {"path_clear", "", "removes every key", panel_action<&PathEditorActions::clear>},
+    {"path_add_key", "", "appends the current view as a key",
+     [](PathEditorHost& host, const ScriptAction&, int) {
+       host.path_editor().selected = -1;
+       return act(host, only(&PathEditorActions::add_key));
+     }},
+    {"path_select", "I", "selects key I; the view jumps to it",
+     [](PathEditorHost& host, const ScriptAction& a, int) -> Result {
+       PathEditorState& s = host.path_editor();
+       const auto i = key_index(s, a);
+       if (!i) return {true, "no key " + a.arg(0)};
+       s.selected = *i;
+       return act(host, only(&PathEditorActions::go_to_key));
+     }},
+    {"path_set_key", "", "the selected key takes the current view",
+     panel_action<&PathEditorActions::set_key_to_view>},
+    {"path_delete", "", "deletes the selected key", panel_action<&PathEditorActions::delete_key>},
+    {"path_move", "up|down", "the selected key swaps cameras with the one before (up) or after it (times stay)",
+     [](PathEditorHost& host, const ScriptAction& a, int) {
+       PathEditorActions pa;
+       pa.move = a.arg(0) == "up" ? -1 : +1;
+       return act(host, pa);
+     }},
+    {"path_key_time", "T", "the selected key's time; a refused time shows why (see expect_path_error)",
+     [](PathEditorHost& host, const ScriptAction& a, int) -> Result {
+       // Like the panel's field: a refused time leaves the key and shows why.
+       PathEditorState& s = host.path_editor();
+       s.message.clear();
+       s.message_error = false;
+       try {
+         path_set_key_time(s, s.selected, a.num(0, 0));
+       } catch (const std::exception& e) {
+         s.message = e.what();
+         s.message_error = true;
+       }
+       return {};
+     }},
+    {"path_loop", "on|off", "closes the path into a loop, or opens it",
+     [](PathEditorHost& host, const ScriptAction& a, int) -> Result {
+       path_set_loop(host.path_editor(), a.flag(0));
+       return {};
+     }},
+    {"path_constant_speed", "on|off", "the camera moves at a constant speed along the curve",
+     [](PathEditorHost& host, const ScriptAction& a, int) -> Result {
+       PathEditorState& s = host.path_editor();
+       s.path.constant_speed = a.flag(0);
+       path_changed(s);
+       return {};
+     }},
+    {"path_generate", "orbit|spiral|train N [SECONDS]", "replaces the path with a generated one of N keys (36, 6 s)",
+     [](PathEditorHost& host, const ScriptAction& a, int) -> Result {
+       PathEditorState& s = host.path_editor();
+       const std::string kind = a.arg(0);
+       s.generator = kind == "spiral" ? 1 : kind == "train" ? 2 : 0;
+       if (kind != "orbit" && kind != "spiral" && kind != "train") return {true, "expected orbit, spiral or train"};
+       s.generate_keys = int(a.num(1, 36));
+       s.generate_seconds = float(a.num(2, 6));
+       return act(host, only(&PathEditorActions::generate));
+     }},
+    {"path_save", "FILE [pleno|nerfstudio|instant-ngp]", "saves the path (with the render's size and fps)",
+     [](PathEditorHost& host, const ScriptAction& a, int) {
+       PathEditorState& s = host.path_editor();
+       s.file = host.resolve(a.arg(0));
+       s.save_format = int(parse_camera_path_format(a.arg(1).empty() ? "pleno" : a.arg(1)));
+       return act(host, only(&PathEditorActions::save));
+     }},
+    {"path_load", "FILE", "loads a path (Pleno, nerfstudio or instant-ngp)",
+     [](PathEditorHost& host, const ScriptAction& a, int) {
+       host.path_editor().file = host.resolve(a.arg(0));
+       return act(host, only(&PathEditorActions::load));
+     }},
+    {"path_scrub", "T", "the view shows the path's camera at T seconds",
+     [](PathEditorHost& host, const ScriptAction& a, int) {
+       host.path_editor().t = a.num(0, 0);
+       return act(host, only(&PathEditorActions::scrubbed));
+     }},
+    {"path_play", "on|off", "plays the path in the view, or stops",
+     [](PathEditorHost& host, const ScriptAction& a, int) {
+       PathEditorActions pa;
+       pa.play = a.flag(0);
+       return act(host, pa);
+     }},
+    {"path_render", "OUT W H FPS SPP [MODES] [png|exr]",
+     "renders the path: an .mp4, or a folder of frames in MODES (e.g. rgb,depth; defaults 64 48 30 1)",
+     [](PathEditorHost& host, const ScriptAction& a, int) {
+       PathRenderSettings& r = host.path_editor().render;
+       r.out = host.resolve(a.arg(0));
+       r.width = int(a.num(1, 64));
+       r.height = int(a.num(2, 48));
+       r.fps = float(a.num(3, 30));
+       r.spp = int(a.num(4, 1));
+       if (!a.arg(5).empty()) {
+         const std::vector<FrameMode> modes = parse_frame_modes(a.arg(5));
+         for (bool& m : r.modes) m = false;
+         for (FrameMode m : modes) r.modes[int(m)] = true;
+       }
+       r.format = a.arg(6) == "exr" ? 1 : 0;
+       return act(host, only(&PathEditorActions::render));
+     }},
+    {"path_still", "OUT W H SPP", "renders the current view to one image (defaults 64 48 1)",
+     [](PathEditorHost& host, const ScriptAction& a, int) {
+       PathRenderSettings& r = host.path_editor().render;
+       r.still_out = host.resolve(a.arg(0));
+       r.width = int(a.num(1, 64));
+       r.height = int(a.num(2, 48));
+       r.spp = int(a.num(3, 1));
+       return act(host, only(&PathEditorActions::still));
+     }},
+    {"path_cancel", "", "cancels the running render", panel_action<&PathEditorActions::cancel>},
+    {"path_pause_training", "on|off", "whether a render pauses training while it runs",
+     [](PathEditorHost& host, const ScriptAction& a, int) -> Result {
+       host.path_editor().render.pause_training = a.flag(0);
+       return {};
+     }},
+    {"wait_render", "[T]", "until the render has ended (fails after T seconds, default 120)",
+     [](PathEditorHost& host, const ScriptAction& a, int frame) { return wait_render(host, a, frame, false); }},
+    {"wait_render_frames", "N [T]", "until the render has rendered N frames or ended (fails after T s, 120)",
+     [](PathEditorHost& host, const ScriptAction& a, int frame) { return wait_render(host, a, frame, true); }},
+    {"expect_render", "ok|cancelled|error [TEXT]", "how the last render ended (an error mentioning TEXT)",
+     [](PathEditorHost& host, const ScriptAction& a, int) -> Result {
+       const auto st = host.render_status();
+       const std::string want = a.arg(0);
+       std::printf("pleno view: script: render %s: %d/%d frames in %.1f s (%.3f s per frame render), %s\n",
+                   st->output.c_str(), st->progress.done, st->progress.total, st->result.seconds,
+                   st->result.rendered > 0 ? st->result.render_seconds / st->result.rendered : 0.0,
+                   st->running             ? "running"
+                   : !st->error.empty()    ? ("error: " + st->error).c_str()
+                   : st->cancelled         ? "cancelled"
+                                           : "ok");
+       if (st->running || !st->finished) return {true, "no finished render"};
+       if (want == "error") {
+         if (st->error.empty()) return {true, "the render did not fail"};
+         if (!a.arg(1).empty() && st->error.find(a.arg(1)) == std::string::npos)
+           return {true, "the error '" + st->error + "' does not mention '" + a.arg(1) + "'"};
+         return {};
+       }
+       if (!st->error.empty()) return {true, "the render failed: " + st->error};
+       if (want == "cancelled" && !st->cancelled) return {true, "the render was not cancelled"};
+       if (want == "ok" && st->cancelled) return {true, "the render was cancelled"};
+       return {};
+     }},
+    {"expect_path_keys", "N [loop|open]", "the path has N keys (and is a loop, or open)",
+     [](PathEditorHost& host, const ScriptAction& a, int) -> Result {
+       const CameraPath& p = host.path_editor().path;
+       const int n = int(a.num(0, 0));
+       if (int(p.keys.size()) != n)
+         return {true, "the path has " + std::to_string(p.keys.size()) + " keys, expected " + a.arg(0)};
+       if (a.arg(1) == "loop" && !p.loop) return {true, "the path is not a loop"};
+       if (a.arg(1) == "open" && p.loop) return {true, "the path is a loop"};
+       return {};
+     }},
+    {"expect_key", "I X Y Z T", "key I's position and time (within 1e-3)",
+     [](PathEditorHost& host, const ScriptAction& a, int) -> Result {
+       PathEditorState& s = host.path_editor();
+       const auto i = key_index(s, a);
+       if (!i) return {true, "no key " + a.arg(0)};
+       const CameraKey& k = s.path.keys[size_t(*i)];
+       const Eigen::Vector3d want(a.num(1, 0), a.num(2, 0), a.num(3, 0));
+       if ((k.position - want).norm() > 1e-3 || std::abs(k.time - a.num(4, 0)) > 1e-3) {
+         char buf[200];
+         std::snprintf(buf, sizeof(buf), "key %d is at (%.4f, %.4f, %.4f), time %.4f", *i, k.position.x(),
+                       k.position.y(), k.position.z(), k.time);
+         return {true, buf};
+       }
+       return {};
+     }},
+    {"expect_playing", "", "the view follows the path's camera at a time past the start",
+     [](PathEditorHost& host, const ScriptAction&, int) -> Result {
+       PathEditorState& s = host.path_editor();
+       const PathSpline* sp = path_spline(s);
+       if (!sp || !s.playing || !s.preview) return {true, "the path is not playing in the view"};
+       const Pose want = sp->at(sp->start_time() + s.t).c2w;
+       std::printf("pleno view: script: playing at t = %.3f s\n", s.t);
+       if (!(s.t > 0)) return {true, "the play position did not advance"};
+       if ((host.camera().pose() - want).norm() > 1e-9) return {true, "the view is not the path's camera at t"};
+       return {};
+     }},
+    {"expect_path_error", "TEXT", "the editor's last message is an error mentioning TEXT",
+     [](PathEditorHost& host, const ScriptAction& a, int) -> Result {
+       const PathEditorState& s = host.path_editor();
+       if (!s.message_error) return {true, "the editor shows no error"};
+       if (s.message.find(a.arg(0)) == std::string::npos)
+         return {true, "the error '" + s.message + "' does not mention '" + a.arg(0) + "'"};
+       std::printf("pleno view: script: editor error shown as expected: %s\n", s.message.c_str());
+       return {};
+     }},
+};
+
+}  // namespace
+
+std::span<const ScriptVerb<PathEditorHost>> path_script_verbs() { return kPathVerbs; }
 
 }  // namespace pleno::ui

@@ -13,8 +13,10 @@
 
 #include "core/camera/camera_path.h"
 #include "core/data/dataset.h"
+#include "ui/camera_controller.h"
 #include "ui/overlay.h"
 #include "ui/render_job_runner.h"
+#include "ui/script_verbs.h"
 
 namespace pleno::ui {
 
@@ -53,6 +55,7 @@ struct PathEditorState {
   std::string message;  // last outcome of an action (error or info)
   bool message_error = false;
   uint64_t version = 1;  // bumped by every edit of `path`
+  double script_wait_start = 0;  // when the script's wait_render began (host clock)
 
   // Cached curve of `path` (rebuilt when version changes); null when the path cannot be evaluated.
   std::shared_ptr<const PathSpline> spline;
@@ -118,6 +121,44 @@ CameraPath generate_camera_path(PathGenerator kind, int keys, double seconds, do
 // The render job of the settings (frames from the path's duration and fps). Throws pleno::Error
 // on bad modes.
 RenderJob make_render_job(const PathEditorState& s, const Eigen::Vector3f& background);
+
+// ---- actions (what the panel's buttons and the script ask for) ----
+
+// What the path editor's actions need from the viewer: its camera, dataset, model and render
+// jobs. The viewer implements it; tests/ui fakes it.
+class PathEditorHost {
+ public:
+  virtual ~PathEditorHost() = default;
+  virtual PathEditorState& path_editor() = 0;
+  virtual const CameraController& camera() const = 0;
+  // The main view shows this camera exactly, leaving a dataset view it was snapped to.
+  virtual void show_camera(const Pose& c2w, const Intrinsics& intrinsics) = 0;
+  virtual const Dataset* dataset() const = 0;
+  virtual Eigen::Vector3f background() const = 0;
+  // Render jobs (ui/render_job_runner.h): start_* return false when one is already running.
+  virtual bool has_model() const = 0;
+  virtual bool start_video(RenderJob job) = 0;
+  virtual bool start_still(StillJob job) = 0;
+  virtual void cancel_render() = 0;
+  virtual std::shared_ptr<const RenderJobStatus> render_status() const = 0;
+  // A render just started whose settings ask for both cores: pause training while it runs.
+  virtual void pause_training_for_render() = 0;
+  // Script file names: relative ones are taken from the screenshot folder.
+  virtual std::string resolve(const std::string& path) const = 0;
+  virtual double now_seconds() const = 0;
+};
+
+// Carries out the actions in order. A failed one leaves its error in state.message
+// (message_error); the others report what they did there.
+void apply_path_actions(PathEditorHost& host, const PathEditorActions& actions);
+// The view shows the path's camera at t seconds from its start (clamped to the path).
+void preview_path_at(PathEditorHost& host, double t);
+// One UI frame of `dt` seconds: playback moves the preview on (looping or stopping at the end);
+// a camera the user moved away from the path's ends the preview.
+void advance_path_preview(PathEditorHost& host, double dt);
+
+// The script's camera-path verbs (path_*, wait_render, expect_render, expect_path_keys, ...).
+std::span<const ScriptVerb<PathEditorHost>> path_script_verbs();
 
 // The path in the scene: the interpolated curve, a small frustum per key (the selected one
 // highlighted), and the camera at the scrub position. `scale` sizes the frustums (world units).

@@ -1,10 +1,12 @@
 #include "ui/script.h"
 
+#include <algorithm>
 #include <cstdio>
 #include <sstream>
 
 #include "core/util/error.h"
 #include "ui/gl.h"
+#include "ui/script_verbs.h"
 
 namespace pleno::ui {
 
@@ -103,66 +105,117 @@ void ScriptRunner::tick(ScriptHost& host, double now) {
   }
 }
 
+namespace {
+
+using Result = ScriptHost::Result;
+
+// Done when `ok`; past `timeout` seconds the action fails (and the script goes on).
+Result wait_until(const ScriptStep& st, bool ok, double timeout) {
+  if (ok) return {};
+  if (st.elapsed > timeout) return {true, "timed out after " + std::to_string(int(timeout)) + " s"};
+  return {false, ""};
+}
+
+// The key named by the first argument; throws for an unknown name.
+int key_arg(const ScriptAction& a) {
+  const int key = key_from_name(a.arg(0));
+  if (key < 0) throw Error("unknown key '" + a.arg(0) + "'");
+  return key;
+}
+
+// A key down for `frames` frames, then one frame up so the release is seen.
+Result key_tap(ScriptStep& st, int key, int frames) {
+  if (st.frames < frames) {
+    st.host.script_key(key, true);
+    return {false, ""};
+  }
+  st.host.script_key(key, false);
+  return {st.frames > frames, ""};
+}
+
+// Button `button` pressed at (x0, y0), moved to (x1, y1) over `moves` frames, released.
+// Frame 0: move there; 1: press; 2..moves+1: move; then release; then one idle frame.
+Result pointer_gesture(ScriptStep& st, int button, float x0, float y0, float x1, float y1, int moves) {
+  ScriptHost& host = st.host;
+  if (st.frames == 0) host.script_mouse(x0, y0);
+  else if (st.frames == 1) host.script_button(button, true);
+  else if (st.frames < moves + 2) {
+    const float f = float(st.frames - 1) / float(moves);
+    host.script_mouse(x0 + (x1 - x0) * f, y0 + (y1 - y0) * f);
+  } else if (st.frames == moves + 2) host.script_button(button, false);
+  else return {};
+  return {false, ""};
+}
+
+const ScriptVerb<ScriptStep> kRunnerVerbs[] = {
+    {"wait", "N", "N frames (default 1)",
+     [](ScriptStep& st, const ScriptAction& a, int) -> Result { return {st.frames >= int(a.num(0, 1)), ""}; }},
+    {"wait_seconds", "S", "S seconds (default 1)",
+     [](ScriptStep& st, const ScriptAction& a, int) -> Result { return {st.elapsed >= a.num(0, 1), ""}; }},
+    {"wait_steps", "N [T]", "until training took N more steps (fails after T seconds, default 120)",
+     [](ScriptStep& st, const ScriptAction& a, int) {
+       const double timeout = a.num(1, 120);
+       return wait_until(st, st.host.script_training_step() - st.start_step >= int64_t(a.num(0, 1)), timeout);
+     }},
+    {"wait_refined", "[T]", "until the view is rendered at full resolution (fails after T seconds, default 60)",
+     [](ScriptStep& st, const ScriptAction& a, int) {
+       const double timeout = a.num(0, 60);
+       const bool ok = st.frames > 1 && st.host.script_render_refined();
+       if (ok)  // the time to a refined view after the camera stopped (bench.script)
+         std::printf("pleno view: script: wait_refined: refined after %.2f s\n", st.elapsed);
+       return wait_until(st, ok, timeout);
+     }},
+    {"wait_idle", "[T]", "until queued session commands (load, save) have run (default 60 s)",
+     [](ScriptStep& st, const ScriptAction& a, int) {
+       const double timeout = a.num(0, 60);
+       return wait_until(st, st.frames > 1 && st.host.script_session_idle(), timeout);
+     }},
+    {"press", "KEY",
+     "one key tap (names: a..z, 0..9, space, escape, enter, tab, left, right, up, down, pageup, pagedown, "
+     "shift, [, ], f1..f12)",
+     [](ScriptStep& st, const ScriptAction& a, int) { return key_tap(st, key_arg(a), 1); }},
+    {"hold", "KEY N", "key held for N frames",
+     [](ScriptStep& st, const ScriptAction& a, int) {
+       const int key = key_arg(a);  // before the frame count: a bad name is the error shown
+       return key_tap(st, key, std::max(1, int(a.num(1, 1))));
+     }},
+    {"move", "X Y", "pointer to window pixel (X, Y)",
+     [](ScriptStep& st, const ScriptAction& a, int) -> Result {
+       st.host.script_mouse(float(a.num(0, 0)), float(a.num(1, 0)));
+       return {st.frames >= 1, ""};
+     }},
+    {"click", "X Y", "left click at window pixel (X, Y)",
+     [](ScriptStep& st, const ScriptAction& a, int) {
+       const float x = float(a.num(0, 0)), y = float(a.num(1, 0));
+       return pointer_gesture(st, 0, x, y, x, y, 0);
+     }},
+    {"drag", "X0 Y0 X1 Y1 [B] [F]", "button B (left, right, middle; default left) dragged over F frames (12)",
+     [](ScriptStep& st, const ScriptAction& a, int) {
+       const float x0 = float(a.num(0, 0)), y0 = float(a.num(1, 0));
+       const int button = a.args.size() > 4 ? (a.args[4] == "right" ? 1 : a.args[4] == "middle" ? 2 : 0) : 0;
+       const float x1 = float(a.num(2, x0)), y1 = float(a.num(3, y0));
+       return pointer_gesture(st, button, x0, y0, x1, y1, std::max(1, int(a.num(5, kDragFrames))));
+     }},
+    {"scroll", "X Y N", "N wheel notches (default 1) at window pixel (X, Y)",
+     [](ScriptStep& st, const ScriptAction& a, int) -> Result {
+       const float x = float(a.num(0, 0)), y = float(a.num(1, 0));
+       if (st.frames == 0) {
+         st.host.script_mouse(x, y);
+         return {false, ""};
+       }
+       st.host.script_wheel(float(a.num(2, 1)));
+       return {};
+     }},
+};
+
+}  // namespace
+
+std::span<const ScriptVerb<ScriptStep>> script_runner_verbs() { return kRunnerVerbs; }
+
 bool ScriptRunner::run(ScriptHost& host, const ScriptAction& a, double now) {
-  const double elapsed = now - m_start_time;
-  if (a.verb == "wait") return m_frames >= int(a.num(0, 1));
-  if (a.verb == "wait_seconds") return elapsed >= a.num(0, 1);
-  if (a.verb == "wait_steps" || a.verb == "wait_refined" || a.verb == "wait_idle") {
-    const double timeout = a.num(a.verb == "wait_steps" ? 1 : 0, a.verb == "wait_steps" ? 120 : 60);
-    bool ok = false;
-    if (a.verb == "wait_steps") ok = host.script_training_step() - m_start_step >= int64_t(a.num(0, 1));
-    else if (a.verb == "wait_refined") ok = m_frames > 1 && host.script_render_refined();
-    else ok = m_frames > 1 && host.script_session_idle();
-    if (ok && a.verb == "wait_refined")  // the time to a refined view after the camera stopped (bench.script)
-      std::printf("pleno view: script: wait_refined: refined after %.2f s\n", elapsed);
-    if (ok) return true;
-    if (elapsed > timeout) {
-      fail(a, "timed out after " + std::to_string(int(timeout)) + " s");
-      return true;
-    }
-    return false;
-  }
-  if (a.verb == "press" || a.verb == "hold") {
-    const int key = key_from_name(a.args.empty() ? "" : a.args[0]);
-    if (key < 0) throw Error("unknown key '" + (a.args.empty() ? std::string() : a.args[0]) + "'");
-    const int frames = a.verb == "hold" ? std::max(1, int(a.num(1, 1))) : 1;
-    if (m_frames < frames) {
-      host.script_key(key, true);
-      return false;
-    }
-    host.script_key(key, false);
-    return m_frames > frames;  // one frame with the key up, so the release is seen
-  }
-  if (a.verb == "move") {
-    host.script_mouse(float(a.num(0, 0)), float(a.num(1, 0)));
-    return m_frames >= 1;
-  }
-  if (a.verb == "click" || a.verb == "drag" || a.verb == "scroll") {
-    const float x0 = float(a.num(0, 0)), y0 = float(a.num(1, 0));
-    if (a.verb == "scroll") {
-      if (m_frames == 0) {
-        host.script_mouse(x0, y0);
-        return false;
-      }
-      host.script_wheel(float(a.num(2, 1)));
-      return true;
-    }
-    int button = 0;
-    if (a.verb == "drag" && a.args.size() > 4) button = a.args[4] == "right" ? 1 : a.args[4] == "middle" ? 2 : 0;
-    const float x1 = a.verb == "drag" ? float(a.num(2, x0)) : x0;
-    const float y1 = a.verb == "drag" ? float(a.num(3, y0)) : y0;
-    const int moves = a.verb == "drag" ? std::max(1, int(a.num(5, kDragFrames))) : 0;
-    // Frame 0: move there; 1: press; 2..moves+1: move; then release; then one idle frame.
-    if (m_frames == 0) host.script_mouse(x0, y0);
-    else if (m_frames == 1) host.script_button(button, true);
-    else if (m_frames < moves + 2) {
-      const float f = float(m_frames - 1) / float(moves);
-      host.script_mouse(x0 + (x1 - x0) * f, y0 + (y1 - y0) * f);
-    } else if (m_frames == moves + 2) host.script_button(button, false);
-    else return true;
-    return false;
-  }
-  const ScriptHost::Result r = host.script_command(a, m_frames);
+  ScriptStep st{host, m_frames, now - m_start_time, m_start_step};
+  const auto* verb = find_script_verb(script_runner_verbs(), a.verb);
+  const ScriptHost::Result r = verb ? verb->run(st, a, m_frames) : host.script_command(a, m_frames);
   if (!r.error.empty()) fail(a, r.error);
   return r.done || !r.error.empty();
 }

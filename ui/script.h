@@ -1,24 +1,15 @@
 #pragma once
 // Scripted GUI sessions for headless tests, screenshots and benchmarks. A script is a text file,
-// one action per line, '#' starts a comment:
+// one action per line, '#' starts a comment: a verb and its arguments, separated by spaces.
 //
-//   wait N                 N frames
-//   wait_seconds S
-//   wait_steps N [T]       until training took N more steps (fails after T seconds, default 120)
-//   wait_refined [T]       until the view is rendered at full resolution (default 60 s)
-//   wait_idle [T]          until queued session commands (load, save) have run
-//   press KEY              one key tap (names: a..z, 0..9, space, escape, enter, tab, left, right,
-//                          up, down, pageup, pagedown, [, ], f1..f12)
-//   hold KEY N             key held for N frames
-//   move X Y               pointer to window pixel (X, Y)
-//   click X Y              left click at window pixel (X, Y)
-//   drag X0 Y0 X1 Y1 [B] [F]  button B (left, right, middle) dragged over F frames (12)
-//   scroll X Y N           wheel notches at (X, Y)
-//   anything else          handed to the host (the viewer): set, mode, snap, screenshot, load,
-//                          expect_*, quit, ... (see ui/viewer.cpp)
+// The verbs are tables (ui/script_verbs.h): the runner's own here in script.cpp (wait, press,
+// drag, ...), the viewer's in ui/script_verbs.cpp (set, mode, screenshot, expect_*, quit, ...)
+// and the camera-path editor's in ui/path_editor.cpp (path_*, wait_render, expect_render, ...).
+// `pleno view --script-help` lists them all with their arguments.
 //
 // A failed expectation or a host error is recorded and the script goes on; the viewer exits
-// with code 1 when any failed.
+// with code 1 when any failed. A verb no table knows fails as "unknown action", with the file
+// and line, when the script reaches it.
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -84,6 +75,14 @@ class ScriptRunner {
   double m_start_time = 0;
   int64_t m_start_step = 0;
   std::vector<std::string> m_failures;
+};
+
+// What one of the runner's own verbs sees of the runner (script.cpp's table).
+struct ScriptStep {
+  ScriptHost& host;
+  int frames = 0;          // frames this action has waited so far (0 first)
+  double elapsed = 0;      // seconds since the action started
+  int64_t start_step = 0;  // training step when it started
 };
 
 }  // namespace pleno::ui
