@@ -200,19 +200,127 @@ void RenderWorker::render_band(const RenderRequest& req, const Intrinsics& level
     for (int c = 0; c < 3; ++c) m_work.normals[idx[k] * 3 + c] = nrm[k * 3 + c];
 }
 
-void RenderWorker::run() {
-  uint64_t work_camera = 0, work_model = 0, pass_model = 0;
-  bool have_work = false;     // m_work belongs to work_camera
+RenderStep plan_render_step(const RenderProgress& p, uint64_t camera, uint64_t model, int accumulate) {
+  if (camera != p.camera || !p.have_work) return RenderStep::kStartView;
+  if (model != p.model) return p.complete ? RenderStep::kRedoLevel : RenderStep::kModelMidPass;
+  if (!p.complete) return RenderStep::kContinue;
+  if (p.downscale > 1.0) return RenderStep::kNextLevel;
+  if (!p.refined) return RenderStep::kRefine;
+  return p.passes >= std::max(1, accumulate) ? RenderStep::kIdle : RenderStep::kNextPass;
+}
+
+double first_downscale(double full_pixels, double pixels_per_second, double target_seconds, int max_downscale) {
+  return std::clamp(std::sqrt(full_pixels / (pixels_per_second * target_seconds)), 1.0, double(max_downscale));
+}
+
+double next_downscale(double downscale) { return std::max(1.0, downscale / 2.0 < 1.4 ? 1.0 : downscale / 2.0); }
+
+RenderProgress RenderWorker::progress() const {
+  return {m_have_work, m_work_camera, m_work_model, m_work.downscale, m_work.complete, m_work.refined, m_work.passes};
+}
+
+void RenderWorker::start_pass() {
   // Rows [0, rows_done) of the level are this pass's; a restart starts a new upload sequence.
-  auto restart_rows = [&] {
-    m_work.rows_done = 0;
-    ++m_work.level_id;
-  };
-  bool pass_clean = true;     // this pass of the level used one model throughout
-  double sequence_start = 0;  // when the camera last changed
-  double level_start = 0;
-  double last_preview = 0;
-  bool trimmed = true;        // free memory returned since the last pass
+  m_work.complete = false;
+  m_work.rows_done = 0;
+  ++m_work.level_id;
+  m_pass_clean = true;
+  m_pass_model = m_work_model;
+  m_level_start = now_seconds();
+}
+
+void RenderWorker::start_level(const RenderRequest& req, double downscale) {
+  const Intrinsics& full = req.intrinsics;
+  const int w = std::max(1, int(std::lround(full.width / downscale)));
+  const int h = std::max(1, int(std::lround(full.height / downscale)));
+  if (m_have_work) {
+    resample(m_work.rgba, m_work.width, m_work.height, 4, &m_work.rgba, w, h);
+    resample(m_work.aux, m_work.width, m_work.height, 2, &m_work.aux, w, h);
+    if (req.normals) resample(m_work.normals, m_work.width, m_work.height, 3, &m_work.normals, w, h);
+  } else {
+    // Not yet rendered pixels show the background (transparent), not black.
+    m_work.rgba.assign(size_t(w) * h * 4, 0.0f);
+    for (size_t i = 0; i < size_t(w) * h; ++i)
+      for (int c = 0; c < 3; ++c) m_work.rgba[i * 4 + c] = req.background[c];
+    m_work.aux.assign(size_t(w) * h * 2, std::numeric_limits<float>::infinity());
+  }
+  if (!req.normals) m_work.normals.clear();
+  else if (m_work.normals.size() != size_t(w) * h * 3) m_work.normals.assign(size_t(w) * h * 3, 0.0f);
+  m_work.width = w;
+  m_work.height = h;
+  m_work.intrinsics = scale_intrinsics(full, w, h);
+  m_work.downscale = double(full.width) / w;
+  m_work.refined = false;
+  m_work.passes = 0;
+  start_pass();
+}
+
+void RenderWorker::start_view(const RenderRequest& req, uint64_t camera, uint64_t model, double rate) {
+  // New viewpoint: start over at the dynamic resolution. A fresh buffer, no stale pixels.
+  const double full_pixels = double(req.intrinsics.width) * req.intrinsics.height;
+  const double ds = first_downscale(full_pixels, rate, req.target_seconds, req.max_downscale);
+  m_have_work = false;
+  m_work_camera = camera;
+  m_work_model = model;
+  m_work.camera_id = camera;
+  m_work.c2w = req.c2w;
+  m_work.full_res_once = false;
+  start_level(req, ds);
+  m_have_work = true;
+  m_sequence_start = m_level_start;
+}
+
+void RenderWorker::redo_level() {
+  // Same level again, band by band over the old pixels.
+  m_work.refined = false;
+  m_work.passes = 0;
+  start_pass();
+}
+
+void RenderWorker::mark_refined() {
+  m_work.refined = true;
+  m_work.full_res_once = true;
+  m_work.seconds_to_refined = now_seconds() - m_sequence_start;
+  {
+    std::lock_guard<std::mutex> lock(m_mutex);
+    m_stats.last_refine_seconds = m_work.seconds_to_refined;
+  }
+  publish(true);
+}
+
+void RenderWorker::next_pass() {
+  // Another jittered pass over the refined picture.
+  start_pass();
+}
+
+void RenderWorker::finish_pass(const RenderRequest& req) {
+  const double t = now_seconds();
+  const bool full_res = m_work.downscale <= 1.0;
+  if (full_res) m_work.full_res_once = true;
+  if (full_res && (!m_pass_clean || m_pass_model != m_work_model)) {
+    // The model changed during this full-resolution pass: wipe again with the current one.
+    // (A coarser level just moves on: the next level re-renders every pixel anyway.)
+    m_work.passes = 0;
+    start_pass();
+    publish(false);
+    return;
+  }
+  m_work.complete = true;
+  if (full_res) ++m_work.passes;
+  {
+    std::lock_guard<std::mutex> lock(m_mutex);
+    m_stats.downscale = m_work.downscale;
+    if (req.moving) {
+      const double dt = t - m_last_preview;
+      if (m_last_preview > 0 && dt < 2.0) m_stats.preview_fps = m_stats.preview_fps > 0 ? 0.8 * m_stats.preview_fps + 0.2 / dt : 1.0 / dt;
+      m_last_preview = t;
+    }
+  }
+  publish(true);
+}
+
+void RenderWorker::run() {
+  bool trimmed = true;  // free memory returned since the last pass
   while (!m_stop) {
     RenderRequest req;
     uint64_t cam = 0, mod = 0;
@@ -221,10 +329,10 @@ void RenderWorker::run() {
       std::unique_lock<std::mutex> lock(m_mutex);
       m_running_job.clear();
       auto idle = [&] {
-        return m_request_camera == work_camera && m_request_model == work_model && have_work && m_work.refined &&
+        return m_request_camera == m_work_camera && m_request_model == m_work_model && m_have_work && m_work.refined &&
                m_work.passes >= std::max(1, m_request.accumulate);
       };
-      auto wake = [&] { return m_stop || !m_jobs.empty() || (m_request.model && (!idle() || !have_work)); };
+      auto wake = [&] { return m_stop || !m_jobs.empty() || (m_request.model && (!idle() || !m_have_work)); };
       if (!trimmed && !wake()) {
         // Going idle after a refinement: its full-resolution buffers go back to the OS.
         lock.unlock();
@@ -256,91 +364,33 @@ void RenderWorker::run() {
     if (!req.model || req.intrinsics.width <= 0 || req.intrinsics.height <= 0) continue;
     trimmed = false;
 
-    const Intrinsics& full = req.intrinsics;
     RenderStats stats;
     {
       std::lock_guard<std::mutex> lock(m_mutex);
       stats = m_stats;
     }
     const double rate = std::max(1e3, stats.pixels_per_second > 0 ? stats.pixels_per_second : 1e5);
-    const double full_pixels = double(full.width) * full.height;
-    auto start_level = [&](double downscale) {
-      const int w = std::max(1, int(std::lround(full.width / downscale)));
-      const int h = std::max(1, int(std::lround(full.height / downscale)));
-      if (have_work) {
-        resample(m_work.rgba, m_work.width, m_work.height, 4, &m_work.rgba, w, h);
-        resample(m_work.aux, m_work.width, m_work.height, 2, &m_work.aux, w, h);
-        if (req.normals) resample(m_work.normals, m_work.width, m_work.height, 3, &m_work.normals, w, h);
-      } else {
-        // Not yet rendered pixels show the background (transparent), not black.
-        m_work.rgba.assign(size_t(w) * h * 4, 0.0f);
-        for (size_t i = 0; i < size_t(w) * h; ++i)
-          for (int c = 0; c < 3; ++c) m_work.rgba[i * 4 + c] = req.background[c];
-        m_work.aux.assign(size_t(w) * h * 2, std::numeric_limits<float>::infinity());
-      }
-      if (!req.normals) m_work.normals.clear();
-      else if (m_work.normals.size() != size_t(w) * h * 3) m_work.normals.assign(size_t(w) * h * 3, 0.0f);
-      m_work.width = w;
-      m_work.height = h;
-      m_work.intrinsics = scale_intrinsics(full, w, h);
-      m_work.downscale = double(full.width) / w;
-      m_work.complete = false;
-      m_work.refined = false;
-      m_work.passes = 0;
-      restart_rows();
-      pass_clean = true;
-      pass_model = mod;
-      level_start = now_seconds();
-    };
 
-    if (cam != work_camera || !have_work) {
-      // New viewpoint: start over at the dynamic resolution. A fresh buffer, no stale pixels.
-      const double ds = std::clamp(std::sqrt(full_pixels / (rate * req.target_seconds)), 1.0, double(req.max_downscale));
-      have_work = false;
-      work_camera = cam;
-      work_model = mod;
-      m_work.camera_id = cam;
-      m_work.c2w = req.c2w;
-      m_work.full_res_once = false;
-      start_level(ds);
-      have_work = true;
-      sequence_start = level_start;
-    } else if (mod != work_model) {
-      work_model = mod;
-      if (m_work.complete) {
-        // Same level again, band by band over the old pixels.
-        m_work.complete = false;
-        m_work.refined = false;
-        m_work.passes = 0;
-        restart_rows();
-        pass_clean = true;
-        pass_model = mod;
-        level_start = now_seconds();
-      } else {
-        pass_clean = false;
-      }
-    } else if (m_work.complete) {
-      if (m_work.downscale <= 1.0) {
-        if (!m_work.refined) {
-          m_work.refined = true;
-          m_work.full_res_once = true;
-          m_work.seconds_to_refined = now_seconds() - sequence_start;
-          {
-            std::lock_guard<std::mutex> lock(m_mutex);
-            m_stats.last_refine_seconds = m_work.seconds_to_refined;
-          }
-          publish(true);
-        }
-        if (m_work.passes >= std::max(1, req.accumulate)) continue;
-        // Another jittered pass over the refined picture.
-        m_work.complete = false;
-        restart_rows();
-        pass_clean = true;
-        pass_model = mod;
-        level_start = now_seconds();
-      } else {
-        start_level(std::max(1.0, m_work.downscale / 2.0 < 1.4 ? 1.0 : m_work.downscale / 2.0));
-      }
+    RenderStep step = plan_render_step(progress(), cam, mod, req.accumulate);
+    if (step == RenderStep::kRefine) {
+      mark_refined();
+      step = plan_render_step(progress(), cam, mod, req.accumulate);
+    }
+    switch (step) {
+      case RenderStep::kStartView: start_view(req, cam, mod, rate); break;
+      case RenderStep::kRedoLevel:
+        m_work_model = mod;
+        redo_level();
+        break;
+      case RenderStep::kModelMidPass:
+        m_work_model = mod;
+        m_pass_clean = false;
+        break;
+      case RenderStep::kNextLevel: start_level(req, next_downscale(m_work.downscale)); break;
+      case RenderStep::kNextPass: next_pass(); break;
+      case RenderStep::kIdle: continue;
+      case RenderStep::kRefine:
+      case RenderStep::kContinue: break;
     }
 
     // Render bands. A moving camera's preview frame is rendered whole (it is small by
@@ -357,12 +407,12 @@ void RenderWorker::run() {
         render_band(req, level, m_work.rows_done, y1, m_work.downscale <= 1.0 ? m_work.passes : 0);
       } catch (const std::exception& e) {
         log_warn(std::string("viewer render failed: ") + e.what());
-        have_work = false;
+        m_have_work = false;
         break;
       }
       m_work.rows_done = y1;
     } while (req.moving && m_work.rows_done < level.height);
-    if (!have_work) continue;
+    if (!m_have_work) continue;
     {
       // Render rate from every band (not only whole levels), so the first level after a slow
       // start already picks a sensible dynamic resolution.
@@ -385,35 +435,8 @@ void RenderWorker::run() {
       }
     }
 
-    if (m_work.rows_done >= level.height) {
-      const double t = now_seconds();
-      if (m_work.downscale <= 1.0) m_work.full_res_once = true;
-      if (m_work.downscale <= 1.0 && (!pass_clean || pass_model != work_model)) {
-        // The model changed during this full-resolution pass: wipe again with the current one.
-        // (A coarser level just moves on: the next level re-renders every pixel anyway.)
-        m_work.passes = 0;
-        restart_rows();
-        pass_clean = true;
-        pass_model = work_model;
-        level_start = t;
-        publish(false);
-        continue;
-      }
-      m_work.complete = true;
-      if (m_work.downscale <= 1.0) ++m_work.passes;
-      {
-        std::lock_guard<std::mutex> lock(m_mutex);
-        m_stats.downscale = m_work.downscale;
-        if (req.moving) {
-          const double dt = t - last_preview;
-          if (last_preview > 0 && dt < 2.0) m_stats.preview_fps = m_stats.preview_fps > 0 ? 0.8 * m_stats.preview_fps + 0.2 / dt : 1.0 / dt;
-          last_preview = t;
-        }
-      }
-      publish(true);
-    } else {
-      publish(false);
-    }
+    if (m_work.rows_done >= level.height) finish_pass(req);
+    else publish(false);
   }
 }
 

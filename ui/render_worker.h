@@ -77,6 +77,37 @@ struct RenderStats {
   double last_refine_seconds = 0; // camera stop -> full resolution
 };
 
+// ---- progression: the render thread's decisions, without threads or pixels (tests/ui) ----
+
+// Where the work frame stands.
+struct RenderProgress {
+  bool have_work = false;  // the frame holds a level of `camera`
+  uint64_t camera = 0;     // request ids (RenderWorker bumps them on a change)
+  uint64_t model = 0;
+  double downscale = 1;    // of the current level (1: full resolution)
+  bool complete = false;   // the level's current pass has every row
+  bool refined = false;    // full resolution finished for the current model
+  int passes = 0;          // full-resolution passes averaged so far
+};
+
+// What the render thread does before its next band, for a request's camera and model ids.
+enum class RenderStep {
+  kStartView,     // a new camera (or nothing rendered yet): fresh buffers at the dynamic downscale
+  kRedoLevel,     // a new model over a finished level: the same level again, band by band
+  kModelMidPass,  // a new model during a pass: it goes on (a full-resolution one is then redone)
+  kRefine,        // full resolution just finished: the frame is refined (then plan again)
+  kNextPass,      // another jittered full-resolution pass to average in
+  kNextLevel,     // the next, finer level
+  kContinue,      // the current pass goes on
+  kIdle,          // refined with `accumulate` passes: nothing to do until something changes
+};
+RenderStep plan_render_step(const RenderProgress& p, uint64_t camera, uint64_t model, int accumulate);
+// The first level of a new view: a downscale at which one frame takes about target_seconds at
+// `pixels_per_second`, in [1, max_downscale].
+double first_downscale(double full_pixels, double pixels_per_second, double target_seconds, int max_downscale);
+// The level after `downscale`: half of it, or full resolution once that is within 1.4x.
+double next_downscale(double downscale);
+
 class RenderWorker {
  public:
   RenderWorker();
@@ -97,6 +128,17 @@ class RenderWorker {
 
  private:
   void run();
+  // The transitions of run()'s progression (RenderStep), each in one place.
+  void start_view(const RenderRequest& req, uint64_t camera, uint64_t model, double rate);
+  void start_level(const RenderRequest& req, double downscale);
+  void start_pass();  // rows from 0 again with the current model (the reset every transition shares)
+  void redo_level();
+  void mark_refined();
+  void next_pass();
+  // After bands: the level's pass is done (publishes) or, a full-resolution pass that saw a
+  // model change, starts over.
+  void finish_pass(const RenderRequest& req);
+  RenderProgress progress() const;
   void publish(bool force);
   // Renders rows [y0, y1) of the level; pass > 0 renders with that pass's sub-pixel jitter and
   // averages it into rgba (depth, samples and normals stay those of pass 0).
@@ -115,6 +157,13 @@ class RenderWorker {
 
   // Render-thread only.
   RenderFrame m_work;
+  bool m_have_work = false;     // m_work belongs to m_work_camera
+  uint64_t m_work_camera = 0, m_work_model = 0;
+  bool m_pass_clean = true;     // this pass of the level used one model throughout
+  uint64_t m_pass_model = 0;
+  double m_sequence_start = 0;  // when the camera last changed
+  double m_level_start = 0;
+  double m_last_preview = 0;
   uint64_t m_serial = 0;
   double m_last_publish = 0;
   std::thread m_thread;
