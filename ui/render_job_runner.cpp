@@ -70,13 +70,7 @@ bool RenderJobRunner::start_video(std::shared_ptr<const NerfModel> model, Render
       // A missing ffmpeg is found before any frame is rendered, not after all of them.
       if (is_video_path(job.out) && find_program("ffmpeg").empty())
         throw Error(job.out + ": ffmpeg not found: install it (apt-get install ffmpeg)");
-      s.result = run_render_job(
-          *model, job,
-          [&](const RenderProgress& p) {
-            s.progress = p;
-            publish(s);
-          },
-          &m_cancel);
+      s.result = run_publishing(*model, job, s);
       s.cancelled = s.result.cancelled;
       s.output = s.result.output;
     } catch (const std::exception& e) {
@@ -88,6 +82,16 @@ bool RenderJobRunner::start_video(std::shared_ptr<const NerfModel> model, Render
     publish(s);
   });
   return true;
+}
+
+RenderResult RenderJobRunner::run_publishing(const NerfModel& model, const RenderJob& job, RenderJobStatus& s) {
+  return run_render_job(
+      model, job,
+      [&](const RenderProgress& p) {
+        s.progress = p;
+        publish(s);
+      },
+      &m_cancel);
 }
 
 bool RenderJobRunner::start_still(std::shared_ptr<const NerfModel> model, StillJob still) {
@@ -115,13 +119,7 @@ bool RenderJobRunner::start_still(std::shared_ptr<const NerfModel> model, StillJ
       // Beside the output, so the final rename stays on one file system.
       scratch = still.out + ".still";
       job.out = scratch;
-      s.result = run_render_job(
-          *model, job,
-          [&](const RenderProgress& p) {
-            s.progress = p;
-            publish(s);
-          },
-          &m_cancel);
+      s.result = run_publishing(*model, job, s);
       s.cancelled = s.result.cancelled;
       if (!s.cancelled) {
         std::error_code ec;

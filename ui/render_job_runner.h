@@ -58,6 +58,8 @@ class RenderJobRunner {
  private:
   bool begin(RenderJobStatus::Kind kind, const std::string& output);
   void publish(const RenderJobStatus& s);
+  // Runs the job on this thread, publishing its progress through `s`.
+  RenderResult run_publishing(const NerfModel& model, const RenderJob& job, RenderJobStatus& s);
   void join();
 
   mutable std::mutex m_mutex;
