@@ -29,6 +29,18 @@ add_test(NAME core_has_no_gl_includes
 add_test(NAME core_folder_rule
   COMMAND ${CMAKE_COMMAND} -DCORE_DIR=${CMAKE_SOURCE_DIR}/core -P ${CMAKE_CURRENT_SOURCE_DIR}/check_core_layers.cmake)
 
+# Unit tests of ui/'s logic without a window: the render thread's progression, the camera
+# controller, the path editor's edits and actions, the script language and its verb tables.
+if(PLENO_BUILD_UI)
+  file(GLOB PLENO_UI_TESTS CONFIGURE_DEPENDS ui/*.cpp)
+  add_executable(pleno_ui_tests ${PLENO_UI_TESTS})
+  target_compile_options(pleno_ui_tests PRIVATE ${PLENO_WARNINGS})
+  # glfw: the key codes of ui/gl.h (no window is opened).
+  target_link_libraries(pleno_ui_tests PRIVATE pleno_ui glfw GTest::gtest_main)
+  target_compile_definitions(pleno_ui_tests PRIVATE PLENO_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+  gtest_discover_tests(pleno_ui_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120 LABELS ui)
+endif()
+
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/gui/CMakeLists.txt AND PLENO_BUILD_UI)
   add_subdirectory(gui)
 endif()
