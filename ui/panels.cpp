@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstdio>
 
+#include "ui/display_path.h"
 #include "ui/plot.h"
 
 namespace pleno::ui {
@@ -111,9 +112,10 @@ void draw_training_panel(TrainingPanelState& s, const SessionState& st, UiAction
   }
   // Status line.
   const bool have = st.dataset != nullptr;
-  if (st.busy) ImGui::TextColored(kDimText, "%s", st.message.c_str());
+  // Paths in the texts shown relative to the working folder or ~ (ui/display_path.h).
+  if (st.busy) ImGui::TextColored(kDimText, "%s", shown_paths(st.message).c_str());
   else if (!have) ImGui::TextColored(kDimText, "no dataset loaded");
-  else ImGui::Text("%s", st.dataset_source.c_str());
+  else ImGui::Text("%s", shown_paths(st.dataset_source).c_str());
 
   ImGui::BeginDisabled(!have);
   if (st.training) {
@@ -136,10 +138,10 @@ void draw_training_panel(TrainingPanelState& s, const SessionState& st, UiAction
   if (st.skipped_steps > 0) ImGui::TextColored(kErrorText, "%lld steps skipped (non-finite)", (long long)st.skipped_steps);
   if (!st.error.empty()) {
     ImGui::PushStyleColor(ImGuiCol_Text, kErrorText);
-    ImGui::TextWrapped("error: %s", st.error.c_str());
+    ImGui::TextWrapped("error: %s", shown_paths(st.error).c_str());
     ImGui::PopStyleColor();
   } else if (!st.message.empty() && !st.busy) {
-    ImGui::TextColored(kDimText, "%s", st.message.c_str());
+    ImGui::TextColored(kDimText, "%s", shown_paths(st.message).c_str());
   }
 
   ImGui::SliderFloat("CPU for training", &s.share, 0.05f, 1.0f, "%.2f");
@@ -291,7 +293,7 @@ void draw_view_panel(ViewSettings& v, const ViewPanelInfo& info, UiActions& out)
   help_marker("Writes the window as PNG, and the render as PNG + EXR (RGBA + depth Z).");
   if (!info.last_screenshot.empty()) {
     ImGui::SameLine();
-    ImGui::TextColored(kDimText, "%s", info.last_screenshot.c_str());
+    ImGui::TextColored(kDimText, "%s", shown_paths(info.last_screenshot).c_str());
   }
 }
 

@@ -24,6 +24,7 @@
 #include "core/image/video_writer.h"
 #include "ui/camera_controller.h"
 #include "ui/colormap.h"
+#include "ui/display_path.h"
 #include "ui/frame_stats.h"
 #include "ui/gl.h"
 #include "ui/image_fit_panel.h"
@@ -112,9 +113,10 @@ void Viewer::init() {
 
   m_session.set_publish_interval(0.5);
   m_session.set_eval(m_train_panel.eval_seconds, m_train_panel.eval_views);
-  m_train_panel.dataset_path = opts.data;
+  // The fields hold what they load; inside the working folder, relative to it (the same file).
+  m_train_panel.dataset_path = relative_to_working_dir(opts.data);
   if (has_extension(opts.data, ".pleno")) {
-    m_train_panel.snapshot_path = opts.data;
+    m_train_panel.snapshot_path = relative_to_working_dir(opts.data);
     m_session.load_snapshot(opts.data, "");
   } else {
     m_session.load_dataset(opts.data);
@@ -210,10 +212,10 @@ void Viewer::frame() {
   }
   for (const std::string& p : m_dropped) {
     if (has_extension(p, ".pleno")) {
-      m_train_panel.snapshot_path = p;
+      m_train_panel.snapshot_path = relative_to_working_dir(p);
       m_session.load_snapshot(p, "");
     } else {
-      m_train_panel.dataset_path = p;
+      m_train_panel.dataset_path = relative_to_working_dir(p);
       m_train_panel.options_loaded = false;
       m_session.load_dataset(p);
     }
@@ -326,7 +328,7 @@ void Viewer::on_new_dataset(const Dataset& data) {
   m_inspect.has_ray = false;
   m_inspect.profile = RayProfile{};
   m_inspect.lobe = RadianceLobe{};
-  m_train_panel.dataset_path = data.source;
+  m_train_panel.dataset_path = relative_to_working_dir(data.source);
   m_train_panel.options_loaded = false;
   m_camera_moved = true;
 }
@@ -867,7 +869,7 @@ void Viewer::draw_viewport_hud(const Rect& vp) {
                       IM_COL32(0, 0, 0, 150), 3);
     dl->AddText(ImVec2(vp.x + 12, vp.y + 37), IM_COL32(230, 230, 235, 255), buf);
     if (!m_state->error.empty()) {
-      std::snprintf(buf, sizeof(buf), "error: %s", m_state->error.c_str());
+      std::snprintf(buf, sizeof(buf), "error: %s", shown_paths(m_state->error).c_str());
       const float y = vp.y + vp.h - 34;
       dl->AddRectFilled(ImVec2(vp.x + 8, y), ImVec2(vp.x + 16 + ImGui::CalcTextSize(buf).x, y + 24), IM_COL32(120, 20, 20, 220), 3);
       dl->AddText(ImVec2(vp.x + 12, y + 4), IM_COL32(255, 235, 235, 255), buf);

@@ -46,12 +46,14 @@ set_property(TEST gui_camera_path_no_ffmpeg APPEND PROPERTY ENVIRONMENT "PLENO_F
 
 # Not a test: regenerates the committed screenshots/ (cmake --build BUILD --target gui_screenshots).
 # The scene is first trained headlessly for 150 s so the pictures show a formed scene on a busy
-# 2-core machine; the viewer then resumes training from that snapshot while it takes them.
+# 2-core machine; the viewer then resumes training from that snapshot while it takes them. It runs
+# in this build folder with relative names, so the panels show screenshots_pretrain/snapshot.pleno
+# and not where the build happened to be (the viewer also shows paths inside the working folder
+# relative to it, ui/display_path.h).
 add_custom_target(gui_screenshots
-  COMMAND $<TARGET_FILE:pleno> train builtin:default --seconds 150 --out ${CMAKE_CURRENT_BINARY_DIR}/screenshots_pretrain
+  COMMAND $<TARGET_FILE:pleno> train builtin:default --seconds 150 --out screenshots_pretrain
   COMMAND ${CMAKE_COMMAND} -E env ${PLENO_GUI_ENV}
-          ${PLENO_XVFB_RUN} ${PLENO_XVFB_ARGS} $<TARGET_FILE:pleno> view
-          ${CMAKE_CURRENT_BINARY_DIR}/screenshots_pretrain/snapshot.pleno
+          ${PLENO_XVFB_RUN} ${PLENO_XVFB_ARGS} $<TARGET_FILE:pleno> view screenshots_pretrain/snapshot.pleno
           --script ${CMAKE_CURRENT_SOURCE_DIR}/screenshots.script --width 1280 --height 800
           --screenshot-dir ${CMAKE_SOURCE_DIR}/screenshots
   COMMAND ${CMAKE_COMMAND} -E env ${PLENO_GUI_ENV}
@@ -59,10 +61,10 @@ add_custom_target(gui_screenshots
           --script ${CMAKE_CURRENT_SOURCE_DIR}/curves.script --width 1280 --height 800
           --screenshot-dir ${CMAKE_SOURCE_DIR}/screenshots
   COMMAND ${CMAKE_COMMAND} -E env ${PLENO_GUI_ENV}
-          ${PLENO_XVFB_RUN} ${PLENO_XVFB_ARGS} $<TARGET_FILE:pleno> view
-          ${CMAKE_CURRENT_BINARY_DIR}/screenshots_pretrain/snapshot.pleno
+          ${PLENO_XVFB_RUN} ${PLENO_XVFB_ARGS} $<TARGET_FILE:pleno> view screenshots_pretrain/snapshot.pleno
           --script ${CMAKE_CURRENT_SOURCE_DIR}/path_screenshot.script --width 1280 --height 800
           --screenshot-dir ${CMAKE_SOURCE_DIR}/screenshots
+  WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}
   DEPENDS pleno VERBATIM USES_TERMINAL)
 
 # Not a test: UI frame time and preview fps while training (run: cmake --build BUILD --target gui_bench).
