@@ -319,6 +319,50 @@ void RenderWorker::finish_pass(const RenderRequest& req) {
   publish(true);
 }
 
+bool RenderWorker::render_bands(const RenderRequest& req, double rate) {
+  // A moving camera's preview frame is rendered whole (it is small by construction); otherwise
+  // one band per call so a new request interrupts quickly.
+  const Intrinsics level = m_work.intrinsics;
+  // Bands of about kBandSeconds at the measured rate (at most kRaysPerBand rays): the
+  // latency of an interruption, and of a queued probe.
+  const double band_rays = std::clamp(rate * kBandSeconds, 64.0, double(kRaysPerBand));
+  const int rows = std::max(1, int(band_rays / std::max(1, level.width)));
+  const double band_start = now_seconds();
+  do {
+    const int y1 = std::min(level.height, m_work.rows_done + rows);
+    try {
+      render_band(req, level, m_work.rows_done, y1, m_work.downscale <= 1.0 ? m_work.passes : 0);
+    } catch (const std::exception& e) {
+      log_warn(std::string("viewer render failed: ") + e.what());
+      m_have_work = false;
+      return false;
+    }
+    m_work.rows_done = y1;
+  } while (req.moving && m_work.rows_done < level.height);
+  {
+    // Render rate from every band (not only whole levels), so the first level after a slow
+    // start already picks a sensible dynamic resolution.
+    const double spent = std::max(1e-4, now_seconds() - band_start);
+    const double measured = double(level.width) * (req.moving ? level.height : rows) / spent;
+    std::lock_guard<std::mutex> lock(m_mutex);
+    m_stats.pixels_per_second =
+        m_stats.pixels_per_second > 0 ? 0.7 * m_stats.pixels_per_second + 0.3 * measured : measured;
+  }
+  share_cpu(req, now_seconds() - band_start);
+  return true;
+}
+
+void RenderWorker::share_cpu(const RenderRequest& req, double spent) {
+  // Sleep in proportion to the work just done, or at least long enough for the training thread
+  // to take the thread pool (its mutex is not fair); a camera change wakes it.
+  const double share = std::clamp(double(req.training_share), 0.0, 0.95);
+  const double nap = req.moving ? (share > 0 ? 0.001 : 0.0) : std::min(0.25, spent * share / (1.0 - share));
+  if (nap <= 0) return;
+  std::unique_lock<std::mutex> lock(m_mutex);
+  const uint64_t cam_before = m_request_camera;
+  m_cv.wait_for(lock, std::chrono::duration<double>(nap), [&] { return m_stop || m_request_camera != cam_before; });
+}
+
 void RenderWorker::run() {
   bool trimmed = true;  // free memory returned since the last pass
   while (!m_stop) {
@@ -393,49 +437,8 @@ void RenderWorker::run() {
       case RenderStep::kContinue: break;
     }
 
-    // Render bands. A moving camera's preview frame is rendered whole (it is small by
-    // construction); otherwise one band per iteration so a new request interrupts quickly.
-    const Intrinsics level = m_work.intrinsics;
-    // Bands of about kBandSeconds at the measured rate (at most kRaysPerBand rays): the
-    // latency of an interruption, and of a queued probe.
-    const double band_rays = std::clamp(rate * kBandSeconds, 64.0, double(kRaysPerBand));
-    const int rows = std::max(1, int(band_rays / std::max(1, level.width)));
-    const double band_start = now_seconds();
-    do {
-      const int y1 = std::min(level.height, m_work.rows_done + rows);
-      try {
-        render_band(req, level, m_work.rows_done, y1, m_work.downscale <= 1.0 ? m_work.passes : 0);
-      } catch (const std::exception& e) {
-        log_warn(std::string("viewer render failed: ") + e.what());
-        m_have_work = false;
-        break;
-      }
-      m_work.rows_done = y1;
-    } while (req.moving && m_work.rows_done < level.height);
-    if (!m_have_work) continue;
-    {
-      // Render rate from every band (not only whole levels), so the first level after a slow
-      // start already picks a sensible dynamic resolution.
-      const double spent = std::max(1e-4, now_seconds() - band_start);
-      const double measured = double(level.width) * (req.moving ? level.height : rows) / spent;
-      std::lock_guard<std::mutex> lock(m_mutex);
-      m_stats.pixels_per_second =
-          m_stats.pixels_per_second > 0 ? 0.7 * m_stats.pixels_per_second + 0.3 * measured : measured;
-    }
-    {
-      // Share the CPU with training: sleep in proportion to the work just done, or at least
-      // long enough for the training thread to take the thread pool (its mutex is not fair).
-      const double spent = now_seconds() - band_start;
-      const double share = std::clamp(double(req.training_share), 0.0, 0.95);
-      const double nap = req.moving ? (share > 0 ? 0.001 : 0.0) : std::min(0.25, spent * share / (1.0 - share));
-      if (nap > 0) {
-        std::unique_lock<std::mutex> lock(m_mutex);
-        const uint64_t cam_before = m_request_camera;
-        m_cv.wait_for(lock, std::chrono::duration<double>(nap), [&] { return m_stop || m_request_camera != cam_before; });
-      }
-    }
-
-    if (m_work.rows_done >= level.height) finish_pass(req);
+    if (!render_bands(req, rate)) continue;
+    if (m_work.rows_done >= m_work.intrinsics.height) finish_pass(req);
     else publish(false);
   }
 }

@@ -139,6 +139,11 @@ class RenderWorker {
   // model change, starts over.
   void finish_pass(const RenderRequest& req);
   RenderProgress progress() const;
+  // Renders the next band (a moving camera: the whole level) and measures the rate; false when
+  // the render failed (the view starts over).
+  bool render_bands(const RenderRequest& req, double rate);
+  // Sleeps so that training gets its share of the CPU after `spent` seconds of rendering.
+  void share_cpu(const RenderRequest& req, double spent);
   void publish(bool force);
   // Renders rows [y0, y1) of the level; pass > 0 renders with that pass's sub-pixel jitter and
   // averages it into rgba (depth, samples and normals stay those of pass 0).
