@@ -24,6 +24,7 @@
 #include "core/image/video_writer.h"
 #include "ui/camera_controller.h"
 #include "ui/colormap.h"
+#include "ui/display_path.h"
 #include "ui/frame_stats.h"
 #include "ui/gl.h"
 #include "ui/image_fit_panel.h"
@@ -38,13 +39,11 @@
 #include "ui/script.h"
 #include "ui/thread_priority.h"
 #include "ui/viewer_state.h"
+#include "ui/viewer_impl.h"
 
 namespace pleno::ui {
 
 namespace {
-
-using Clock = std::chrono::steady_clock;
-double now_seconds() { return std::chrono::duration<double>(Clock::now().time_since_epoch()).count(); }
 
 // UI frame pacing (no vsync under Xvfb): full rate while the user interacts, a slow refresh
 // (training progress) when idle, so the UI thread leaves the CPU to training and rendering; on
@@ -55,25 +54,7 @@ constexpr double kUiRenderingFrameSeconds = 1.0 / 2.0;
 constexpr double kUiIdleAfter = 1.0;  // seconds without input before slowing down
 constexpr float kViewRenderShare = 0.5f;       // CPU kept for rendering until the view has refined
 constexpr double kProbeInterval = 0.5;         // seconds between live re-probes of a new model
-constexpr double kScriptWatchdog = 900.0;      // a script running longer than this is failed
 constexpr const char* kFontPath = "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf";
-
-// Results the render thread's probe jobs hand back; shared so a job outliving a click is safe.
-struct ProbeMailbox {
-  std::mutex mutex;
-  std::optional<RayProfile> ray;
-  std::optional<RadianceLobe> lobe;
-  std::optional<DensitySlice> slice;
-  std::optional<OccupancyPoints> occupancy;
-  std::optional<double> bench_seconds;  // per frame, of the last bench_render
-  double bench_samples_per_ray = 0;
-};
-
-// A rectangle in window (screen) pixels, origin top-left.
-struct Rect {
-  float x = 0, y = 0, w = 0, h = 0;
-  bool contains(float px, float py) const { return px >= x && py >= y && px < x + w && py < y + h; }
-};
 
 Rect letterbox(const Rect& area, float aspect) {
   Rect r = area;
@@ -94,156 +75,7 @@ bool has_extension(const std::string& path, const char* ext) {
   return lower == ext;
 }
 
-// Mean absolute difference of two images in [0, 1] (sizes must agree), and per-image spread.
-double image_difference(const ImageF& a, const ImageF& b) {
-  if (a.width != b.width || a.height != b.height || a.channels != b.channels || a.empty()) return -1;
-  double s = 0;
-  for (size_t i = 0; i < a.data.size(); ++i) s += std::abs(a.data[i] - b.data[i]);
-  return s / double(a.data.size());
-}
-double image_spread(const ImageF& a) {
-  if (a.empty()) return 0;
-  double mean = 0, sq = 0;
-  for (float v : a.data) mean += v;
-  mean /= double(a.data.size());
-  for (float v : a.data) sq += (v - mean) * (v - mean);
-  return std::sqrt(sq / double(a.data.size()));
-}
-
-class Viewer : public ScriptHost {
- public:
-  explicit Viewer(const ViewerOptions& opts) : m_opts(opts) {}
-  ~Viewer() override;
-  // Creates the window and GL state and queues the first session commands. Separate from the
-  // constructor so the destructor cleans up whatever part of it succeeded.
-  void init();
-  int run();
-
-  // ScriptHost
-  int64_t script_training_step() override { return m_state ? m_state->step : 0; }
-  bool script_render_refined() override;
-  bool script_session_idle() override;
-  void script_mouse(float x, float y) override {
-    m_inject.active = true;
-    m_inject.mouse = ImVec2(x, y);
-  }
-  void script_button(int button, bool down) override {
-    m_inject.active = true;
-    m_inject.buttons[std::clamp(button, 0, 2)] = down;
-  }
-  void script_wheel(float notches) override { m_inject.wheel += notches; }
-  void script_key(int key, bool down) override {
-    if (key >= 0 && key < 512) m_inject.keys[key] = down;
-  }
-  Result script_command(const ScriptAction& a, int frame) override;
-
-  static void drop_callback(GLFWwindow* window, int count, const char** paths);
-
- private:
-  struct GlResources {
-    ImagePass image;
-    OverlayRenderer overlay;
-    Texture lobe, slice;
-    Texture fit_target, fit_reconstruction;
-  };
-  struct Injected {
-    bool active = false;
-    ImVec2 mouse{-1, -1};
-    bool buttons[3] = {false, false, false};
-    float wheel = 0;
-    bool keys[512] = {};
-  };
-
-  void frame();
-  void apply_injected_input();
-  void on_state_change();
-  void on_new_dataset(const Dataset& data);
-  void handle_shortcuts(UiActions& act);
-  void viewport_interaction(const Rect& viewport, UiActions& act);
-  void apply_actions(const UiActions& act);
-  void snap(int split, int index);
-  void update_render_request(const Rect& viewport);
-  void poll_frame();
-  void update_probes();
-  void inspect_pixel(float mx, float my);
-  void draw_scene(const Rect& viewport);
-  void build_overlay(GeometryBatch& batch, bool for_render_half);
-  void draw_panels(const Rect& left, const Rect& right, UiActions& act);
-  void draw_viewport_hud(const Rect& viewport);
-  // The frame shown is the current camera's at full resolution.
-  bool view_refined() const;
-  void draw_image_fit();
-  // Camera path editor and render jobs (ui/path_editor.h).
-  void apply_path_actions(const PathEditorActions& act);
-  void preview_path_at(double t);
-  void update_path(double dt);
-  Result path_command(const ScriptAction& a, int frame);
-  void take_screenshots();
-  void save_render(const std::string& path);
-  std::string resolve(const std::string& path) const;
-
-  ViewerOptions m_opts;
-  GLFWwindow* m_window = nullptr;
-  bool m_glfw_ready = false, m_imgui_ready = false;
-  std::unique_ptr<GlResources> m_gl;
-
-  Session m_session;
-  RenderWorker m_worker;
-  std::shared_ptr<ProbeMailbox> m_mail = std::make_shared<ProbeMailbox>();
-
-  std::shared_ptr<const SessionState> m_state;
-  std::shared_ptr<const Dataset> m_dataset;
-  std::shared_ptr<const NerfModel> m_model;  // what is rendered (frozen when not following)
-  uint64_t m_model_version = 0;
-  std::shared_ptr<const RenderFrame> m_frame;
-  uint64_t m_uploaded_serial = 0;
-  float m_applied_share = -1;  // the training share last given to the session
-  Rect m_image_rect, m_truth_rect;
-  bool m_side_by_side = false;
-  float m_depth_lo = 0, m_depth_hi = 1, m_samples_max = 64;
-
-  CameraController m_camera;
-  bool m_camera_moved = false;
-  ViewSettings m_view;
-  SnapState m_snap;
-  InspectState m_inspect;
-  TrainingPanelState m_train_panel;
-  bool m_show_curves_window = false;
-  ImageFitPanelState m_fit_panel;
-  PathEditorState m_path;
-  bool m_path_window = false;
-  RenderJobRunner m_render_job;
-  bool m_resume_training_after_render = false;
-  uint64_t m_render_job_seen = 0;          // serial of the job whose end was handled
-  double m_script_wait_start = 0;
-  std::unique_ptr<ImageFitRunner> m_fit;  // created when the window is first opened
-  const ImageF* m_fit_target_uploaded = nullptr;
-  const ImageF* m_fit_recon_uploaded = nullptr;
-  std::string m_fit_error;  // e.g. an unreadable image path
-  double m_last_ray_probe = 0, m_last_occ_probe = 0;
-  uint64_t m_occ_model = 0;
-  OccupancyPoints m_occupancy;
-  int m_slice_axis_probed = -1;
-  float m_slice_offset_probed = -1;
-
-  FrameStats m_frame_times, m_frame_work;
-  double m_last_frame_start = 0;
-  double m_last_priority_check = 0;
-  double m_last_input = 0;  // last frame with user (or scripted) input or camera motion
-  double m_last_time = 0;
-  ImVec2 m_press_pos{0, 0};
-  bool m_pressing = false;
-
-  std::optional<ScriptRunner> m_script;
-  double m_script_start = 0;
-  double m_script_watchdog = kScriptWatchdog;  // `watchdog SECONDS` raises it for long runs
-  Injected m_inject;
-  // Window captures to write at the end of the frame; with a rectangle, only that part.
-  std::vector<std::pair<std::string, std::optional<Rect>>> m_pending_window_shots;
-  std::vector<std::string> m_dropped;
-  std::string m_last_screenshot;
-  bool m_quit = false;
-};
+}  // namespace
 
 void Viewer::init() {
   const ViewerOptions& opts = m_opts;
@@ -281,9 +113,10 @@ void Viewer::init() {
 
   m_session.set_publish_interval(0.5);
   m_session.set_eval(m_train_panel.eval_seconds, m_train_panel.eval_views);
-  m_train_panel.dataset_path = opts.data;
+  // The fields hold what they load; inside the working folder, relative to it (the same file).
+  m_train_panel.dataset_path = relative_to_working_dir(opts.data);
   if (has_extension(opts.data, ".pleno")) {
-    m_train_panel.snapshot_path = opts.data;
+    m_train_panel.snapshot_path = relative_to_working_dir(opts.data);
     m_session.load_snapshot(opts.data, "");
   } else {
     m_session.load_dataset(opts.data);
@@ -379,10 +212,10 @@ void Viewer::frame() {
   }
   for (const std::string& p : m_dropped) {
     if (has_extension(p, ".pleno")) {
-      m_train_panel.snapshot_path = p;
+      m_train_panel.snapshot_path = relative_to_working_dir(p);
       m_session.load_snapshot(p, "");
     } else {
-      m_train_panel.dataset_path = p;
+      m_train_panel.dataset_path = relative_to_working_dir(p);
       m_train_panel.options_loaded = false;
       m_session.load_dataset(p);
     }
@@ -495,7 +328,7 @@ void Viewer::on_new_dataset(const Dataset& data) {
   m_inspect.has_ray = false;
   m_inspect.profile = RayProfile{};
   m_inspect.lobe = RadianceLobe{};
-  m_train_panel.dataset_path = data.source;
+  m_train_panel.dataset_path = relative_to_working_dir(data.source);
   m_train_panel.options_loaded = false;
   m_camera_moved = true;
 }
@@ -569,7 +402,7 @@ void Viewer::draw_panels(const Rect& left, const Rect& right, UiActions& act) {
       ImGui::PushItemWidth(-150);
       draw_path_editor_panel(m_path, info, pa);
       ImGui::PopItemWidth();
-      apply_path_actions(pa);
+      apply_path_actions(*this, pa);
     }
     ImGui::End();
   }
@@ -1036,7 +869,7 @@ void Viewer::draw_viewport_hud(const Rect& vp) {
                       IM_COL32(0, 0, 0, 150), 3);
     dl->AddText(ImVec2(vp.x + 12, vp.y + 37), IM_COL32(230, 230, 235, 255), buf);
     if (!m_state->error.empty()) {
-      std::snprintf(buf, sizeof(buf), "error: %s", m_state->error.c_str());
+      std::snprintf(buf, sizeof(buf), "error: %s", shown_paths(m_state->error).c_str());
       const float y = vp.y + vp.h - 34;
       dl->AddRectFilled(ImVec2(vp.x + 8, y), ImVec2(vp.x + 16 + ImGui::CalcTextSize(buf).x, y + 24), IM_COL32(120, 20, 20, 220), 3);
       dl->AddText(ImVec2(vp.x + 12, y + 4), IM_COL32(255, 235, 235, 255), buf);
@@ -1107,162 +940,24 @@ void Viewer::save_render(const std::string& path) {
   }
 }
 
-namespace {
-// Vertical field of view the controller shows (a snapped camera's own, else the free camera's).
-double view_fov_y(const CameraController& c) {
-  const CameraState& st = c.state();
-  if (st.snapped_intrinsics && st.snapped_intrinsics->fy > 0)
-    return 2.0 * std::atan(0.5 * st.snapped_intrinsics->height / st.snapped_intrinsics->fy);
-  return st.fov_y;
-}
-}  // namespace
-
-void Viewer::apply_path_actions(const PathEditorActions& a) {
-  PathEditorState& s = m_path;
-  auto note = [&](const std::string& m) {
-    s.message = m;
-    s.message_error = false;
-  };
-  const bool has_sel = s.selected >= 0 && s.selected < int(s.path.keys.size());
-  const double fov = view_fov_y(m_camera);
-  try {
-    if (a.add_key) {
-      const int i = path_insert_key(s, m_camera.pose(), fov, s.selected);
-      note("added key " + std::to_string(i));
-    }
-    if (a.set_key_to_view && has_sel) {
-      CameraKey& k = s.path.keys[size_t(s.selected)];
-      k = CameraKey::from_pose(m_camera.pose(), fov, k.time);
-      path_changed(s);
-      note("key " + std::to_string(s.selected) + " set to the view");
-    }
-    if (a.delete_key && has_sel) path_delete_key(s, s.selected);
-    if (a.move != 0 && has_sel) path_move_key(s, s.selected, a.move);
-    if (a.go_to_key && s.selected >= 0 && s.selected < int(s.path.keys.size())) {
-      const CameraKey& k = s.path.keys[size_t(s.selected)];
-      CameraSample cam;
-      cam.c2w = k.pose();
-      cam.fov_y = k.fov_y;
-      if (m_snap.index >= 0) {
-        m_snap.index = -1;
-        m_gl->image.set_truth(nullptr);
-      }
-      m_camera.snap_to(cam.c2w, cam.intrinsics(s.render.width, s.render.height));
-      m_camera_moved = true;
-      s.preview = false;
-      s.playing = false;
-    }
-    if (a.clear) path_replace(s, CameraPath{});
-    if (a.generate) {
-      PathGenerateInputs in;
-      in.target = m_camera.state().target;
-      in.eye = m_camera.pose().col(3);
-      in.up = m_camera.state().world_up;
-      in.fov_y = fov;
-      in.dataset = m_dataset.get();
-      path_replace(s, generate_camera_path(PathGenerator(s.generator), s.generate_keys, s.generate_seconds,
-                                           s.orbit_elevation_deg, in));
-      note("generated " + std::to_string(s.path.keys.size()) + " keys");
-    }
-    if (a.load) {
-      CameraPath p = load_camera_path(s.file);
-      if (p.width > 0 && p.height > 0) {
-        s.render.width = p.width;
-        s.render.height = p.height;
-      }
-      if (p.fps > 0) s.render.fps = float(p.fps);
-      path_replace(s, std::move(p));
-      note("loaded " + std::to_string(s.path.keys.size()) + " keys from " + s.file);
-    }
-    if (a.save) {
-      CameraPath p = s.path;
-      p.width = s.render.width;
-      p.height = s.render.height;
-      p.fps = s.render.fps;
-      validate_camera_path(p, s.file);
-      save_camera_path(s.file, p, CameraPathFormat(std::clamp(s.save_format, 0, 2)));
-      note("saved " + std::to_string(p.keys.size()) + " keys to " + s.file);
-    }
-    if (a.scrubbed) preview_path_at(s.t);
-    if (a.play) {
-      s.playing = *a.play;
-      const PathSpline* sp = path_spline(s);
-      if (s.playing && sp && !s.path.loop && s.t >= sp->duration()) s.t = 0;
-      if (s.playing) preview_path_at(s.t);
-    }
-    if (a.cancel) m_render_job.cancel();
-    if (a.render || a.still) {
-      if (!m_model) throw Error("no trained model to render yet");
-      if (m_render_job.running()) throw Error("a render is already running: cancel it first");
-      const Eigen::Vector3f bg = m_dataset ? m_dataset->background : Eigen::Vector3f(1, 1, 1);
-      bool started = false;
-      if (a.render) {
-        RenderJob job = make_render_job(s, bg);
-        started = m_render_job.start_video(m_model, std::move(job));
-      } else {
-        StillJob job;
-        job.c2w = m_camera.pose();
-        job.fov_y = fov;
-        job.width = s.render.width;
-        job.height = s.render.height;
-        job.spp = s.render.spp;
-        job.background = bg;
-        job.out = s.render.still_out;
-        started = m_render_job.start_still(m_model, std::move(job));
-      }
-      if (started && s.render.pause_training && m_state && m_state->training) {
-        m_session.set_training(false);
-        m_resume_training_after_render = true;
-      }
-      note(started ? (a.render ? "rendering " + s.render.out : "rendering a still to " + s.render.still_out)
-                   : "a render is already running");
-    }
-  } catch (const std::exception& e) {
-    s.message = e.what();
-    s.message_error = true;
-  }
-}
-
-void Viewer::preview_path_at(double t) {
-  const PathSpline* sp = path_spline(m_path);
-  if (!sp) return;
-  m_path.t = std::clamp(t, 0.0, sp->duration());
-  const CameraSample cam = sp->at(sp->start_time() + m_path.t);
+void Viewer::show_camera(const Pose& c2w, const Intrinsics& intrinsics) {
   if (m_snap.index >= 0) {
     m_snap.index = -1;
     m_gl->image.set_truth(nullptr);
   }
-  // The preview shows the video's framing: its aspect and the path's field of view.
-  m_camera.snap_to(cam.c2w, cam.intrinsics(m_path.render.width, m_path.render.height));
+  m_camera.snap_to(c2w, intrinsics);
   m_camera_moved = true;
-  m_path.preview = true;
+}
+
+void Viewer::pause_training_for_render() {
+  if (m_state && m_state->training) {
+    m_session.set_training(false);
+    m_resume_training_after_render = true;
+  }
 }
 
 void Viewer::update_path(double dt) {
-  PathEditorState& s = m_path;
-  // Dragging or flying leaves the path's camera: the view is the user's again.
-  if (s.preview && !m_camera.snapped()) {
-    s.preview = false;
-    s.playing = false;
-  }
-  if (s.playing) {
-    const PathSpline* sp = path_spline(s);
-    if (!sp || !(sp->duration() > 0)) {
-      s.playing = false;
-    } else {
-      // Real time, but a slow UI frame does not skip more than a quarter second.
-      double t = s.t + std::clamp(dt, 0.0, 0.25);
-      if (t > sp->duration()) {
-        if (s.path.loop) {
-          t = std::fmod(t, sp->duration());
-        } else {
-          t = sp->duration();
-          s.playing = false;
-        }
-      }
-      preview_path_at(t);
-    }
-  }
+  advance_path_preview(*this, dt);
   const auto job = m_render_job.status();
   if (job->finished && job->serial != m_render_job_seen) {
     m_render_job_seen = job->serial;
@@ -1276,231 +971,6 @@ void Viewer::update_path(double dt) {
   }
 }
 
-ScriptHost::Result Viewer::path_command(const ScriptAction& a, int frame) {
-  // Runs panel actions and reports the message they left when it is an error.
-  auto act = [&](const PathEditorActions& pa) -> Result {
-    m_path.message.clear();
-    m_path.message_error = false;
-    apply_path_actions(pa);
-    if (m_path.message_error) return {true, m_path.message};
-    if (!m_path.message.empty()) std::printf("pleno view: script: %s\n", m_path.message.c_str());
-    return {};
-  };
-  const std::string& v = a.verb;
-  PathEditorActions pa;
-  if (v == "path_clear") {
-    pa.clear = true;
-    return act(pa);
-  }
-  if (v == "path_add_key") {  // appends the current view
-    m_path.selected = -1;
-    pa.add_key = true;
-    return act(pa);
-  }
-  if (v == "path_select") {
-    const int i = int(a.num(0, 0));
-    if (i < 0 || i >= int(m_path.path.keys.size())) return {true, "no key " + a.arg(0)};
-    m_path.selected = i;
-    pa.go_to_key = true;
-    return act(pa);
-  }
-  if (v == "path_set_key") {
-    pa.set_key_to_view = true;
-    return act(pa);
-  }
-  if (v == "path_delete") {
-    pa.delete_key = true;
-    return act(pa);
-  }
-  if (v == "path_move") {
-    pa.move = a.arg(0) == "up" ? -1 : +1;
-    return act(pa);
-  }
-  if (v == "path_key_time") {
-    // Like the panel's field: a refused time leaves the key and shows why (expect_path_error).
-    m_path.message.clear();
-    m_path.message_error = false;
-    try {
-      path_set_key_time(m_path, m_path.selected, a.num(0, 0));
-    } catch (const std::exception& e) {
-      m_path.message = e.what();
-      m_path.message_error = true;
-    }
-    return {};
-  }
-  if (v == "path_loop") {
-    path_set_loop(m_path, a.flag(0));
-    return {};
-  }
-  if (v == "path_constant_speed") {
-    m_path.path.constant_speed = a.flag(0);
-    path_changed(m_path);
-    return {};
-  }
-  if (v == "path_generate") {  // path_generate orbit|spiral|train N [SECONDS]
-    const std::string kind = a.arg(0);
-    m_path.generator = kind == "spiral" ? 1 : kind == "train" ? 2 : 0;
-    if (kind != "orbit" && kind != "spiral" && kind != "train") return {true, "expected orbit, spiral or train"};
-    m_path.generate_keys = int(a.num(1, 36));
-    m_path.generate_seconds = float(a.num(2, 6));
-    pa.generate = true;
-    return act(pa);
-  }
-  if (v == "path_save" || v == "path_load") {  // path_save FILE [pleno|nerfstudio|instant-ngp]
-    m_path.file = resolve(a.arg(0));
-    if (v == "path_save") {
-      m_path.save_format = int(parse_camera_path_format(a.arg(1).empty() ? "pleno" : a.arg(1)));
-      pa.save = true;
-    } else {
-      pa.load = true;
-    }
-    return act(pa);
-  }
-  if (v == "path_scrub") {  // path_scrub T: the view shows the path's camera at T seconds
-    m_path.t = a.num(0, 0);
-    pa.scrubbed = true;
-    return act(pa);
-  }
-  if (v == "path_play") {
-    pa.play = a.flag(0);
-    return act(pa);
-  }
-  if (v == "path_render") {  // path_render OUT W H FPS SPP [MODES] [png|exr]
-    m_path.render.out = resolve(a.arg(0));
-    m_path.render.width = int(a.num(1, 64));
-    m_path.render.height = int(a.num(2, 48));
-    m_path.render.fps = float(a.num(3, 30));
-    m_path.render.spp = int(a.num(4, 1));
-    if (!a.arg(5).empty()) {
-      const std::vector<FrameMode> modes = parse_frame_modes(a.arg(5));
-      for (bool& m : m_path.render.modes) m = false;
-      for (FrameMode m : modes) m_path.render.modes[int(m)] = true;
-    }
-    m_path.render.format = a.arg(6) == "exr" ? 1 : 0;
-    pa.render = true;
-    return act(pa);
-  }
-  if (v == "path_still") {  // path_still OUT W H SPP
-    m_path.render.still_out = resolve(a.arg(0));
-    m_path.render.width = int(a.num(1, 64));
-    m_path.render.height = int(a.num(2, 48));
-    m_path.render.spp = int(a.num(3, 1));
-    pa.still = true;
-    return act(pa);
-  }
-  if (v == "path_cancel") {
-    pa.cancel = true;
-    return act(pa);
-  }
-  if (v == "path_pause_training") {  // path_pause_training on|off: the render's CPU share option
-    m_path.render.pause_training = a.flag(0);
-    return {};
-  }
-  if (v == "wait_render" || v == "wait_render_frames") {  // wait_render [T]; wait_render_frames N [T]
-    const bool frames = v == "wait_render_frames";
-    const double limit = a.num(frames ? 1 : 0, 120);
-    if (frame == 0) m_script_wait_start = now_seconds();
-    const auto st = m_render_job.status();
-    if (!st->running) return {};
-    if (frames && st->progress.done - st->progress.skipped >= int(a.num(0, 1))) return {};
-    if (now_seconds() - m_script_wait_start > limit) return {true, "the render is still running after " + a.arg(frames ? 1 : 0) + " s"};
-    return {false, ""};
-  }
-  if (v == "expect_render") {  // expect_render ok|cancelled|error [TEXT]
-    const auto st = m_render_job.status();
-    const std::string want = a.arg(0);
-    std::printf("pleno view: script: render %s: %d/%d frames in %.1f s (%.3f s per frame render), %s\n",
-                st->output.c_str(), st->progress.done, st->progress.total, st->result.seconds,
-                st->result.rendered > 0 ? st->result.render_seconds / st->result.rendered : 0.0,
-                st->running ? "running" : !st->error.empty() ? ("error: " + st->error).c_str() : st->cancelled ? "cancelled" : "ok");
-    if (st->running || !st->finished) return {true, "no finished render"};
-    if (want == "error") {
-      if (st->error.empty()) return {true, "the render did not fail"};
-      if (!a.arg(1).empty() && st->error.find(a.arg(1)) == std::string::npos)
-        return {true, "the error '" + st->error + "' does not mention '" + a.arg(1) + "'"};
-      return {};
-    }
-    if (!st->error.empty()) return {true, "the render failed: " + st->error};
-    if (want == "cancelled" && !st->cancelled) return {true, "the render was not cancelled"};
-    if (want == "ok" && st->cancelled) return {true, "the render was cancelled"};
-    return {};
-  }
-  if (v == "expect_path_keys") {  // expect_path_keys N [loop|open]
-    const int n = int(a.num(0, 0));
-    if (int(m_path.path.keys.size()) != n)
-      return {true, "the path has " + std::to_string(m_path.path.keys.size()) + " keys, expected " + a.arg(0)};
-    if (a.arg(1) == "loop" && !m_path.path.loop) return {true, "the path is not a loop"};
-    if (a.arg(1) == "open" && m_path.path.loop) return {true, "the path is a loop"};
-    return {};
-  }
-  if (v == "expect_key") {  // expect_key I X Y Z T: key I's position and time (within 1e-3)
-    const int i = int(a.num(0, 0));
-    if (i < 0 || i >= int(m_path.path.keys.size())) return {true, "no key " + a.arg(0)};
-    const CameraKey& k = m_path.path.keys[size_t(i)];
-    const Eigen::Vector3d want(a.num(1, 0), a.num(2, 0), a.num(3, 0));
-    if ((k.position - want).norm() > 1e-3 || std::abs(k.time - a.num(4, 0)) > 1e-3) {
-      char buf[200];
-      std::snprintf(buf, sizeof(buf), "key %d is at (%.4f, %.4f, %.4f), time %.4f", i, k.position.x(), k.position.y(),
-                    k.position.z(), k.time);
-      return {true, buf};
-    }
-    return {};
-  }
-  if (v == "expect_playing") {  // the view follows the path's camera at a time past the start
-    const PathSpline* sp = path_spline(m_path);
-    if (!sp || !m_path.playing || !m_path.preview) return {true, "the path is not playing in the view"};
-    const Pose want = sp->at(sp->start_time() + m_path.t).c2w;
-    std::printf("pleno view: script: playing at t = %.3f s\n", m_path.t);
-    if (!(m_path.t > 0)) return {true, "the play position did not advance"};
-    if ((m_camera.pose() - want).norm() > 1e-9) return {true, "the view is not the path's camera at t"};
-    return {};
-  }
-  if (v == "expect_path_error") {  // expect_path_error TEXT: the editor's last message is that error
-    if (!m_path.message_error) return {true, "the editor shows no error"};
-    if (m_path.message.find(a.arg(0)) == std::string::npos)
-      return {true, "the error '" + m_path.message + "' does not mention '" + a.arg(0) + "'"};
-    std::printf("pleno view: script: editor error shown as expected: %s\n", m_path.message.c_str());
-    return {};
-  }
-  if (v == "expect_file" || v == "expect_no_file") {
-    const std::string path = resolve(a.arg(0));
-    const bool exists = std::filesystem::exists(path);
-    if (v == "expect_file" && !exists) return {true, "missing: " + path};
-    if (v == "expect_no_file" && exists) return {true, "exists: " + path};
-    return {};
-  }
-  if (v == "expect_video") {  // expect_video FILE FRAMES [W H]: counted by ffprobe
-    const std::string path = resolve(a.arg(0));
-    if (!std::filesystem::exists(path)) return {true, "missing: " + path};
-    const std::string ffprobe = find_program("ffprobe");
-    if (ffprobe.empty()) return {true, "ffprobe not found (apt-get install ffmpeg)"};
-    std::string quoted = "'";
-    for (char c : path) quoted += c == '\'' ? std::string("'\\''") : std::string(1, c);
-    quoted += "'";
-    const std::string cmd = ffprobe +
-                            " -v error -select_streams v:0 -count_frames -show_entries "
-                            "stream=width,height,nb_read_frames -of default=noprint_wrappers=1 " +
-                            quoted;
-    std::string text;
-    if (FILE* p = popen(cmd.c_str(), "r")) {
-      char buf[256];
-      while (std::fgets(buf, sizeof(buf), p)) text += buf;
-      pclose(p);
-    }
-    auto field = [&](const std::string& key) {
-      const size_t at = text.find(key + "=");
-      return at == std::string::npos ? -1 : std::atoi(text.c_str() + at + key.size() + 1);
-    };
-    const int frames = field("nb_read_frames"), w = field("width"), h = field("height");
-    std::printf("pleno view: script: %s: %d frames, %d x %d (ffprobe)\n", path.c_str(), frames, w, h);
-    if (frames != int(a.num(1, 0))) return {true, "the video has " + std::to_string(frames) + " frames, expected " + a.arg(1)};
-    if (a.args.size() >= 4 && (w != int(a.num(2, 0)) || h != int(a.num(3, 0))))
-      return {true, "the video is " + std::to_string(w) + " x " + std::to_string(h)};
-    return {};
-  }
-  return {true, "unknown action"};
-}
-
 bool Viewer::script_render_refined() { return m_model && view_refined(); }
 
 bool Viewer::view_refined() const {
@@ -1509,252 +979,6 @@ bool Viewer::view_refined() const {
 }
 
 bool Viewer::script_session_idle() { return m_state && !m_state->busy; }
-
-ScriptHost::Result Viewer::script_command(const ScriptAction& a, int frame) {
-  Result ok;
-  const std::string& v = a.verb;
-  if (v == "watchdog") {  // watchdog SECONDS: fail the script only after this long (default 900)
-    if (!(a.num(0, 0) > 0)) return {true, "watchdog needs a positive number of seconds"};
-    m_script_watchdog = a.num(0, 0);
-    return ok;
-  }
-  if (v == "quit") {
-    m_quit = true;
-    return ok;
-  }
-  if (v == "mode" || (v == "set" && a.arg(0) == "mode")) {
-    const std::string key = v == "mode" ? a.arg(0) : a.arg(1);
-    const auto m = render_mode_from_key(key);
-    if (!m) return {true, "unknown render mode '" + key + "'"};
-    m_view.mode = *m;
-    return ok;
-  }
-  if (v == "set") {
-    const std::string k = a.arg(0);
-    if (k == "share") {
-      m_train_panel.share = float(a.num(1, 1));
-    } else if (k == "resolution") m_view.max_resolution = int(a.num(1, 512));
-    else if (k == "fps") m_view.target_fps = float(a.num(1, 12));
-    else if (k == "truth") m_view.truth = a.arg(1) == "blend" ? TruthDisplay::kBlend : a.arg(1) == "side" ? TruthDisplay::kSideBySide : TruthDisplay::kOff;
-    else if (k == "blend") m_view.blend = float(a.num(1, 0.5));
-    else if (k == "fov") {
-      m_camera.set_fov(a.num(1, 40) * M_PI / 180.0);
-      m_camera_moved = true;
-    } else if (k == "fly") m_camera.set_fly(a.flag(1));
-    else if (k == "slice") m_inspect.slice_on = a.flag(1);
-    else if (k == "slice_axis") m_inspect.slice_axis = a.arg(1) == "x" ? 0 : a.arg(1) == "y" ? 1 : 2;
-    else if (k == "slice_pos") m_inspect.slice_offset = float(a.num(1, 0.5));
-    else if (k == "follow") m_view.follow_training = a.flag(1);
-    else if (k == "cameras") m_view.show_cameras = a.flag(1);
-    else if (k == "box") m_view.show_box = a.flag(1);
-    else if (k == "curves") m_show_curves_window = a.flag(1);
-    else if (k == "x_steps") m_train_panel.x_axis_steps = a.flag(1);
-    else if (k == "lobe_scale") m_inspect.lobe_scale = float(a.num(1, 1));
-    else if (k == "eval") m_session.set_eval(a.num(1, 4), int(a.num(2, 2)));
-    else if (k == "path_panel") m_path_window = a.flag(1);
-    else return {true, "unknown setting '" + k + "'"};
-    return ok;
-  }
-  if (v == "snap") {
-    snap(a.arg(0) == "test" ? 1 : 0, int(a.num(1, 0)));
-    return ok;
-  }
-  if (v == "camera") {  // camera EX EY EZ TX TY TZ
-    m_camera.set_pose(Eigen::Vector3d(a.num(0, 0), a.num(1, -4), a.num(2, 2)), Eigen::Vector3d(a.num(3, 0), a.num(4, 0), a.num(5, 0)));
-    m_camera_moved = true;
-    return ok;
-  }
-  if (v == "expect_view_matches_render") {
-    // What GL holds is the last frame taken from the render thread: uploads and shading are
-    // partial (only the rows rendered since the previous one).
-    if (!m_frame || m_frame->width <= 0) return {true, "no frame yet"};
-    if (const std::string diff = m_gl->image.verify(*m_frame); !diff.empty()) return {true, diff};
-    return ok;
-  }
-  if (v == "reset_camera") {
-    m_camera.reset();
-    m_camera_moved = true;
-    return ok;
-  }
-  if (v == "screenshot" || v == "screenshot_view" || v == "save_render") {
-    const std::string path = resolve(a.arg(0));
-    if (path.empty()) return {true, "expected a file name"};
-    if (frame == 0) {
-      if (v == "screenshot") m_pending_window_shots.push_back({path, std::nullopt});
-      else if (v == "screenshot_view") m_pending_window_shots.push_back({path, m_image_rect});
-      else save_render(path);
-      return {false, ""};
-    }
-    if (!std::filesystem::exists(path)) return {true, "was not written: " + path};
-    return ok;
-  }
-  if (v == "load") {
-    m_train_panel.dataset_path = a.arg(0);
-    m_session.load_dataset(a.arg(0));
-    return ok;
-  }
-  if (v == "load_snapshot") {
-    m_session.load_snapshot(resolve(a.arg(0)), a.arg(1));
-    return ok;
-  }
-  if (v == "save_snapshot") {
-    m_session.save_snapshot(resolve(a.arg(0)));
-    return ok;
-  }
-  if (v == "train") {
-    m_session.set_training(a.flag(0));
-    return ok;
-  }
-  if (v == "step") {
-    m_session.step_once();
-    return ok;
-  }
-  if (v == "reset") {
-    m_session.reset();
-    return ok;
-  }
-  if (v == "expect_error") {
-    if (!m_state || m_state->error.empty()) return {true, "no error is shown"};
-    if (!a.arg(0).empty() && m_state->error.find(a.arg(0)) == std::string::npos)
-      return {true, "the error '" + m_state->error + "' does not mention '" + a.arg(0) + "'"};
-    std::printf("pleno view: script: error shown as expected: %s\n", m_state->error.c_str());
-    return ok;
-  }
-  if (v == "expect_no_error") {
-    if (m_state && !m_state->error.empty()) return {true, "unexpected error: " + m_state->error};
-    return ok;
-  }
-  if (v == "expect_training") {
-    if (!m_state || !m_state->training || m_state->step <= 0) return {true, "training is not running"};
-    return ok;
-  }
-  if (v == "expect_images_differ") {
-    const ImageF x = read_image(resolve(a.arg(0))), y = read_image(resolve(a.arg(1)));
-    const double d = image_difference(x, y), need = a.num(2, 0.002);
-    std::printf("pleno view: script: %s vs %s: mean abs difference %.4f\n", a.arg(0).c_str(), a.arg(1).c_str(), d);
-    if (d < need) return {true, "images differ by " + std::to_string(d) + " < " + std::to_string(need)};
-    return ok;
-  }
-  if (v == "expect_nonempty") {
-    const ImageF x = read_image(resolve(a.arg(0)));
-    const double s = image_spread(x), need = a.num(1, 0.01);
-    std::printf("pleno view: script: %s: spread %.4f\n", a.arg(0).c_str(), s);
-    if (s < need) return {true, "image is nearly constant (spread " + std::to_string(s) + ")"};
-    return ok;
-  }
-  if (v == "expect_inspector") {
-    if (!m_inspect.profile.valid) return {true, "no ray profile"};
-    if (!m_inspect.lobe.valid) return {true, "no radiance lobe"};
-    double sum = 0;
-    for (float x : m_inspect.profile.sigma) sum += x;
-    std::printf("pleno view: script: ray opacity %.3f depth %.3f, sum sigma %.1f\n", m_inspect.profile.opacity,
-                m_inspect.profile.expected_depth, sum);
-    if (!(sum > 0)) return {true, "the ray profile has no density"};
-    return ok;
-  }
-  if (v == "expect_slice") {
-    if (!m_inspect.slice.valid) return {true, "no density slice"};
-    if (!(m_inspect.slice.max_sigma > 0)) return {true, "the density slice is empty"};
-    return ok;
-  }
-  if (v == "click_view") {  // click at a fraction (u, v) of the displayed image
-    return {true, "use click X Y"};
-  }
-  if (v == "report") {  // report FILE: UI frame times and render stats as JSON
-    const RenderStats rs = m_worker.stats();
-    char buf[1024];
-    // Training figures too, for long runs (bench/long_run.sh): a NaN loss prints as nan, which
-    // the harness treats as a failure.
-    const SessionState empty;
-    const SessionState& st = m_state ? *m_state : empty;
-    std::snprintf(buf, sizeof(buf),
-                  "{\"ui_frame_ms_median\": %.3f, \"ui_frame_ms_p99\": %.3f, \"ui_work_ms_median\": %.3f, "
-                  "\"ui_work_ms_p99\": %.3f, \"frames\": %zu, \"preview_fps\": %.2f, \"pixels_per_second\": %.0f, "
-                  "\"refine_seconds\": %.3f, \"step\": %lld, \"skipped_steps\": %lld, \"train_seconds\": %.1f, "
-                  "\"loss\": %.6g, \"train_psnr\": %.3f, \"test_psnr\": %.3f, \"samples_per_second\": %.0f, "
-                  "\"samples_per_ray\": %.2f, \"error\": \"%s\"}\n",
-                  m_frame_times.median() * 1e3, m_frame_times.p99() * 1e3, m_frame_work.median() * 1e3,
-                  m_frame_work.p99() * 1e3, m_frame_times.count(), rs.preview_fps, rs.pixels_per_second,
-                  rs.last_refine_seconds, (long long)st.step, (long long)st.skipped_steps, st.train_seconds,
-                  st.last_loss, st.last_psnr, st.last_test_psnr, st.samples_per_second, st.samples_per_ray,
-                  st.error.empty() ? "" : "see log");
-    std::printf("pleno view: report: %s", buf);
-    if (!a.arg(0).empty()) write_file_atomic(resolve(a.arg(0)), std::string(buf));
-    return ok;
-  }
-  if (v == "image_fit") {  // image_fit pe|none [L]: opens the window and starts a fit
-    m_fit_panel.open = true;
-    if (!m_fit) m_fit = std::make_unique<ImageFitRunner>();
-    if (!m_dataset || m_dataset->train.empty()) return {true, "no dataset view to fit"};
-    ImageFitConfig c;
-    c.encoding = a.arg(0) == "none" ? FitEncoding::kNone : FitEncoding::kFrequency;
-    c.pe_octaves = int(a.num(1, 6));
-    m_fit_panel.positional_encoding = c.encoding != FitEncoding::kNone;
-    m_fit_panel.octaves = c.pe_octaves;
-    m_fit->start(ground_truth_rgb(m_dataset->train[0], m_dataset->background), c,
-                 c.encoding == FitEncoding::kNone ? std::string("no PE") : "PE L=" + std::to_string(c.pe_octaves));
-    return ok;
-  }
-  if (v == "expect_image_fit") {  // expect_image_fit MIN_PSNR
-    if (!m_fit) return {true, "no image fit"};
-    const auto snap = m_fit->snapshot();
-    std::printf("pleno view: script: image fit %s: iteration %lld, PSNR %.2f dB\n", snap->label.c_str(),
-                (long long)snap->iteration, snap->psnr);
-    if (!snap->error.empty()) return {true, snap->error};
-    if (!(snap->psnr >= a.num(0, 10))) return {true, "PSNR " + std::to_string(snap->psnr) + " below the bound"};
-    return ok;
-  }
-  if (v == "bench_render") {  // bench_render SIZE N: N full frames of SIZE^2 on the render thread
-    const int size = int(a.num(0, 256)), n = std::max(1, int(a.num(1, 5)));
-    if (frame == 0) {
-      if (!m_model) return {true, "no model to render"};
-      {
-        std::lock_guard<std::mutex> lock(m_mail->mutex);
-        m_mail->bench_seconds.reset();
-      }
-      auto model = m_model;
-      auto mail = m_mail;
-      const Intrinsics intr = m_camera.intrinsics(size, size);
-      const Pose pose = m_camera.pose();
-      const Eigen::Vector3f bg = m_dataset ? m_dataset->background : Eigen::Vector3f(1, 1, 1);
-      m_worker.post("bench", [model, mail, intr, pose, bg, n] {
-        RenderOptions ro;
-        ro.background = bg;
-        const double t0 = now_seconds();
-        double samples = 0;
-        for (int i = 0; i < n; ++i) {
-          const RenderedImage img = model->render(intr, pose, ro);
-          for (float k : img.samples) samples += k;
-        }
-        const double per = (now_seconds() - t0) / n;
-        std::lock_guard<std::mutex> lock(mail->mutex);
-        mail->bench_seconds = per;
-        mail->bench_samples_per_ray = samples / (double(n) * intr.width * intr.height);
-      });
-      return {false, ""};
-    }
-    std::lock_guard<std::mutex> lock(m_mail->mutex);
-    if (!m_mail->bench_seconds) return {false, ""};
-    const double per = *m_mail->bench_seconds;
-    std::printf("pleno view: bench_render %dx%d: %.1f ms per frame, %.2f fps, %.1f samples per ray (training %s, "
-                "share %.2f)\n",
-                size, size, per * 1e3, 1.0 / per, m_mail->bench_samples_per_ray,
-                m_state && m_state->training ? "on" : "off", m_train_panel.share);
-    return ok;
-  }
-  if (v.rfind("path_", 0) == 0 || v == "wait_render" || v == "wait_render_frames" || v == "expect_render" ||
-      v == "expect_video" || v == "expect_path_keys" || v == "expect_file" || v == "expect_no_file" ||
-      v == "expect_key" || v == "expect_path_error" || v == "expect_playing")
-    return path_command(a, frame);
-  if (v == "reset_frame_stats") {
-    m_frame_times = FrameStats();
-    m_frame_work = FrameStats();
-    return ok;
-  }
-  return {true, "unknown action"};
-}
-
-}  // namespace
 
 int run_viewer(const ViewerOptions& options) {
   Viewer viewer(options);
