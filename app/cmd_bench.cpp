@@ -3,6 +3,8 @@
 #include <sys/resource.h>
 
 #include <algorithm>
+#include <cmath>
+#include <filesystem>
 #include <cstdio>
 #include <memory>
 #include <sstream>
@@ -27,6 +29,8 @@ namespace {
 
 struct BenchArgs {
   std::string data, model = "ngp", out = "runs/bench", budgets = "15,60,300";
+  std::string steps;            // step checkpoints instead of second budgets ("250,500,1000")
+  std::string trainer_json;     // merged over the trainer options (experiments: any TrainerOptions key)
   int64_t batch = 1 << 18;
   int max_views = 0, downscale = 1, threads = 0;
   uint64_t seed = 0;
@@ -65,30 +69,72 @@ std::vector<double> parse_budgets(const std::string& s) {
   return out;
 }
 
-void write_psnr_plot(const std::string& path, const std::vector<BenchRow>& rows, const std::string& model) {
-  PlotSeries ours;
-  ours.name = "Pleno " + model + ", 2 CPU cores";
-  ours.markers = true;
-  for (const auto& r : rows) {
-    ours.x.push_back(r.seconds);
-    ours.y.push_back(r.psnr);
+// Published test PSNR on the full-resolution (800x800) lego, for orientation beside Pleno's
+// half-resolution protocol (the dataset README's reference/lego_curves.csv): instant-ngp on an
+// RTX 3090 (Mueller et al. 2022; its steps estimated from its ~113 steps/s) and nerfacc's
+// instant-ngp example (20k steps of 2^18 samples, TITAN RTX).
+struct ReferencePoint {
+  const char* system;
+  double seconds, steps, psnr;
+};
+constexpr ReferencePoint kLegoReference[] = {
+    {"Instant-NGP, RTX 3090 (published)", 1, 0, 18.8},     {"Instant-NGP, RTX 3090 (published)", 5, 565, 30.1},
+    {"Instant-NGP, RTX 3090 (published)", 15, 1700, 33.7}, {"Instant-NGP, RTX 3090 (published)", 60, 6800, 35.6},
+    {"Instant-NGP, RTX 3090 (published)", 300, 34000, 36.4}, {"nerfacc instant-ngp, TITAN RTX (published)", 288, 20000, 35.67},
+};
+
+// The published lego curve at `steps` (log-linear between its points), for the per-step comparison.
+double reference_psnr_at_steps(double steps) {
+  const ReferencePoint* prev = nullptr;
+  for (const auto& p : kLegoReference) {
+    if (p.steps <= 0 || std::string(p.system).find("Instant") == std::string::npos) continue;
+    if (steps <= p.steps) {
+      if (!prev) return p.psnr;
+      const double x = std::log(steps / prev->steps) / std::log(p.steps / prev->steps);
+      return prev->psnr + x * (p.psnr - prev->psnr);
+    }
+    prev = &p;
   }
-  // Published, full-resolution lego on an RTX 3090 (docs/ARCHITECTURE.md section 6): for orientation only.
-  PlotSeries ngp;
-  ngp.name = "Instant-NGP, RTX 3090 (published)";
-  ngp.x = {1, 5, 15, 60, 300};
-  ngp.y = {18.8, 30.1, 33.7, 35.6, 36.4};
-  ngp.markers = true;
-  PlotOptions o;
-  o.title = "Test PSNR against training time";
-  o.x_label = "training seconds";
-  o.y_label = "PSNR (dB)";
-  o.log_x = true;
-  write_png(path, plot_lines({ours, ngp}, o));
+  return prev ? prev->psnr : 0.0;
+}
+
+void write_psnr_plots(const std::string& out, const std::vector<BenchRow>& rows, const std::string& model,
+                      bool lego) {
+  for (const bool by_steps : {false, true}) {
+    PlotSeries ours;
+    ours.name = "Pleno " + model + ", 2 CPU cores";
+    ours.markers = true;
+    for (const auto& r : rows) {
+      ours.x.push_back(by_steps ? double(r.steps) : r.seconds);
+      ours.y.push_back(r.psnr);
+    }
+    std::vector<PlotSeries> series{ours};
+    if (lego) {
+      for (const char* system : {"Instant-NGP, RTX 3090 (published)", "nerfacc instant-ngp, TITAN RTX (published)"}) {
+        PlotSeries ref;
+        ref.name = system;
+        ref.markers = true;
+        for (const auto& p : kLegoReference) {
+          if (std::string(p.system) != system || (by_steps && p.steps <= 0)) continue;
+          ref.x.push_back(by_steps ? p.steps : p.seconds);
+          ref.y.push_back(p.psnr);
+        }
+        series.push_back(ref);
+      }
+    }
+    PlotOptions o;
+    o.title = by_steps ? "Test PSNR against training steps" : "Test PSNR against training time";
+    if (lego) o.title += " (references: full-resolution lego)";
+    o.x_label = by_steps ? "training steps" : "training seconds";
+    o.y_label = "PSNR (dB)";
+    o.log_x = true;
+    write_png(out + (by_steps ? "/bench_psnr_steps.png" : "/bench_psnr.png"), plot_lines(series, o));
+  }
 }
 
 int run_bench(const BenchArgs& a) {
-  const std::vector<double> budgets = parse_budgets(a.budgets);
+  const bool by_steps = !a.steps.empty();
+  const std::vector<double> budgets = parse_budgets(by_steps ? a.steps : a.budgets);
   if (a.threads > 0) ThreadPool::set_global_threads(a.threads);
   DatasetOptions dopts;
   dopts.downscale = a.downscale;
@@ -100,26 +146,40 @@ int run_bench(const BenchArgs& a) {
   o.model = a.model;
   o.target_samples = a.batch;
   o.seed = a.seed;
+  // The learning-rate schedule spans the whole run: up to the last budget.
+  if (by_steps)
+    o.budget_steps = int64_t(std::llround(budgets.back()));
+  else
+    o.budget_seconds = budgets.back();
+  if (!a.trainer_json.empty()) {
+    nlohmann::json j = o.to_json();
+    try {
+      j.merge_patch(nlohmann::json::parse(a.trainer_json));
+    } catch (const nlohmann::json::exception& e) {
+      throw UsageError(std::string("--trainer: expected a JSON object of trainer options: ") + e.what());
+    }
+    o = TrainerOptions::from_json(j);
+  }
   Trainer trainer(data, o);
   for (const std::string& l : resolve_training_config(trainer).lines) log_info("config: " + l);
   std::vector<BenchRow> rows;
   double train_seconds = 0;
   int64_t samples = 0;
   for (double budget : budgets) {
-    while (train_seconds < budget) {
+    while (by_steps ? double(trainer.steps()) < budget : train_seconds < budget) {
       StepStats s = trainer.step();
       train_seconds += s.seconds;
       samples += s.samples;
     }
     EvalOptions eo;
     eo.max_views = a.max_views;
-    eo.progress = eval_progress(strprintf("%.0f s: evaluating", budget));
+    eo.progress = eval_progress(strprintf(by_steps ? "%.0f steps: evaluating" : "%.0f s: evaluating", budget));
     EvalResult er = evaluate(trainer.model(), *data, views, eo);
     rows.push_back({train_seconds, er.mean_psnr, er.mean_ssim, samples / train_seconds, er.mean_samples_per_ray,
                     peak_memory_mb(), er.mean_render_seconds, trainer.steps(), trainer.mean_samples_per_ray(),
                     1.0 - trainer.model().grid().occupied_fraction()});
-    std::fprintf(stderr, "%.0f s: %lld steps, test PSNR %.2f dB, SSIM %.4f\n", budget, (long long)trainer.steps(),
-                 er.mean_psnr, er.mean_ssim);
+    std::fprintf(stderr, "%.1f s: %lld steps, test PSNR %.2f dB, SSIM %.4f, %.2fM trained samples/s\n", train_seconds,
+                 (long long)trainer.steps(), er.mean_psnr, er.mean_ssim, samples / train_seconds / 1e6);
   }
 
   // samples/ray: test renders (train: marched per training ray); space skipped: share of the box
@@ -155,8 +215,14 @@ int run_bench(const BenchArgs& a) {
   write_file_atomic(a.out + "/bench.md", md);
   write_file_atomic(a.out + "/bench.csv", csv);
   write_file_atomic(a.out + "/bench.json", summary.dump(2) + "\n");
-  write_psnr_plot(a.out + "/bench_psnr.png", rows, a.model);
-  std::printf("wrote %s/bench.md, bench.csv, bench.json and bench_psnr.png\n", a.out.c_str());
+  const std::string folder = std::filesystem::path(a.data).filename().string();
+  const bool lego = folder.find("lego") != std::string::npos;
+  write_psnr_plots(a.out, rows, a.model, lego);
+  if (lego)
+    for (const auto& r : rows)
+      std::printf("at %lld steps: %.2f dB; published instant-ngp curve (full-resolution lego) %.2f dB\n",
+                  (long long)r.steps, r.psnr, reference_psnr_at_steps(double(r.steps)));
+  std::printf("wrote %s/bench.md, bench.csv, bench.json, bench_psnr.png and bench_psnr_steps.png\n", a.out.c_str());
   if (a.json) std::printf("%s\n", nlohmann::json({{"model", a.model}, {"results", results}}).dump().c_str());
   return 0;
 }
@@ -168,6 +234,9 @@ Action add_bench_command(CLI::App& root) {
   CLI::App* sub = root.add_subcommand("bench", "Train once and evaluate the full test split at wall-clock budgets");
   sub->add_option("DATA", a->data, "Dataset folder or builtin:default")->required();
   sub->add_option("--budgets", a->budgets, "Training seconds at which to evaluate, comma separated")->capture_default_str();
+  sub->add_option("--steps", a->steps, "Training steps at which to evaluate, comma separated (instead of --budgets)");
+  sub->add_option("--trainer", a->trainer_json,
+                  "JSON object merged over the trainer options, e.g. '{\"compact\": false}' (see the resolved config)");
   sub->add_option("--model", a->model, "Model (ngp: hash grid, the default; nerf: the original MLP)")->check(CLI::IsMember(field_models()))->capture_default_str();
   sub->add_option("--out", a->out, "Output folder")->capture_default_str();
   sub->add_option("--batch", a->batch, "Target samples per step")->capture_default_str();

@@ -77,6 +77,9 @@ int run_training(const TrainArgs& a) {
     o.target_samples = a.batch;
     o.lr = a.lr;
     o.seed = a.seed;
+    // The learning-rate schedule decays over the run's budget (a resumed run keeps its own).
+    o.budget_steps = a.steps;
+    o.budget_seconds = a.seconds > 0 ? a.seconds : (a.steps > 0 ? 0 : 60.0);
     trainer = std::make_unique<Trainer>(data, o);
   }
   std::error_code ec;

@@ -150,6 +150,142 @@ void NerfModel::sample_inputs(const MarchedRays& m, const Eigen::Vector3f* origi
                      origins, dirs, pos, sample_dirs);
 }
 
+MarchedRays NerfModel::march_to_opacity(const Eigen::Vector3f* origins, const Eigen::Vector3f* dirs,
+                                        const float* jitter, int64_t n, float near, int max_samples, float t_stop,
+                                        int64_t round_samples, std::vector<float>* pos_out,
+                                        std::vector<float>* dirs_out, int64_t* evaluated, bool feed_grid) {
+  ThreadPool& pool = ThreadPool::global();
+  constexpr int kMinRoundSteps = 4;
+  const int max_per_ray = std::max(1, max_samples);
+  // Per ray: optical depth so far (double, as the compositor), where to resume, samples taken.
+  std::vector<double> S(static_cast<size_t>(n), 0.0);
+  std::vector<float> t_resume(static_cast<size_t>(n), -1.0f);  // < 0: not marched yet
+  std::vector<int> taken(static_cast<size_t>(n), 0);
+  // Every round's kept samples, and which ray each round entry belongs to.
+  struct Round {
+    std::vector<int32_t> rays;        // live rays of the round
+    std::vector<int64_t> offsets;     // [rays + 1] over the round's kept samples
+    std::vector<float> t0, t1, pos, dirs;
+  };
+  std::vector<Round> rounds;
+  std::vector<int32_t> alive(static_cast<size_t>(n));
+  for (int64_t r = 0; r < n; ++r) alive[size_t(r)] = int32_t(r);
+  std::vector<float> seg, pos, sdirs, sigma;
+  std::vector<Eigen::Vector3f> ro, rd;
+  MarchedRays m;
+  int64_t n_evaluated = 0;
+  while (!alive.empty()) {
+    const int64_t na = int64_t(alive.size());
+    const int steps = int(std::clamp<int64_t>(round_samples / na, std::min(kMinRoundSteps, max_per_ray), max_per_ray));
+    auto room_of = [&](int32_t r) { return std::min(steps, max_per_ray - taken[size_t(r)]); };
+    seg.resize(size_t(na) * size_t(steps) * 2);
+    m.offsets.assign(size_t(na) + 1, 0);
+    ro.resize(size_t(na));
+    rd.resize(size_t(na));
+    pool.parallel_for(na, [&](int64_t b, int64_t e, int) {
+      for (int64_t i = b; i < e; ++i) {
+        const int32_t r = alive[size_t(i)];
+        ro[size_t(i)] = origins[r];
+        rd[size_t(i)] = dirs[r];
+        float* slot = seg.data() + size_t(i) * size_t(steps) * 2;
+        // The first round starts at the box with the ray's jitter; later rounds resume exactly
+        // where the last sample ended, on the same step lattice.
+        const float t = t_resume[size_t(r)];
+        m.offsets[size_t(i) + 1] = t < 0.0f ? march(ro[size_t(i)], rd[size_t(i)], near, jitter ? jitter[r] : 0.5f,
+                                                    room_of(r), slot)
+                                             : march(ro[size_t(i)], rd[size_t(i)], t, 0.0f, room_of(r), slot);
+      }
+    }, 64);
+    for (int64_t i = 0; i < na; ++i) m.offsets[size_t(i) + 1] += m.offsets[size_t(i)];
+    const int64_t ns = m.n_samples();
+    m.t0.resize(size_t(ns));
+    m.t1.resize(size_t(ns));
+    pool.parallel_for(na, [&](int64_t b, int64_t e, int) {
+      for (int64_t i = b; i < e; ++i) {
+        const float* slot = seg.data() + size_t(i) * size_t(steps) * 2;
+        for (int64_t s = m.offsets[size_t(i)], k = 0; s < m.offsets[size_t(i) + 1]; ++s, ++k) {
+          m.t0[size_t(s)] = slot[2 * k];
+          m.t1[size_t(s)] = slot[2 * k + 1];
+        }
+      }
+    }, 64);
+    sample_inputs(m, ro.data(), rd.data(), &pos, &sdirs);
+    sigma.resize(size_t(ns));
+    if (ns > 0) {
+      m_field->density(pos.data(), ns, m_params.data(), sigma.data());
+      if (feed_grid) m_grid.accumulate(pos.data(), sigma.data(), ns, m_step);
+    }
+    n_evaluated += ns;
+    // Each ray keeps the round's samples before its termination; it is done when opaque, or
+    // when marching found fewer samples than it had room for (nothing more in the grid).
+    std::vector<int32_t> counts(static_cast<size_t>(na));
+    std::vector<uint8_t> done(static_cast<size_t>(na), 0);
+    pool.parallel_for(na, [&](int64_t b, int64_t e, int) {
+      for (int64_t i = b; i < e; ++i) {
+        const int32_t r = alive[size_t(i)];
+        const int64_t sb = m.offsets[size_t(i)], se = m.offsets[size_t(i) + 1];
+        bool opaque = false;
+        counts[size_t(i)] = int32_t(composite_count_continue(&S[size_t(r)], &opaque, sb, se, m.t0.data(), m.t1.data(),
+                                                             sigma.data(), t_stop));
+        const int room = room_of(r);
+        taken[size_t(r)] += int(se - sb);
+        if (se > sb) t_resume[size_t(r)] = m.t1[size_t(se - 1)];
+        done[size_t(i)] = opaque || se - sb < room || taken[size_t(r)] >= max_per_ray;
+      }
+    }, 64);
+    Round rd_out;
+    rd_out.rays = alive;
+    rd_out.offsets.assign(size_t(na) + 1, 0);
+    for (int64_t i = 0; i < na; ++i) rd_out.offsets[size_t(i) + 1] = rd_out.offsets[size_t(i)] + counts[size_t(i)];
+    const int64_t nk = rd_out.offsets.back();
+    rd_out.t0.resize(size_t(nk));
+    rd_out.t1.resize(size_t(nk));
+    rd_out.pos.resize(size_t(nk) * 3);
+    rd_out.dirs.resize(size_t(nk) * 3);
+    pool.parallel_for(na, [&](int64_t b, int64_t e, int) {
+      for (int64_t i = b; i < e; ++i) {
+        const int64_t src = m.offsets[size_t(i)], dst = rd_out.offsets[size_t(i)], c = counts[size_t(i)];
+        std::copy_n(m.t0.begin() + src, c, rd_out.t0.begin() + dst);
+        std::copy_n(m.t1.begin() + src, c, rd_out.t1.begin() + dst);
+        std::copy_n(pos.begin() + 3 * src, 3 * c, rd_out.pos.begin() + 3 * dst);
+        std::copy_n(sdirs.begin() + 3 * src, 3 * c, rd_out.dirs.begin() + 3 * dst);
+      }
+    }, 64);
+    rounds.push_back(std::move(rd_out));
+    size_t keep = 0;
+    for (size_t i = 0; i < alive.size(); ++i)
+      if (!done[i]) alive[keep++] = alive[i];
+    alive.resize(keep);
+  }
+  // Pack ray after ray: a ray's samples are its rounds' kept samples in round order.
+  MarchedRays out;
+  out.offsets.assign(size_t(n) + 1, 0);
+  for (const Round& rr : rounds)
+    for (size_t i = 0; i < rr.rays.size(); ++i) out.offsets[size_t(rr.rays[i]) + 1] += rr.offsets[i + 1] - rr.offsets[i];
+  for (int64_t r = 0; r < n; ++r) out.offsets[size_t(r) + 1] += out.offsets[size_t(r)];
+  const int64_t total = out.n_samples();
+  out.t0.resize(size_t(total));
+  out.t1.resize(size_t(total));
+  pos_out->resize(size_t(total) * 3);
+  dirs_out->resize(size_t(total) * 3);
+  std::vector<int64_t> fill(out.offsets.begin(), out.offsets.end() - 1);  // next free slot of each ray
+  for (const Round& rr : rounds) {
+    pool.parallel_for(int64_t(rr.rays.size()), [&](int64_t b, int64_t e, int) {
+      for (int64_t i = b; i < e; ++i) {
+        const int32_t r = rr.rays[size_t(i)];
+        const int64_t src = rr.offsets[size_t(i)], c = rr.offsets[size_t(i) + 1] - src, dst = fill[size_t(r)];
+        std::copy_n(rr.t0.begin() + src, c, out.t0.begin() + dst);
+        std::copy_n(rr.t1.begin() + src, c, out.t1.begin() + dst);
+        std::copy_n(rr.pos.begin() + 3 * src, 3 * c, pos_out->begin() + 3 * dst);
+        std::copy_n(rr.dirs.begin() + 3 * src, 3 * c, dirs_out->begin() + 3 * dst);
+        fill[size_t(r)] += c;
+      }
+    }, 256);
+  }
+  if (evaluated) *evaluated += n_evaluated;
+  return out;
+}
+
 RenderedImage NerfModel::render(const Intrinsics& intr, const Pose& c2w, const RenderOptions& opts) const {
   if (hierarchical()) return render_hierarchical(intr, c2w, opts);
   const int w = intr.width, h = intr.height;

@@ -90,6 +90,18 @@ class NerfModel {
   // segment midpoints) in parallel. Memory grows with the samples found, not n * max_samples.
   MarchedRays march_rays(const Eigen::Vector3f* origins, const Eigen::Vector3f* dirs, const float* jitter, int64_t n,
                          float near, int max_samples) const;
+  // Marches n rays as march_rays does, but in rounds of a few samples per ray, evaluating the
+  // density of each round (no colour) and stopping each ray where compositing would (its
+  // transmittance falls below t_stop): returns only the samples before that point, which is
+  // exactly what composite_forward composites of the whole march, without marching or
+  // evaluating what lies behind surfaces. Writes their field inputs (pos, sample_dirs [ns, 3],
+  // as sample_inputs) and, when `evaluated` is not null, adds how many samples the density
+  // pass evaluated. With feed_grid every density evaluated is also accumulate()d into the
+  // occupancy grid (hence not const). round_samples: about how many samples a round takes in all.
+  MarchedRays march_to_opacity(const Eigen::Vector3f* origins, const Eigen::Vector3f* dirs, const float* jitter,
+                               int64_t n, float near, int max_samples, float t_stop, int64_t round_samples,
+                               std::vector<float>* pos, std::vector<float>* sample_dirs, int64_t* evaluated,
+                               bool feed_grid = true);
   // Field inputs of every marched sample: box positions [n_samples, 3] (segment midpoints) and
   // directions [n_samples, 3].
   void sample_inputs(const MarchedRays& marched, const Eigen::Vector3f* origins, const Eigen::Vector3f* dirs,

@@ -106,20 +106,47 @@ ResolvedConfig resolve_training_config(const Trainer& trainer) {
                       {"cascades", grid.cascades()},
                       {"update_every", o.occupancy_every},
                       {"warmup_steps", o.occupancy_warmup},
+                      {"random_fraction", tidy(o.occupancy_fraction)},
+                      {"from_training_samples", o.occupancy_from_samples},
                       {"decay", tidy(o.occupancy_decay)}};
     j["step_size"] = tidy(model.step_size());
     line(strprintf("occupancy grid: %d^3, %d cascade%s%s; step %.4g world units", grid.resolution(), grid.cascades(),
                    grid.cascades() == 1 ? "" : "s",
                    grid.cascades() == 1 ? " (no cascades: bounded object, aabb_scale 1)" : "", model.step_size()));
-    j["batch"] = {{"target_samples", o.target_samples}, {"max_rays", o.max_rays},
-                  {"max_samples_per_ray", o.max_samples_per_ray}, {"transmittance_stop", tidy(o.transmittance_stop)}};
-    line(strprintf("batch: %lld samples per step (at most %d rays); rays stop at transmittance %g",
-                   static_cast<long long>(o.target_samples), o.max_rays, o.transmittance_stop));
+    line(strprintf("occupancy refresh: every %d steps, every cell for the first %d steps, then %.3g of the cells at "
+                   "random%s (decay %g)",
+                   o.occupancy_every, o.occupancy_warmup, o.occupancy_fraction,
+                   o.occupancy_from_samples && o.compact ? " and the compaction pass's densities" : "", o.occupancy_decay));
+    j["batch"] = {{"target_samples", o.target_samples}, {"counts", o.compact ? "trained" : "marched"},
+                  {"max_rays", o.max_rays}, {"max_samples_per_ray", o.max_samples_per_ray},
+                  {"transmittance_stop", tidy(o.transmittance_stop)}, {"compact", o.compact}};
+    line(strprintf("batch: %lld %s samples per step (at most %d rays); rays stop at transmittance %g",
+                   static_cast<long long>(o.target_samples), o.compact ? "trained" : "marched", o.max_rays,
+                   o.transmittance_stop));
+    line(o.compact ? "compaction: used (a density-only pass finds where each ray becomes opaque; only the samples "
+                     "before it are trained)"
+                   : "compaction: off (asked): every marched sample is trained");
   }
   j["optimiser"] = {{"lr", tidy(o.lr)}, {"beta1", tidy(o.beta1)}, {"beta2", tidy(o.beta2)}, {"eps", tidy(o.eps)},
                     {"weight_decay", tidy(o.weight_decay)}};
   line(strprintf("optimiser: Adam lr %g, betas %g / %g, weight decay %g (MLP weights only)", o.lr, o.beta1, o.beta2,
                  o.weight_decay));
+  j["loss"] = to_json(o.loss);
+  line(o.loss.type == LossType::kL2 ? "loss: L2 (mean squared error of the rendered colour)"
+                                    : strprintf("loss: Huber, delta %g", o.loss.huber_delta));
+  const bool budget = o.budget_steps > 0 || o.budget_seconds > 0;
+  j["schedule"] = {{"budget_steps", o.budget_steps}, {"budget_seconds", o.budget_seconds},
+                   {"warmup_steps", o.lr_warmup_steps}, {"decay_start", tidy(o.lr_decay_start)},
+                   {"final_factor", tidy(o.lr_final_factor)}};
+  std::string budget_text = o.budget_steps > 0 ? strprintf("%lld steps", static_cast<long long>(o.budget_steps)) : "";
+  if (o.budget_seconds > 0)
+    budget_text += (budget_text.empty() ? "" : " or ") + strprintf("%g s of training", o.budget_seconds);
+  const std::string warm = o.lr_warmup_steps > 0 ? strprintf("linear warm-up from 1%% over %d steps, ", o.lr_warmup_steps)
+                                                  : std::string("no warm-up, ");
+  line(budget ? strprintf("learning rate: %sconstant until %.0f%% of the budget (%s), then exponential decay to "
+                          "x%g at its end",
+                          warm.c_str(), 100.0 * o.lr_decay_start, budget_text.c_str(), o.lr_final_factor)
+              : strprintf("learning rate: %sthen constant (no budget, so no decay)", warm.c_str()));
   return r;
 }
 

@@ -26,18 +26,30 @@ nlohmann::json TrainerOptions::to_json() const {
           {"occupancy_resolution", occupancy_resolution},
           {"occupancy_every", occupancy_every},
           {"occupancy_warmup", occupancy_warmup},
+          {"occupancy_fraction", occupancy_fraction},
           {"occupancy_decay", occupancy_decay},
+          {"occupancy_from_samples", occupancy_from_samples},
+          {"compact", compact},
           {"lr", lr},
           {"beta1", beta1},
           {"beta2", beta2},
           {"eps", eps},
           {"weight_decay", weight_decay},
+          {"loss", pleno::to_json(loss)},
+          {"budget_steps", budget_steps},
+          {"budget_seconds", budget_seconds},
+          {"lr_warmup_steps", lr_warmup_steps},
+          {"lr_decay_start", lr_decay_start},
+          {"lr_final_factor", lr_final_factor},
           {"random_background", random_background},
           {"transmittance_stop", transmittance_stop},
           {"seed", seed}};
 }
 
 TrainerOptions TrainerOptions::from_json(const nlohmann::json& j) {
+  // Keys a snapshot from before a key existed lacks keep today's default: those runs trained
+  // without that feature (a constant learning rate, every marched sample trained) and resume
+  // with it.
   TrainerOptions o;
   o.model = j.value("model", o.model);
   o.field_overrides = j.value("field_overrides", o.field_overrides);
@@ -48,17 +60,37 @@ TrainerOptions TrainerOptions::from_json(const nlohmann::json& j) {
   o.occupancy_resolution = j.value("occupancy_resolution", o.occupancy_resolution);
   o.occupancy_every = j.value("occupancy_every", o.occupancy_every);
   o.occupancy_warmup = j.value("occupancy_warmup", o.occupancy_warmup);
+  o.occupancy_fraction = j.value("occupancy_fraction", o.occupancy_fraction);
   o.occupancy_decay = j.value("occupancy_decay", o.occupancy_decay);
+  o.occupancy_from_samples = j.value("occupancy_from_samples", o.occupancy_from_samples);
+  o.compact = j.value("compact", o.compact);
   // Snapshots from before the per-model default stored the learning rate they trained with.
   o.lr = j.value("lr", o.lr);
   o.beta1 = j.value("beta1", o.beta1);
   o.beta2 = j.value("beta2", o.beta2);
   o.eps = j.value("eps", o.eps);
   o.weight_decay = j.value("weight_decay", o.weight_decay);
+  if (j.contains("loss")) o.loss = loss_config_from_json(j["loss"]);
+  o.budget_steps = j.value("budget_steps", o.budget_steps);
+  o.budget_seconds = j.value("budget_seconds", o.budget_seconds);
+  o.lr_warmup_steps = j.value("lr_warmup_steps", o.lr_warmup_steps);
+  o.lr_decay_start = j.value("lr_decay_start", o.lr_decay_start);
+  o.lr_final_factor = j.value("lr_final_factor", o.lr_final_factor);
   o.random_background = j.value("random_background", o.random_background);
   o.transmittance_stop = j.value("transmittance_stop", o.transmittance_stop);
   o.seed = j.value("seed", o.seed);
   return o;
+}
+
+double TrainerOptions::lr_factor(int64_t step, double progress) const {
+  double f = 1.0;
+  if (lr_warmup_steps > 0 && step < lr_warmup_steps) f = 0.01 + 0.99 * double(step) / double(lr_warmup_steps);
+  const double start = std::clamp(double(lr_decay_start), 0.0, 1.0);
+  if (progress > start && start < 1.0) {
+    const double x = std::min(1.0, (progress - start) / (1.0 - start));
+    f *= std::pow(double(lr_final_factor), x);
+  }
+  return f;
 }
 
 namespace {
@@ -187,6 +219,7 @@ Trainer::Trainer(std::shared_ptr<const Dataset> dataset, const Snapshot& snap) :
   if (!(m_options.lr > 0)) m_options.lr = default_learning_rate(m_options.model);
   m_model = model_from_snapshot(snap);
   m_step = snap.config.value("step", int64_t(0));
+  m_seconds = snap.config.value("train_seconds", 0.0);
   m_samples_per_ray = snap.config.value("samples_per_ray", 16.0);
   init();
   if (!snap.optimizer_state.empty()) unpack_adam_state(snap.optimizer_state, m_adam.get());
@@ -204,6 +237,7 @@ Snapshot Trainer::snapshot() const {
               {"aabb", {m_model->aabb().min().x(), m_model->aabb().min().y(), m_model->aabb().min().z(),
                         m_model->aabb().max().x(), m_model->aabb().max().y(), m_model->aabb().max().z()}},
               {"step", m_step},
+              {"train_seconds", m_seconds},
               {"samples_per_ray", m_samples_per_ray},
               {"dataset", m_dataset->source}};
   s.params = m_model->params();
@@ -232,6 +266,83 @@ std::unique_ptr<NerfModel> model_from_snapshot(const Snapshot& snap) {
   return model;
 }
 
+double Trainer::progress() const {
+  double p = 0;
+  if (m_options.budget_steps > 0) p = std::max(p, double(m_step) / double(m_options.budget_steps));
+  if (m_options.budget_seconds > 0) p = std::max(p, m_seconds / m_options.budget_seconds);
+  return std::min(p, 1.0);
+}
+
+double Trainer::learning_rate() const { return double(m_options.lr) * m_options.lr_factor(m_step, progress()); }
+
+void Trainer::train_chunk(const PackedSamples& s, const float* pos, const float* dir, const float* params,
+                          float* d_params, const float* target, const float* background, int64_t n_batch, double* loss,
+                          double* sq_err, float* weights_out) {
+  const Field& field = m_model->field();
+  const int64_t nr = s.n_rays, ns = s.n_samples();
+  m_sigma.resize(size_t(ns));
+  m_rgb.resize(size_t(ns) * 3);
+  m_d_sigma.resize(size_t(ns));
+  m_d_rgb.resize(size_t(ns) * 3);
+  m_pred.resize(size_t(nr) * 3);
+  m_d_pred.resize(size_t(nr) * 3);
+  std::unique_ptr<FieldContext> ctx;
+  if (ns > 0) ctx = field.forward(pos, dir, ns, params, m_sigma.data(), m_rgb.data(), true);
+  CompositeOptions copts;
+  copts.t_stop = m_options.transmittance_stop;
+  copts.background_per_ray = background;
+  CompositeOutputs couts;
+  couts.rgb = m_pred.data();
+  couts.weights = weights_out;
+  composite_forward(s, m_sigma.data(), m_rgb.data(), copts, couts);
+  // The loss is the mean over the batch's rays and channels: this chunk's mean, weighted by its share.
+  const double share = double(nr) / double(n_batch);
+  *loss += share * compute_loss(m_options.loss, m_pred.data(), target, nr * 3, m_d_pred.data());
+  *sq_err += mse(m_pred.data(), target, nr * 3) * double(nr * 3);
+  for (float& g : m_d_pred) g = float(g * share);
+  if (ns > 0) {
+    composite_backward(s, m_sigma.data(), m_rgb.data(), copts, m_d_pred.data(), nullptr, nullptr, m_d_sigma.data(),
+                       m_d_rgb.data());
+    field.backward(ctx.get(), pos, dir, ns, params, m_d_sigma.data(), m_d_rgb.data(), d_params);
+  }
+}
+
+void Trainer::finish_step(StepStats* stats, bool has_samples, double loss, double sq_err, int64_t n_rays,
+                          std::chrono::steady_clock::time_point t_start) {
+  const double mse_batch = sq_err / (3.0 * double(std::max<int64_t>(1, n_rays)));
+  stats->rays = n_rays;
+  stats->loss = mse_batch;
+  stats->psnr = psnr_from_mse(mse_batch);
+  stats->lr = learning_rate();
+  // One optimiser step, skipped when the loss or any gradient is non-finite (Adam refuses
+  // those) or when no ray reached the scene.
+  AdamConfig a = m_adam->config();
+  a.lr = float(stats->lr);
+  m_adam->set_config(a);
+  bool applied = false;
+  if (has_samples && std::isfinite(loss) && std::isfinite(sq_err))
+    applied = m_adam->step(m_model->params().data(), m_grads.data());
+  if (!applied) {
+    ++m_skipped;
+    stats->skipped = true;
+  }
+  ++m_step;
+  stats->step = m_step;
+  stats->seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
+  m_seconds += stats->seconds;
+}
+
+namespace {
+
+std::vector<float> flatten(const std::vector<Eigen::Vector3f>& v, size_t first, size_t n) {
+  std::vector<float> out(n * 3);
+  for (size_t k = 0; k < n; ++k)
+    for (int c = 0; c < 3; ++c) out[k * 3 + c] = v[first + k][c];
+  return out;
+}
+
+}  // namespace
+
 StepStats Trainer::step() {
   if (m_model->hierarchical()) return step_hierarchical();
   const auto t_start = std::chrono::steady_clock::now();
@@ -244,99 +355,60 @@ StepStats Trainer::step() {
   const uint64_t step_seed = mix(m_options.seed, uint64_t(m_step));
 
   // 1. Rays: random pixels of random training views, jittered within the pixel; targets.
-  TrainingRays rays = sample_training_rays(data, m_options, n_rays_marched, step_seed);
-  const std::vector<Eigen::Vector3f>&origins = rays.origins, &dirs = rays.dirs, &target = rays.target,
-        &background = rays.background;
-  const std::vector<float>& jitter = rays.jitter;
-  MarchedRays marched = model.march_rays(origins.data(), dirs.data(), jitter.data(), n_rays_marched, float(data.near), max_s);
-  const double marched_per_ray = double(marched.n_samples()) / n_rays_marched;
+  const TrainingRays rays = sample_training_rays(data, m_options, n_rays_marched, step_seed);
+  // 2. March. With compaction, in rounds with a density-only pass that stops each ray where it
+  //    becomes opaque: only the samples before that point are kept (and trained), and the
+  //    densities feed the occupancy grid. Without, every marched sample is trained.
+  MarchedRays marched;
+  std::vector<float> pos, sdir;
+  if (m_options.compact) {
+    marched = model.march_to_opacity(rays.origins.data(), rays.dirs.data(), rays.jitter.data(), n_rays_marched,
+                                     float(data.near), max_s, m_options.transmittance_stop, m_options.target_samples,
+                                     &pos, &sdir, &stats.marched, m_options.occupancy_from_samples);
+  } else {
+    marched = model.march_rays(rays.origins.data(), rays.dirs.data(), rays.jitter.data(), n_rays_marched,
+                               float(data.near), max_s);
+    model.sample_inputs(marched, rays.origins.data(), rays.dirs.data(), &pos, &sdir);
+    stats.marched = marched.n_samples();
+  }
 
-  // 2. Keep only as many rays as fit the sample budget (the running estimate of samples per ray
+  // 3. Keep only as many rays as fit the sample budget (the running estimate of samples per ray
   //    is off while the grid changes; early on every cell is occupied).
   int n_rays = 1;
   while (n_rays < n_rays_marched && marched.offsets[size_t(n_rays) + 1] <= m_options.target_samples) ++n_rays;
   marched.truncate(n_rays);
   const std::vector<int64_t>& offsets = marched.offsets;
   const int64_t ns = marched.n_samples();
-  std::vector<float> pos, sdir;
-  model.sample_inputs(marched, origins.data(), dirs.data(), &pos, &sdir);
+  stats.samples = ns;
 
-  // 3. In chunks of whole rays (about kChunkSamples samples each, which bounds the memory of the
-  //    forward contexts and keeps them in cache): field forward, composite, loss and its gradient,
-  //    composite backward, field backward adding into the gradient. The chunks' sum is the whole
-  //    batch's gradient.
+  // 4. In chunks of whole rays (about kChunkSamples samples each, which bounds the memory of the
+  //    forward contexts and keeps them in cache): the chunks' sum is the whole batch's gradient.
   constexpr int64_t kChunkSamples = int64_t(1) << 16;
   if (ns > 0) std::fill(m_grads.begin(), m_grads.end(), 0.0f);
-  double loss = 0;
-  const float loss_scale = 2.0f / (3.0f * float(n_rays));  // d/dpred of the mean over rays and channels
-  std::vector<float> sigma, rgb, d_sigma, d_rgb, bg_flat, pred, d_pred;
+  double loss = 0, sq_err = 0;
   std::vector<int64_t> chunk_offsets;
-  CompositeOptions copts;
-  copts.t_stop = m_options.transmittance_stop;
   for (int r0 = 0; r0 < n_rays;) {
     int r1 = r0 + 1;
     while (r1 < n_rays && offsets[size_t(r1) + 1] - offsets[size_t(r0)] <= kChunkSamples) ++r1;
     const int nr = r1 - r0;
-    const int64_t s0 = offsets[size_t(r0)], cs = offsets[size_t(r1)] - s0;
+    const int64_t s0 = offsets[size_t(r0)];
     chunk_offsets.resize(size_t(nr) + 1);
     for (int k = 0; k <= nr; ++k) chunk_offsets[size_t(k)] = offsets[size_t(r0 + k)] - s0;
-    sigma.resize(size_t(cs));
-    rgb.resize(size_t(cs) * 3);
-    d_sigma.resize(size_t(cs));
-    d_rgb.resize(size_t(cs) * 3);
-    bg_flat.resize(size_t(nr) * 3);
-    pred.resize(size_t(nr) * 3);
-    d_pred.resize(size_t(nr) * 3);
-    for (int k = 0; k < nr; ++k)
-      for (int c = 0; c < 3; ++c) bg_flat[size_t(k) * 3 + c] = background[size_t(r0 + k)][c];
-    const float* cpos = pos.data() + s0 * 3;
-    const float* cdir = sdir.data() + s0 * 3;
-    std::unique_ptr<FieldContext> ctx;
-    if (cs > 0) ctx = model.field().forward(cpos, cdir, cs, model.params().data(), sigma.data(), rgb.data(), true);
     const PackedSamples packed{nr, chunk_offsets.data(), marched.t0.data() + s0, marched.t1.data() + s0};
-    copts.background_per_ray = bg_flat.data();
-    CompositeOutputs couts;
-    couts.rgb = pred.data();
-    composite_forward(packed, sigma.data(), rgb.data(), copts, couts);
-    for (int k = 0; k < nr; ++k)
-      for (int c = 0; c < 3; ++c) {
-        const float diff = pred[size_t(k) * 3 + c] - target[size_t(r0 + k)][c];
-        loss += double(diff) * diff;
-        d_pred[size_t(k) * 3 + c] = loss_scale * diff;
-      }
-    if (cs > 0) {
-      composite_backward(packed, sigma.data(), rgb.data(), copts, d_pred.data(), nullptr, nullptr, d_sigma.data(),
-                         d_rgb.data());
-      model.field().backward(ctx.get(), cpos, cdir, cs, model.params().data(), d_sigma.data(), d_rgb.data(),
-                             m_grads.data());
-    }
+    const std::vector<float> target = flatten(rays.target, size_t(r0), size_t(nr));
+    const std::vector<float> bg = flatten(rays.background, size_t(r0), size_t(nr));
+    train_chunk(packed, pos.data() + s0 * 3, sdir.data() + s0 * 3, model.params().data(), m_grads.data(),
+                target.data(), bg.data(), n_rays, &loss, &sq_err, nullptr);
     r0 = r1;
   }
-  loss /= 3.0 * n_rays;
-
-  stats.rays = n_rays;
-  stats.samples = ns;
-  stats.loss = loss;
-  stats.psnr = psnr_from_mse(loss);
-
-  // 4. One optimiser step, skipped when the loss or any gradient is non-finite (Adam refuses
-  //    those) or when no ray hit the scene box.
-  bool applied = false;
-  if (ns > 0 && std::isfinite(loss)) applied = m_adam->step(model.params().data(), m_grads.data());
-  if (!applied) {
-    ++m_skipped;
-    stats.skipped = true;
-  }
-  ++m_step;
+  finish_step(&stats, ns > 0, loss, sq_err, n_rays, t_start);
 
   // 5. Batch sizing and the occupancy grid.
-  m_samples_per_ray = 0.8 * m_samples_per_ray + 0.2 * std::max(1.0, marched_per_ray);
+  m_samples_per_ray = 0.8 * m_samples_per_ray + 0.2 * std::max(1.0, double(ns) / double(n_rays));
   if (m_step % m_options.occupancy_every == 0) {
-    const float fraction = m_step < m_options.occupancy_warmup ? 1.0f : 0.25f;
+    const float fraction = m_step < m_options.occupancy_warmup ? 1.0f : m_options.occupancy_fraction;
     model.update_grid(mix(step_seed, 0xC0FFEE), m_options.occupancy_decay, fraction);
   }
-  stats.step = m_step;
-  stats.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
   return stats;
 }
 
@@ -363,40 +435,9 @@ StepStats Trainer::step_hierarchical() {
   std::fill(m_grads.begin(), m_grads.end(), 0.0f);
   float* grads_fine = m_grads.data();
   float* grads_coarse = m_grads.data() + field.n_params();
-  const float loss_scale = 2.0f / (3.0f * float(n_rays));  // d/dpred of the mean over rays and channels
-  double loss_coarse = 0, loss_fine = 0;
+  double loss_coarse = 0, loss_fine = 0, sq_coarse = 0, sq_fine = 0;
   int64_t n_evaluations = 0;
-  CompositeOptions copts;
-  copts.t_stop = m_options.transmittance_stop;
-  std::vector<float> pos, sdir, sigma, rgb, d_sigma, d_rgb, weights, bg_flat, pred, d_pred;
-  // The pass of one network over `s` (rays r0 ..): forward, composite, loss (added to *loss),
-  // backward (added to d_params). Writes the composited weights when asked.
-  auto pass = [&](const SampleBuffer& s, int r0, const float* params, float* d_params, double* loss, float* w_out) {
-    const int64_t nr = s.n_rays(), ns = s.n_samples();
-    model.sample_inputs(s, rays.origins.data() + r0, rays.dirs.data() + r0, &pos, &sdir);
-    sigma.resize(size_t(ns));
-    rgb.resize(size_t(ns) * 3);
-    d_sigma.resize(size_t(ns));
-    d_rgb.resize(size_t(ns) * 3);
-    std::unique_ptr<FieldContext> ctx;
-    if (ns > 0) ctx = field.forward(pos.data(), sdir.data(), ns, params, sigma.data(), rgb.data(), true);
-    CompositeOutputs couts;
-    couts.rgb = pred.data();
-    couts.weights = w_out;
-    composite_forward(s.view(), sigma.data(), rgb.data(), copts, couts);
-    for (int64_t k = 0; k < nr; ++k)
-      for (int c = 0; c < 3; ++c) {
-        const float diff = pred[size_t(k) * 3 + c] - rays.target[size_t(r0 + k)][c];
-        *loss += double(diff) * diff;
-        d_pred[size_t(k) * 3 + c] = loss_scale * diff;
-      }
-    if (ns > 0) {
-      composite_backward(s.view(), sigma.data(), rgb.data(), copts, d_pred.data(), nullptr, nullptr, d_sigma.data(),
-                         d_rgb.data());
-      field.backward(ctx.get(), pos.data(), sdir.data(), ns, params, d_sigma.data(), d_rgb.data(), d_params);
-    }
-    n_evaluations += ns;
-  };
+  std::vector<float> pos, sdir, weights;
   for (int r0 = 0; r0 < n_rays; r0 += chunk_rays) {
     const int r1 = std::min(n_rays, r0 + chunk_rays), nr = r1 - r0;
     // This chunk's coarse samples as their own buffer (offsets from 0).
@@ -407,37 +448,25 @@ StepStats Trainer::step_hierarchical() {
     coarse.t0.assign(coarse_all.t0.begin() + s0, coarse_all.t0.begin() + s1);
     coarse.t1.assign(coarse_all.t1.begin() + s0, coarse_all.t1.begin() + s1);
     coarse.t.assign(coarse_all.t.begin() + s0, coarse_all.t.begin() + s1);
-    bg_flat.resize(size_t(nr) * 3);
-    for (int k = 0; k < nr; ++k)
-      for (int c = 0; c < 3; ++c) bg_flat[size_t(k) * 3 + c] = rays.background[size_t(r0 + k)][c];
-    copts.background_per_ray = bg_flat.data();
-    pred.resize(size_t(nr) * 3);
-    d_pred.resize(size_t(nr) * 3);
+    const std::vector<float> target = flatten(rays.target, size_t(r0), size_t(nr));
+    const std::vector<float> bg = flatten(rays.background, size_t(r0), size_t(nr));
     weights.resize(size_t(coarse.n_samples()));
-    pass(coarse, r0, model.coarse_params(), grads_coarse, &loss_coarse, weights.data());
+    model.sample_inputs(coarse, rays.origins.data() + r0, rays.dirs.data() + r0, &pos, &sdir);
+    train_chunk(coarse.view(), pos.data(), sdir.data(), model.coarse_params(), grads_coarse, target.data(), bg.data(),
+                n_rays, &loss_coarse, &sq_coarse, weights.data());
     const SampleBuffer fine =
         model.fine_samples(coarse, weights.data(), true, mix(step_seed ^ 0xF12Eull, uint64_t(r0)));
-    pass(fine, r0, model.params().data(), grads_fine, &loss_fine, nullptr);
+    model.sample_inputs(fine, rays.origins.data() + r0, rays.dirs.data() + r0, &pos, &sdir);
+    train_chunk(fine.view(), pos.data(), sdir.data(), model.params().data(), grads_fine, target.data(), bg.data(),
+                n_rays, &loss_fine, &sq_fine, nullptr);
+    n_evaluations += coarse.n_samples() + fine.n_samples();
   }
-  loss_coarse /= 3.0 * n_rays;
-  loss_fine /= 3.0 * n_rays;
-
   // The fine render is the model's image: its error is what the step reports.
-  stats.rays = n_rays;
-  stats.samples = n_evaluations;
-  stats.loss = loss_fine;
-  stats.psnr = psnr_from_mse(loss_fine);
-  bool applied = false;
-  if (n_evaluations > 0 && std::isfinite(loss_coarse + loss_fine))
-    applied = m_adam->step(model.params().data(), m_grads.data());
-  if (!applied) {
-    ++m_skipped;
-    stats.skipped = true;
-  }
-  ++m_step;
+  stats.samples = stats.marched = n_evaluations;
+  finish_step(&stats, n_evaluations > 0, loss_coarse + loss_fine, sq_coarse + sq_fine, n_rays, t_start);
+  stats.loss = sq_fine / (3.0 * n_rays);
+  stats.psnr = psnr_from_mse(stats.loss);
   m_samples_per_ray = double(n_evaluations) / n_rays;
-  stats.step = m_step;
-  stats.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
   return stats;
 }
 

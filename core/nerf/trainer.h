@@ -1,14 +1,18 @@
 #pragma once
 // The NeRF training loop (instant-ngp style): each step samples random training pixels, marches
-// their rays through the occupancy grid, evaluates the field at every sample, composites,
-// compares with the photo (on a random background for RGBA data, so the background is not
-// baked into density), backpropagates and takes one Adam step. The occupancy grid is refreshed
-// from the field every few steps.
+// their rays through the occupancy grid, finds with a cheap density-only pass where each ray
+// becomes opaque, and trains on the samples before that point only (forward, composite, compare
+// with the photo on a random background for RGBA data so the background is not baked into
+// density, backward, one Adam step). The batch budget counts those trained samples, as
+// instant-ngp counts its compacted samples. The density pass also feeds the occupancy grid,
+// which is refreshed every few steps from those densities and a small random share of cells.
+// The learning rate warms up and then decays over the run's budget (steps or seconds).
 //
 // Hierarchical models (nerf, FieldSampling::hierarchical()) instead sample each ray's interval
 // in the scene box: the coarse network on stratified samples, the fine network on the coarse
-// and inverse-CDF samples; the loss is the sum of both renders' squared errors, as the paper.
+// and inverse-CDF samples; the loss is the sum of both renders' losses, as the paper.
 // No occupancy grid.
+#include <chrono>
 #include <cstdint>
 #include <memory>
 #include <nlohmann/json.hpp>
@@ -16,6 +20,7 @@
 
 #include "core/data/dataset.h"
 #include "core/nerf/nerf_model.h"
+#include "core/nn/loss.h"
 #include "core/nn/optimizer.h"
 #include "core/nerf/snapshot.h"
 
@@ -38,15 +43,35 @@ struct TrainerOptions {
   int hierarchical_max_rays = 256;
   int max_samples_per_ray = 1024;
   int occupancy_resolution = 128;
-  int occupancy_every = 16;     // steps between grid updates
-  int occupancy_warmup = 256;   // steps during which every cell is refreshed
+  int occupancy_every = 16;          // steps between grid updates
+  int occupancy_warmup = 256;        // steps during which every update samples every cell (instant-ngp)
+  float occupancy_fraction = 0.25f;  // share of the cells an update samples at random after the warm-up
   float occupancy_decay = 0.95f;
+  // The compaction pass's densities are update candidates too (each cell's maximum over the
+  // samples in it). Off by default: measured, it keeps the grid fuller early in training
+  // (a maximum over many samples of a noisy young field), so fewer rays fit a step.
+  bool occupancy_from_samples = false;
+  // Train only on the samples before each ray's early termination, found by a density-only pass
+  // over the marched samples (false: train on every marched sample; same gradient, more work).
+  bool compact = true;
   float lr = 0;  // Adam learning rate; 0 = the model's (default_learning_rate), resolved by the Trainer
   float beta1 = 0.9f, beta2 = 0.99f, eps = 1e-15f;
   float weight_decay = 1e-6f;
+  LossConfig loss;  // of the rendered colour against the photo (the reported PSNR is always from the MSE)
+  // The learning-rate schedule over the run's budget: the budget is budget_steps or
+  // budget_seconds of training (whichever is reached first; 0 = not set). Without a budget the
+  // rate warms up and then stays constant.
+  int64_t budget_steps = 0;
+  double budget_seconds = 0;
+  int lr_warmup_steps = 0;         // linear from 1% of lr over these steps
+  float lr_decay_start = 0.5f;     // fraction of the budget where the decay starts
+  float lr_final_factor = 0.03f;   // lr multiplier at the end of the budget (exponential from lr_decay_start)
   bool random_background = true;
   float transmittance_stop = 1e-4f;  // early ray termination
   uint64_t seed = 0;
+
+  // Multiplier of lr for the step with 0-based index `step`, `progress` (0..1) of the budget done.
+  double lr_factor(int64_t step, double progress) const;
 
   nlohmann::json to_json() const;
   static TrainerOptions from_json(const nlohmann::json& j);
@@ -56,7 +81,10 @@ struct StepStats {
   int64_t step = 0;          // steps taken so far (after this one)
   double loss = 0;           // mean squared error of this batch
   double psnr = 0;           // of this batch
-  int64_t rays = 0, samples = 0;
+  int64_t rays = 0;
+  int64_t samples = 0;       // samples trained (forward + backward)
+  int64_t marched = 0;       // samples marched (the density pass saw them; = samples without compaction)
+  double lr = 0;             // learning rate of this step
   double seconds = 0;        // wall time of this step
   bool skipped = false;      // non-finite loss or gradient: no update applied
 };
@@ -76,6 +104,10 @@ class Trainer {
 
   int64_t steps() const { return m_step; }
   int64_t skipped_steps() const { return m_skipped; }
+  double train_seconds() const { return m_seconds; }  // wall time of all steps so far
+  // Share of the budget done (0 without a budget), and the learning rate of the next step.
+  double progress() const;
+  double learning_rate() const;
   double mean_samples_per_ray() const { return m_samples_per_ray; }
   const NerfModel& model() const { return *m_model; }
   const TrainerOptions& options() const { return m_options; }
@@ -86,6 +118,15 @@ class Trainer {
  private:
   void init();
   StepStats step_hierarchical();
+  // Forward, composite, loss and backward of one chunk of rays [r0, r0 + s.n_rays) of a batch of
+  // n_batch rays: adds the loss (as its share of the batch mean) to *loss and the squared error to
+  // *sq_err, and the gradient into d_params. weights_out [s.n_samples()] when not null.
+  void train_chunk(const PackedSamples& s, const float* pos, const float* dir, const float* params, float* d_params,
+                   const float* target, const float* background, int64_t n_batch, double* loss, double* sq_err,
+                   float* weights_out);
+  // Adam step (skipped for a non-finite loss or gradient, or an empty batch) and the counters.
+  void finish_step(StepStats* stats, bool has_samples, double loss, double sq_err, int64_t n_rays,
+                   std::chrono::steady_clock::time_point t_start);
 
   std::shared_ptr<const Dataset> m_dataset;
   TrainerOptions m_options;
@@ -93,7 +134,10 @@ class Trainer {
   std::unique_ptr<Adam> m_adam;
   std::vector<float> m_grads;
   int64_t m_step = 0, m_skipped = 0;
-  double m_samples_per_ray = 256.0;  // running estimate of marched samples per ray, sizing the next batch
+  double m_seconds = 0;
+  double m_samples_per_ray = 256.0;  // running estimate of trained samples per ray, sizing the next batch
+  // Scratch of train_chunk, reused between chunks and steps.
+  std::vector<float> m_sigma, m_rgb, m_d_sigma, m_d_rgb, m_pred, m_d_pred;
 };
 
 // A model restored from a snapshot, for rendering and evaluation without training.

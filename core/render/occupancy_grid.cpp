@@ -1,6 +1,8 @@
 #include "core/render/occupancy_grid.h"
 
 #include <algorithm>
+#include <atomic>
+#include <cstring>
 #include <cmath>
 #include <limits>
 #include <random>
@@ -15,7 +17,7 @@ OccupancyGrid::OccupancyGrid(int resolution, int cascades) : m_res(resolution), 
   if (cascades < 1 || cascades > 8) throw Error(error_text("", "occupancy.cascades", "expected 1..8"));
   if (cascades > 1 && resolution % 4 != 0)
     throw Error(error_text("", "occupancy.resolution", "expected a multiple of 4 with several cascades"));
-  m_values.assign(size_t(cell_count()), 0.0f);
+  m_values.assign(size_t(cell_count()), kUnknown);
   m_bits.assign(size_t((cell_count() + 63) / 64), 0);
   fill(true);
 }
@@ -89,7 +91,10 @@ void OccupancyGrid::update(const DensityFn& density, float step, uint64_t seed, 
     if (hidden(i)) continue;
     if (fraction >= 1.0f || u01(pick) < fraction) cells.push_back(i);
   }
-  std::vector<float> fresh(size_t(n), 0.0f);
+  // Candidates of this update: the training samples' densities seen since the last one (their
+  // per-cell maximum, accumulate()) and the cells sampled now. kUnknown = no candidate.
+  std::vector<float> fresh = m_seen.empty() ? std::vector<float>(size_t(n), kUnknown) : std::move(m_seen);
+  m_seen.clear();
   // Evaluated in chunks so the callback sees batches big enough to parallelise.
   const int64_t chunk = int64_t(1) << 16;
   const int64_t m = int64_t(cells.size());
@@ -111,19 +116,58 @@ void OccupancyGrid::update(const DensityFn& density, float step, uint64_t seed, 
     for (int64_t k = 0; k < count; ++k) {
       float s = sigma[k];
       if (!std::isfinite(s) || s < 0) s = s > 0 ? 1e30f : 0.0f;
-      fresh[size_t(cells[size_t(begin + k)])] = std::min(s * step, 1e6f);
+      float& f = fresh[size_t(cells[size_t(begin + k)])];
+      f = std::max(f, std::min(s * step, 1e6f));
     }
   }
-  for (int64_t i = 0; i < n; ++i) m_values[size_t(i)] = std::max(m_values[size_t(i)] * decay, fresh[size_t(i)]);
+  // value = max(value * decay, candidate); a cell never measured stays unknown (and occupied)
+  // until its first candidate, which it takes as it is.
+  for (int64_t i = 0; i < n; ++i) {
+    float& v = m_values[size_t(i)];
+    const float c = fresh[size_t(i)];
+    if (v == kUnknown)
+      v = c;
+    else
+      v = std::max(v * decay, c);
+  }
   ++m_updates;
   rebuild_bits();
+}
+
+void OccupancyGrid::accumulate(const float* pos, const float* sigma, int64_t n, float step) {
+  if (m_seen.empty()) m_seen.assign(size_t(cell_count()), kUnknown);
+  // Per-cell maximum of non-negative floats: their bit patterns order as unsigned integers, and
+  // kUnknown (negative) compares below every one of them as a signed integer; an atomic integer
+  // maximum is independent of the order the threads arrive in.
+  static_assert(sizeof(float) == sizeof(int32_t));
+  ThreadPool::global().parallel_for(
+      n,
+      [&](int64_t b, int64_t e, int) {
+        for (int64_t i = b; i < e; ++i) {
+          const float x = pos[3 * i], y = pos[3 * i + 1], z = pos[3 * i + 2];
+          if (!(x >= 0 && x <= 1 && y >= 0 && y <= 1 && z >= 0 && z <= 1)) continue;
+          const int c = cascade_of(x, y, z);
+          int cell[3];
+          cell_of(x, y, z, c, cell);
+          float s = sigma[i];
+          if (!std::isfinite(s) || s < 0) s = s > 0 ? 1e30f : 0.0f;
+          const float v = std::min(s * step, 1e6f);
+          int32_t bits;
+          std::memcpy(&bits, &v, 4);
+          std::atomic_ref<int32_t> slot(*reinterpret_cast<int32_t*>(&m_seen[size_t(index(cell[0], cell[1], cell[2], c))]));
+          int32_t cur = slot.load(std::memory_order_relaxed);
+          while (cur < bits && !slot.compare_exchange_weak(cur, bits, std::memory_order_relaxed)) {
+          }
+        }
+      },
+      4096);
 }
 
 void OccupancyGrid::rebuild_bits() {
   double sum = 0;
   int64_t n_used = 0;
   for (int64_t i = 0; i < cell_count(); ++i)
-    if (m_cascades == 1 || !hidden(i)) {
+    if ((m_cascades == 1 || !hidden(i)) && m_values[size_t(i)] != kUnknown) {
       sum += m_values[size_t(i)];
       ++n_used;
     }
@@ -132,7 +176,7 @@ void OccupancyGrid::rebuild_bits() {
   std::fill(m_bits.begin(), m_bits.end(), 0);
   bool any = false;
   for (int64_t i = 0; i < cell_count(); ++i)
-    if (m_values[size_t(i)] > m_threshold && (m_cascades == 1 || !hidden(i))) {
+    if ((m_values[size_t(i)] > m_threshold || m_values[size_t(i)] == kUnknown) && (m_cascades == 1 || !hidden(i))) {
       m_bits[size_t(i >> 6)] |= uint64_t(1) << (i & 63);
       any = true;
     }

@@ -30,12 +30,24 @@ class OccupancyGrid {
   int64_t cells_per_cascade() const { return int64_t(m_res) * m_res * m_res; }
   int64_t cell_count() const { return cells_per_cascade() * m_cascades; }
 
-  // One EMA update: value = max(value * decay, sigma(random point in cell) * step), where the
-  // density is evaluated in a random `fraction` of the used cells (the others only decay), then
-  // occupancy = value > threshold with threshold = min(kMaxThreshold, mean value over used
-  // cells). The threshold can therefore never empty the grid while any cell has density (at
-  // least the cells above the mean stay occupied). Deterministic for a seed.
+  // A cell's value before anything measured it: it counts as occupied, and its first
+  // measurement replaces it (no decayed maximum with a made-up start value).
+  static constexpr float kUnknown = -1.0f;
+
+  // One EMA update: value = max(value * decay, candidate). The candidates of a cell are
+  // sigma(random point in the cell) * step for a random `fraction` of the used cells, and the
+  // maximum of sigma * step over the training samples accumulate()d in it since the last update
+  // (instant-ngp refreshes every cell in its first 256 steps; fed by the samples, a small random
+  // fraction is enough: rays visit the cells they need). Cells without a candidate only decay;
+  // a cell never measured stays unknown and occupied. Then occupancy = unknown or value >
+  // threshold, threshold = min(kMaxThreshold, mean value over the measured used cells): the grid
+  // can never empty while any cell has density (at least the cells above the mean stay
+  // occupied). Deterministic for a seed and the same accumulated samples.
   void update(const DensityFn& density, float step, uint64_t seed, float decay = 0.95f, float fraction = 1.0f);
+  // Records densities the trainer already computed: pos [n, 3] in [0, 1]^3 (outside: ignored),
+  // sigma [n] per world unit; the next update() takes each cell's maximum of sigma * step.
+  // Order-independent (thread count and sample order do not change the result).
+  void accumulate(const float* pos, const float* sigma, int64_t n, float step);
   // Marks every cell occupied (before the first update: warm-up).
   void fill(bool occupied);
 
@@ -100,7 +112,8 @@ class OccupancyGrid {
 
   int m_res;
   int m_cascades;
-  std::vector<float> m_values;
+  std::vector<float> m_values;  // kUnknown or >= 0
+  std::vector<float> m_seen;    // accumulate()d candidates since the last update, or empty
   std::vector<uint64_t> m_bits;
   std::vector<uint8_t> m_blocks;  // [cascades][(res / kBlock)^3]: any cell of the block occupied
   float m_threshold = kMaxThreshold;

@@ -130,6 +130,16 @@ void composite_forward(const PackedSamples& samples, const float* sigma, const f
       kRayGrain);
 }
 
+int64_t composite_count_continue(double* S, bool* stopped, int64_t b, int64_t e, const float* t0, const float* t1,
+                                 const float* sigma, float t_stop_in) {
+  // continue_totals' loop without colours: the same stop rule on the same running sum.
+  const double t_stop = std::max(0.0f, t_stop_in);
+  int64_t i = b;
+  for (; i < e && !stop_here(std::exp(-*S), t_stop); ++i) *S += segment(sigma[i], t0[i], t1[i]).tau;
+  *stopped = stop_here(std::exp(-*S), t_stop);
+  return i - b;
+}
+
 int64_t composite_continue(RayCompositeState& s, int64_t b, int64_t e, const float* t0, const float* t1,
                            const float* sigma, const float* rgb, float t_stop) {
   return continue_totals(s, b, e, t0, t1, sigma, rgb, std::max(0.0f, t_stop), nullptr) - b;

@@ -102,6 +102,14 @@ struct CompositeOutputs {
 void composite_forward(const PackedSamples& samples, const float* sigma, const float* rgb,
                        const CompositeOptions& options, const CompositeOutputs& out);
 
+// How many samples of a ray composite_forward would composite before early termination
+// (CompositeOutputs::n_composited), from the densities alone, for a ray marched in pieces: the
+// trainer's density pass trains only on the samples that count. Continues the ray's optical
+// depth *S (0 at its start) over samples [b, e), returns how many of them composite, and sets
+// *stopped once later samples would not (the transmittance fell below t_stop).
+int64_t composite_count_continue(double* S, bool* stopped, int64_t b, int64_t e, const float* t0, const float* t1,
+                                 const float* sigma, float t_stop);
+
 // Compositing a ray in pieces, for rendering with early termination (a few samples of each ray
 // are marched and evaluated at a time, and rays stop being marched once they are opaque). A ray's
 // pieces continued in order on one state give exactly composite_forward's result over all of them.

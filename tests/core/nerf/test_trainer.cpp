@@ -12,6 +12,7 @@
 #include "core/camera/rays.h"
 #include "core/nerf/snapshot.h"
 #include "core/util/thread_pool.h"
+#include "core/render/volume_renderer.h"
 
 namespace pleno {
 namespace {
@@ -131,6 +132,109 @@ TEST(Trainer, RenderWithEarlyTerminationEqualsWholeRays) {
     // trained lego.
     EXPECT_LT(evaluated, 0.95 * double(m.n_samples())) << "opaque rays should stop early";
   }
+}
+
+// Compaction: marching to opacity keeps exactly each ray's samples that compositing the whole
+// march uses, and training on them gives the whole march's gradient.
+TEST(Trainer, CompactedSamplesGiveTheWholeMarchsGradient) {
+  Trainer t(small_scene(), small_options());
+  for (int i = 0; i < 100; ++i) t.step();
+  NerfModel model = t.model();  // a copy: march_to_opacity feeds the copy's grid
+  const View& v = small_scene()->train[2];
+  const int w = v.intrinsics.width, n = w * v.intrinsics.height;
+  std::vector<Eigen::Vector3f> origins(n), dirs(n);
+  std::vector<float> jitter(n);
+  for (int p = 0; p < n; ++p) {
+    const Ray r = pixel_center_ray(v.intrinsics, v.c2w, p % w, p / w);
+    origins[p] = r.origin;
+    dirs[p] = r.direction;
+    jitter[p] = float((p * 37) % 100) / 100.0f;
+  }
+  const float t_stop = 0.05f;  // rays of this young scene stop well inside it
+  const MarchedRays full = model.march_rays(origins.data(), dirs.data(), jitter.data(), n, 0.0f, 1024);
+  std::vector<float> pos, sdir;
+  model.sample_inputs(full, origins.data(), dirs.data(), &pos, &sdir);
+  std::vector<float> cpos, cdir;
+  int64_t evaluated = 0;
+  const MarchedRays kept = model.march_to_opacity(origins.data(), dirs.data(), jitter.data(), n, 0.0f, 1024, t_stop,
+                                                  4096, &cpos, &cdir, &evaluated, false);
+  const Field& field = model.field();
+  const float* params = model.params().data();
+  // The gradient of 0.5 * |pred - 0.3|^2 over all rays, from the given samples.
+  auto gradient = [&](const MarchedRays& m, const std::vector<float>& p, const std::vector<float>& d,
+                      std::vector<int32_t>* composited) {
+    const int64_t ns = m.n_samples();
+    std::vector<float> sigma(ns), rgb(ns * 3), pred(n * 3), d_pred(n * 3), d_sigma(ns), d_rgb(ns * 3);
+    auto ctx = field.forward(p.data(), d.data(), ns, params, sigma.data(), rgb.data(), true);
+    const PackedSamples ps{n, m.offsets.data(), m.t0.data(), m.t1.data()};
+    CompositeOptions co;
+    co.t_stop = t_stop;
+    CompositeOutputs out;
+    out.rgb = pred.data();
+    composited->resize(n);
+    out.n_composited = composited->data();
+    composite_forward(ps, sigma.data(), rgb.data(), co, out);
+    for (int i = 0; i < n * 3; ++i) d_pred[i] = pred[i] - 0.3f;
+    composite_backward(ps, sigma.data(), rgb.data(), co, d_pred.data(), nullptr, nullptr, d_sigma.data(), d_rgb.data());
+    std::vector<float> g(field.n_params(), 0.0f);
+    field.backward(ctx.get(), p.data(), d.data(), ns, params, d_sigma.data(), d_rgb.data(), g.data());
+    return g;
+  };
+  std::vector<int32_t> composited_full, composited_kept;
+  const std::vector<float> g_full = gradient(full, pos, sdir, &composited_full);
+  const std::vector<float> g_kept = gradient(kept, cpos, cdir, &composited_kept);
+  int64_t cut = 0;
+  for (int r = 0; r < n; ++r) {
+    ASSERT_EQ(kept.count(r), composited_full[r]) << "ray " << r;
+    ASSERT_EQ(composited_kept[r], composited_full[r]) << "ray " << r;
+    for (int s = 0; s < kept.count(r); ++s) {
+      ASSERT_EQ(kept.t0[kept.offsets[r] + s], full.t0[full.offsets[r] + s]) << "ray " << r;
+      ASSERT_EQ(kept.t1[kept.offsets[r] + s], full.t1[full.offsets[r] + s]) << "ray " << r;
+    }
+    cut += full.count(r) - kept.count(r);
+  }
+  ASSERT_GT(cut, full.n_samples() / 10) << "the test needs rays that stop early";
+  EXPECT_LT(evaluated, full.n_samples()) << "marching to opacity should evaluate fewer samples";
+  double scale = 0, diff = 0;
+  for (size_t i = 0; i < g_full.size(); ++i) {
+    scale = std::max(scale, double(std::fabs(g_full[i])));
+    diff = std::max(diff, double(std::fabs(g_full[i] - g_kept[i])));
+  }
+  ASSERT_GT(scale, 0.0);
+  EXPECT_LT(diff, 1e-4 * scale);
+}
+
+TEST(Trainer, LearningRateScheduleFollowsTheBudget) {
+  TrainerOptions o;
+  o.lr_warmup_steps = 10;
+  o.lr_decay_start = 0.5f;
+  o.lr_final_factor = 0.01f;
+  EXPECT_NEAR(o.lr_factor(0, 0.0), 0.01, 1e-12);   // warm-up starts at 1%
+  EXPECT_NEAR(o.lr_factor(5, 0.0), 0.505, 1e-12);  // linear
+  EXPECT_NEAR(o.lr_factor(10, 0.2), 1.0, 1e-12);
+  EXPECT_NEAR(o.lr_factor(100, 0.5), 1.0, 1e-12);  // constant until the decay starts
+  EXPECT_NEAR(o.lr_factor(100, 0.75), 0.1, 1e-7);  // exponential: halfway = sqrt(final)
+  EXPECT_NEAR(o.lr_factor(100, 1.0), 0.01, 1e-7);
+  EXPECT_NEAR(o.lr_factor(100, 3.0), 0.01, 1e-7);  // past the budget: stays at the end value
+
+  // The trainer's progress follows its step budget.
+  TrainerOptions s = small_options();
+  s.budget_steps = 20;
+  s.lr_final_factor = 0.1f;
+  Trainer t(small_scene(), s);
+  EXPECT_NEAR(t.learning_rate(), 1e-2, 1e-9);
+  for (int i = 0; i < 15; ++i) t.step();
+  EXPECT_NEAR(t.progress(), 0.75, 1e-12);
+  EXPECT_NEAR(t.learning_rate(), 1e-2 * std::sqrt(0.1), 1e-7);
+  const StepStats last = t.step();
+  EXPECT_NEAR(last.lr, 1e-2 * std::sqrt(0.1), 1e-7);  // the step reports the rate it used
+  // A seconds budget: progress is the share of the seconds trained.
+  TrainerOptions q = small_options();
+  q.budget_seconds = 1e6;
+  Trainer tq(small_scene(), q);
+  tq.step();
+  EXPECT_GT(tq.progress(), 0.0);
+  EXPECT_NEAR(tq.progress(), tq.train_seconds() / 1e6, 1e-15);
 }
 
 TEST(Trainer, SnapshotWithOtherParameterCountIsRefused) {

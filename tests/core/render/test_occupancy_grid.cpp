@@ -220,5 +220,77 @@ TEST(OccupancyGrid, StateSizeMustMatchCascades) {
   EXPECT_THROW(OccupancyGrid(30, 2), Error);
 }
 
+// Partial refreshes (a random share of the cells per update, plus training samples fed through
+// accumulate) never drop a cell the ground truth marks occupied, and never empty the grid.
+TEST(OccupancyGrid, PartialRefreshKeepsEveryTrulyOccupiedCell) {
+  const int res = 32;
+  OccupancyGrid g(res);
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<float> u(0.0f, 1.0f);
+  for (int k = 0; k < 60; ++k) {
+    // Training-like samples: random points, most of them in empty space.
+    std::vector<float> pos(3 * 2000), sigma(2000);
+    for (float& v : pos) v = u(rng);
+    ball(pos.data(), 2000, sigma.data());
+    g.accumulate(pos.data(), sigma.data(), 2000, 0.01f);
+    g.update(ball, 0.01f, uint64_t(k), 0.95f, 0.1f);
+    ASSERT_GT(g.occupied_fraction(), 0.0) << "update " << k;
+  }
+  // Every cell entirely inside the ball (its farthest corner within the radius) is occupied.
+  int inside = 0;
+  for (int z = 0; z < res; ++z)
+    for (int y = 0; y < res; ++y)
+      for (int x = 0; x < res; ++x) {
+        float far2 = 0;
+        for (int c : {x, y, z}) {
+          const float a = std::fabs(float(c) / res - 0.5f), b = std::fabs(float(c + 1) / res - 0.5f);
+          far2 += std::max(a, b) * std::max(a, b);
+        }
+        if (far2 >= 0.04f) continue;
+        ++inside;
+        EXPECT_TRUE(g.occupied_cell(x, y, z)) << x << " " << y << " " << z;
+      }
+  EXPECT_GT(inside, 100);
+  // And the far corners, which nothing but decay has reached for many updates, are empty.
+  EXPECT_FALSE(g.occupied(0.02f, 0.02f, 0.02f));
+}
+
+// A cell no update has measured yet counts as occupied: a partial first refresh must not
+// cut the scene's unmeasured parts out of the march.
+TEST(OccupancyGrid, UnmeasuredCellsStayOccupied) {
+  OccupancyGrid g(16);
+  g.update([](const float*, int64_t n, float* s) { std::fill(s, s + n, 0.0f); }, 0.01f, 1, 0.95f, 0.0f);
+  EXPECT_DOUBLE_EQ(g.occupied_fraction(), 1.0);
+  // One measured dense cell, one measured empty cell: the empty one leaves, the rest stay.
+  const float p[6] = {0.5f, 0.5f, 0.5f, 0.03f, 0.03f, 0.03f};
+  const float s[2] = {100.0f, 0.0f};
+  g.accumulate(p, s, 2, 0.01f);
+  g.update([](const float*, int64_t n, float* sg) { std::fill(sg, sg + n, 0.0f); }, 0.01f, 2, 0.95f, 0.0f);
+  EXPECT_TRUE(g.occupied(0.5f, 0.5f, 0.5f));
+  EXPECT_FALSE(g.occupied(0.03f, 0.03f, 0.03f));
+  EXPECT_TRUE(g.occupied(0.9f, 0.9f, 0.9f));
+}
+
+// accumulate keeps each cell's maximum whatever the order of the samples and the thread count.
+TEST(OccupancyGrid, AccumulateIsOrderIndependent) {
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<float> u(0.0f, 1.0f);
+  std::vector<float> pos(3 * 5000), sigma(5000);
+  for (float& v : pos) v = u(rng);
+  for (float& v : sigma) v = 10.0f * u(rng);
+  OccupancyGrid a(16), b(16);
+  a.accumulate(pos.data(), sigma.data(), 5000, 0.01f);
+  std::vector<float> rp(pos.rbegin(), pos.rend()), rs(sigma.rbegin(), sigma.rend());
+  for (size_t i = 0; i < 5000; ++i) std::reverse(rp.begin() + 3 * i, rp.begin() + 3 * i + 3);
+  b.accumulate(rp.data(), rs.data(), 5000, 0.01f);
+  auto zero = [](const float*, int64_t n, float* s) { std::fill(s, s + n, 0.0f); };
+  a.update(zero, 0.01f, 1, 0.95f, 0.0f);
+  b.update(zero, 0.01f, 1, 0.95f, 0.0f);
+  EXPECT_EQ(a.values(), b.values());
+  // The value of the cell holding sample 0 is at least that sample's sigma * step.
+  const int cx = int(pos[0] * 16), cy = int(pos[1] * 16), cz = int(pos[2] * 16);
+  EXPECT_GE(a.values()[size_t((cz * 16 + cy) * 16 + cx)], sigma[0] * 0.01f);
+}
+
 }  // namespace
 }  // namespace pleno
