@@ -11,6 +11,7 @@
 #include "core/image/metrics.h"
 #include "core/camera/rays.h"
 #include "core/render/sampler.h"
+#include "core/util/random.h"
 #include "core/util/thread_pool.h"
 #include "core/render/volume_renderer.h"
 
@@ -79,15 +80,6 @@ AdamConfig adam_options(const TrainerOptions& o) {
   return a;
 }
 
-// Per-ray random stream independent of thread scheduling: (seed, step, ray).
-uint64_t mix(uint64_t a, uint64_t b) {
-  uint64_t x = a * 0x9E3779B97F4A7C15ull ^ (b + 0x632BE59BD9B4E019ull + (a << 6) + (a >> 2));
-  x ^= x >> 31;
-  x *= 0xBF58476D1CE4E5B9ull;
-  x ^= x >> 27;
-  return x;
-}
-
 // The optimiser state as the snapshot's float section: [4 header words][m][v][sparse entry
 // steps]; integers are stored bit for bit (memcpy), not converted.
 std::vector<float> pack_adam_state(const Adam& adam) {
@@ -143,7 +135,7 @@ TrainingRays sample_training_rays(const Dataset& data, const TrainerOptions& opt
       n,
       [&](int64_t b, int64_t e, int) {
         for (int64_t r = b; r < e; ++r) {
-          std::mt19937_64 rng(mix(step_seed, uint64_t(r)));
+          std::mt19937_64 rng(mix_seeds(step_seed, uint64_t(r)));
           std::uniform_real_distribution<float> u(0.0f, 1.0f);
           const View& v = data.train[size_t(rng() % data.train.size())];
           const int x = int(rng() % uint64_t(v.width())), y = int(rng() % uint64_t(v.height()));
@@ -241,7 +233,7 @@ StepStats Trainer::step() {
   const int max_s = m_options.max_samples_per_ray;
   const int n_rays_marched = int(std::clamp<double>(
       double(m_options.target_samples) / std::max(1.0, m_samples_per_ray), 64.0, double(m_options.max_rays)));
-  const uint64_t step_seed = mix(m_options.seed, uint64_t(m_step));
+  const uint64_t step_seed = mix_seeds(m_options.seed, uint64_t(m_step));
 
   // 1. Rays: random pixels of random training views, jittered within the pixel; targets.
   TrainingRays rays = sample_training_rays(data, m_options, n_rays_marched, step_seed);
@@ -333,7 +325,7 @@ StepStats Trainer::step() {
   m_samples_per_ray = 0.8 * m_samples_per_ray + 0.2 * std::max(1.0, marched_per_ray);
   if (m_step % m_options.occupancy_every == 0) {
     const float fraction = m_step < m_options.occupancy_warmup ? 1.0f : 0.25f;
-    model.update_grid(mix(step_seed, 0xC0FFEE), m_options.occupancy_decay, fraction);
+    model.update_grid(mix_seeds(step_seed, 0xC0FFEE), m_options.occupancy_decay, fraction);
   }
   stats.step = m_step;
   stats.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
@@ -348,10 +340,10 @@ StepStats Trainer::step_hierarchical() {
   const FieldSampling& fs = model.sampling();
   const int n_rays = int(std::clamp<int64_t>(m_options.target_samples / (fs.n_coarse + fs.n_fine), 1,
                                              std::max(1, m_options.hierarchical_max_rays)));
-  const uint64_t step_seed = mix(m_options.seed, uint64_t(m_step));
+  const uint64_t step_seed = mix_seeds(m_options.seed, uint64_t(m_step));
   const TrainingRays rays = sample_training_rays(*m_dataset, m_options, n_rays, step_seed);
   const SampleBuffer coarse_all = model.coarse_samples(rays.origins.data(), rays.dirs.data(), n_rays,
-                                                       float(m_dataset->near), true, mix(step_seed, 0xC0A25Eull));
+                                                       float(m_dataset->near), true, mix_seeds(step_seed, 0xC0A25Eull));
 
   // In chunks of whole rays (about kChunkEvaluations network evaluations each: the fine pass's
   // forward context is ~13 kB per sample at the default width): coarse forward, composite,
@@ -416,7 +408,7 @@ StepStats Trainer::step_hierarchical() {
     weights.resize(size_t(coarse.n_samples()));
     pass(coarse, r0, model.coarse_params(), grads_coarse, &loss_coarse, weights.data());
     const SampleBuffer fine =
-        model.fine_samples(coarse, weights.data(), true, mix(step_seed ^ 0xF12Eull, uint64_t(r0)));
+        model.fine_samples(coarse, weights.data(), true, mix_seeds(step_seed ^ 0xF12Eull, uint64_t(r0)));
     pass(fine, r0, model.params().data(), grads_fine, &loss_fine, nullptr);
   }
   loss_coarse /= 3.0 * n_rays;

@@ -5,6 +5,7 @@
 #include <cstring>
 
 #include "core/nn/encoding_config.h"
+#include "core/util/random.h"
 #include "core/util/thread_pool.h"
 
 namespace pleno {
@@ -281,13 +282,6 @@ std::vector<LevelView> level_views(const std::vector<HashGridLevel>& levels, int
   return out;
 }
 
-uint64_t splitmix64(uint64_t z) {
-  z += 0x9e3779b97f4a7c15ull;
-  z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ull;
-  z = (z ^ (z >> 27)) * 0x94d049bb133111ebull;
-  return z ^ (z >> 31);
-}
-
 }  // namespace
 
 HashGridEncoding::HashGridEncoding(const nlohmann::json& config) {
@@ -361,7 +355,7 @@ std::vector<ParamGroup> HashGridEncoding::param_groups() const {
 void HashGridEncoding::init_params(float* params, uint64_t seed) const {
   const uint64_t s = splitmix64(seed ^ 0x6861736867726964ull);
   for (size_t i = 0; i < m_n_params; ++i) {
-    const double u = double(splitmix64(s + i) >> 11) * (1.0 / 9007199254740992.0);  // [0, 1)
+    const double u = unit_double(splitmix64(s + i));  // [0, 1)
     params[i] = static_cast<float>((2.0 * u - 1.0) * 1e-4);
   }
 }

@@ -9,6 +9,7 @@
 #include "core/util/log.h"
 #include "core/nn/mlp_bf16.h"
 #include "core/nn/mlp_kernels.h"
+#include "core/util/random.h"
 #include "core/util/thread_pool.h"
 
 namespace pleno {
@@ -84,19 +85,6 @@ struct MlpContext final : ModuleContext {
   // them out.
   std::vector<BufferPool::Buffer> hidden;
   BufferPool::Buffer z;                    // [n_pad, n_outputs], output before activation
-};
-
-// splitmix64: a tiny fixed generator so initial weights are identical on every platform
-// (std::uniform_real_distribution is not specified bit-exactly).
-struct SplitMix64 {
-  uint64_t s;
-  uint64_t next() {
-    uint64_t z = (s += 0x9E3779B97F4A7C15ull);
-    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-    z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-    return z ^ (z >> 31);
-  }
-  double uniform() { return double(next() >> 11) * 0x1.0p-53; }  // [0, 1)
 };
 
 const char* output_activation_name(OutputActivation a) {

@@ -4,19 +4,12 @@
 #include <cassert>
 #include <cmath>
 
+#include "core/util/random.h"
 #include "core/util/thread_pool.h"
 
 namespace pleno {
 
 namespace {
-
-inline uint64_t mix64(uint64_t z) {
-  // splitmix64 finaliser
-  z += 0x9E3779B97F4A7C15ull;
-  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-  return z ^ (z >> 31);
-}
 
 // Per-thread output of a sampler, merged in thread order (deterministic for a fixed partition).
 struct LocalSamples {
@@ -69,7 +62,7 @@ SampleBuffer build_parallel(int64_t n_rays, int64_t grain, Fn&& fn) {
 }  // namespace
 
 float hash_uniform(uint64_t seed, uint64_t a, uint64_t b) {
-  const uint64_t h = mix64(mix64(seed ^ mix64(a)) + b);
+  const uint64_t h = splitmix64(splitmix64(seed ^ splitmix64(a)) + b);
   return float(h >> 40) * (1.0f / 16777216.0f);  // 24 bits: exactly representable, < 1
 }
 

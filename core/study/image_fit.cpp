@@ -8,18 +8,12 @@
 #include "core/util/error.h"
 #include "core/util/log.h"
 #include "core/nn/mlp.h"
+#include "core/util/random.h"
 #include "core/util/thread_pool.h"
 
 namespace pleno {
 
 namespace {
-
-uint64_t splitmix64(uint64_t& s) {
-  uint64_t z = (s += 0x9E3779B97F4A7C15ull);
-  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-  return z ^ (z >> 31);
-}
 
 // Per-encoding defaults (documented in the CLI help): the PE/none exercise is full batch on a
 // 128-wide, 3-hidden-layer MLP; the hash grid follows instant-ngp (2 x 64, lr 1e-2) with random
@@ -202,8 +196,8 @@ ImageFitStepResult ImageFitter::step() {
   if (m_cfg.batch > 0) {
     n = m_cfg.batch;
     m_idx.resize(size_t(n));
-    uint64_t s = m_cfg.seed * 0x9E3779B97F4A7C15ull + uint64_t(m_iteration) * 0xD1B54A32D192ED03ull;
-    for (auto& i : m_idx) i = uint32_t(splitmix64(s) % uint64_t(n_pix));
+    SplitMix64 rng{m_cfg.seed * kSplitMixGamma + uint64_t(m_iteration) * 0xD1B54A32D192ED03ull};
+    for (auto& i : m_idx) i = uint32_t(rng.next() % uint64_t(n_pix));
     m_batch_coords.resize(size_t(n) * 2);
     m_batch_target.resize(size_t(n) * 3);
     for (int64_t k = 0; k < n; ++k) {
