@@ -6,6 +6,7 @@
 #include <exception>
 #include <numbers>
 
+#include "core/camera/pose_json.h"
 #include "core/util/error.h"
 #include "core/util/file_util.h"
 #include "core/util/log.h"
@@ -20,62 +21,22 @@ namespace pleno {
 
 std::optional<double> number_key(const JsonFile& file, const json& frame, const std::string& frame_field,
                                  const char* key, std::string* where) {
-  for (int level = 0; level < 2; ++level) {
-    const json& obj = level == 0 ? frame : file.doc;
-    if (!obj.is_object()) continue;
-    auto it = obj.find(key);
-    if (it == obj.end()) continue;
-    const std::string field = level == 0 && !frame_field.empty() ? frame_field + "." + key : std::string(key);
-    if (!it->is_number()) throw_error(file.path, field, "expected a number, got " + it->dump());
-    const double v = it->get<double>();
-    if (!std::isfinite(v)) throw_error(file.path, field, "expected a finite number");
-    if (where) *where = field;
-    return v;
+  // The frame's key wins over the top-level key.
+  for (const JsonField& obj : {JsonField(frame, file.path, frame_field), JsonField(file)}) {
+    if (!obj.value().is_object() || !obj.value().contains(key)) continue;
+    const JsonField v = obj.member(key);
+    if (where) *where = v.field();
+    return v.number();
   }
   if (where) *where = key;
   return std::nullopt;
 }
 
 const json& frames_array(const JsonFile& file) {
-  auto it = file.doc.find("frames");
-  if (it == file.doc.end()) throw_error(file.path, "frames", "missing; expected an array of frames");
-  if (!it->is_array()) throw_error(file.path, "frames", "expected an array of frames");
-  if (it->empty()) throw_error(file.path, "frames", "is empty; expected at least one frame");
-  return *it;
-}
-
-Pose parse_transform(const JsonFile& file, const std::string& field, const json& m) {
-  if (!m.is_array() || m.size() != 4) throw_error(file.path, field, "expected a 4x4 matrix (array of 4 rows)");
-  Eigen::Matrix4d mat;
-  for (int r = 0; r < 4; ++r) {
-    if (!m[r].is_array() || m[r].size() != 4)
-      throw_error(file.path, field,
-                  "expected a 4x4 matrix; row " + std::to_string(r) + " is not an array of 4 numbers");
-    for (int c = 0; c < 4; ++c) {
-      if (!m[r][c].is_number())
-        throw_error(
-            file.path, field,
-            "expected numbers; entry [" + std::to_string(r) + "][" + std::to_string(c) + "] is " + m[r][c].dump());
-      mat(r, c) = m[r][c].get<double>();
-      if (!std::isfinite(mat(r, c)))
-        throw_error(file.path, field,
-                    "expected finite numbers; entry [" + std::to_string(r) + "][" + std::to_string(c) + "] is not");
-    }
-  }
-  const Eigen::Vector4d last = mat.row(3);
-  if ((last - Eigen::Vector4d(0, 0, 0, 1)).cwiseAbs().maxCoeff() > 1e-6)
-    throw_error(file.path, field,
-                strprintf("last row is [%g, %g, %g, %g]; expected [0, 0, 0, 1]", last[0], last[1], last[2], last[3]));
-  const Eigen::Matrix3d rot = mat.topLeftCorner<3, 3>();
-  const double det = rot.determinant();
-  const double off = (rot.transpose() * rot - Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff();
-  const char* expected = "; expected a rigid camera-to-world transform (orthonormal rotation, no scale or mirror)";
-  if (std::abs(det) < 1e-6) throw_error(file.path, field, strprintf("rotation is singular (determinant %g)%s", det, expected));
-  if (det < 0) throw_error(file.path, field, strprintf("rotation is a reflection (determinant %g)%s", det, expected));
-  if (off > 1e-3)
-    throw_error(file.path, field,
-                strprintf("rotation is not orthonormal (|R^T R - I| up to %g, determinant %g)%s", off, det, expected));
-  return mat.topRows<3>();
+  const JsonField frames = JsonField(file).member("frames", "expected an array of frames");
+  const json& a = frames.array("an array of frames");
+  if (a.empty()) frames.fail("is empty; expected at least one frame");
+  return a;
 }
 
 // ---- paths ----
@@ -362,15 +323,12 @@ void normalise_capture(Dataset& ds, double aabb_scale) {
 
 FrameEntry parse_frame_entry(const JsonFile& file, const nlohmann::json& f, size_t index, const std::string& dir,
                              FrameSpec* spec) {
-  spec->field = "frames[" + std::to_string(index) + "]";
-  if (!f.is_object()) throw_error(file.path, spec->field, "expected an object with file_path and transform_matrix");
-  auto fp = f.find("file_path");
-  if (fp == f.end()) throw_error(file.path, spec->field + ".file_path", "missing; expected the image path");
-  auto tm = f.find("transform_matrix");
-  if (tm == f.end())
-    throw_error(file.path, spec->field + ".transform_matrix", "missing; expected a 4x4 camera-to-world matrix");
-  spec->c2w = parse_transform(file, spec->field + ".transform_matrix", *tm);
-  return FrameEntry{&*fp, checked_relative_path(file, spec->field + ".file_path", *fp, dir)};
+  const JsonField frame(f, file.path, "frames[" + std::to_string(index) + "]");
+  spec->field = frame.field();
+  frame.object("an object with file_path and transform_matrix");
+  const JsonField fp = frame.member("file_path", "expected the image path");
+  spec->c2w = parse_pose_matrix(frame.member("transform_matrix", "expected a 4x4 camera-to-world matrix"));
+  return FrameEntry{&fp.value(), checked_relative_path(file, fp.field(), fp.value(), dir)};
 }
 
 std::string frame_name(const nlohmann::json& file_path) {

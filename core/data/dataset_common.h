@@ -23,8 +23,7 @@
 
 namespace pleno {
 
-// ---- JSON ----
-
+// ---- JSON (checks: core/util/json.h's JsonField; matrices: core/camera/pose_json.h) ----
 
 // Optional finite number: the frame's key wins over the top-level key. frame_field names the
 // frame in errors ("frames[3]"). Errors name the field and what was expected. where (optional)
@@ -34,11 +33,6 @@ std::optional<double> number_key(const JsonFile& file, const nlohmann::json& fra
 
 // The frames array of a transforms file: present, an array, not empty.
 const nlohmann::json& frames_array(const JsonFile& file);
-
-// A 4x4 camera-to-world matrix: finite numbers, last row [0, 0, 0, 1], orthonormal rotation with
-// determinant +1 (tolerance 1e-3); the error says which (singular, reflection, scaled or sheared).
-// Returns the top 3 rows, as stored (no convention change).
-Pose parse_transform(const JsonFile& file, const std::string& field, const nlohmann::json& m);
 
 // ---- paths ----
 

@@ -38,17 +38,10 @@ Distortion read_distortion(const JsonFile& file, const json& frame, const std::s
   return d;
 }
 
-// A boolean key that instant-ngp files write as true/false or 0/1.
+// A boolean key that instant-ngp files write as true/false or 0/1; the frame's wins.
 bool bool_key(const JsonFile& file, const json& frame, const std::string& field, const char* key) {
-  for (int level = 0; level < 2; ++level) {
-    const json& obj = level == 0 ? frame : file.doc;
-    auto it = obj.find(key);
-    if (it == obj.end()) continue;
-    if (it->is_boolean()) return it->get<bool>();
-    if (it->is_number()) return it->get<double>() != 0;
-    throw_error(file.path, level == 0 ? field + "." + key : std::string(key),
-                "expected true or false, got " + it->dump());
-  }
+  for (const JsonField& obj : {JsonField(frame, file.path, field), JsonField(file)})
+    if (obj.value().is_object() && obj.value().contains(key)) return obj.member(key).flag();
   return false;
 }
 

@@ -1,10 +1,13 @@
 #pragma once
 // Reading encoding configs: every accessor validates one field and throws pleno::Error as
 // "<type>: <field>: expected <what>, got <value>", so a bad snapshot or CLI flag names itself.
+// The checks are core/util/json.h's JsonField, with the type in the place of the file name.
 #include <cstdint>
 #include <initializer_list>
 #include <nlohmann/json.hpp>
 #include <string>
+
+#include "core/util/json.h"
 
 namespace pleno {
 
@@ -27,7 +30,7 @@ class ConfigReader {
 
  private:
   const nlohmann::json& m_config;
-  std::string m_type;
+  JsonField m_field;
 };
 
 }  // namespace pleno

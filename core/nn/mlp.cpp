@@ -6,6 +6,7 @@
 #include <mutex>
 
 #include "core/util/error.h"
+#include "core/util/json.h"
 #include "core/util/log.h"
 #include "core/nn/mlp_bf16.h"
 #include "core/nn/mlp_kernels.h"
@@ -96,40 +97,24 @@ const char* output_activation_name(OutputActivation a) {
   return "none";
 }
 
-int get_int(const nlohmann::json& j, const char* key, int def, int lo, int hi) {
-  if (!j.contains(key)) return def;
-  const auto& v = j[key];
-  if (!v.is_number_integer() || v.get<int64_t>() < lo || v.get<int64_t>() > hi)
-    throw Error(error_text("", std::string("mlp.") + key,
-                           strprintf("expected an integer in [%d, %d], got %s", lo, hi, v.dump().c_str())));
-  return v.get<int>();
-}
-
-std::string get_string(const nlohmann::json& j, const char* key, const char* def) {
-  if (!j.contains(key)) return def;
-  if (!j[key].is_string())
-    throw Error(error_text("", std::string("mlp.") + key, "expected a string, got " + j[key].dump()));
-  return j[key].get<std::string>();
-}
-
 MlpConfig parse_config(const nlohmann::json& j) {
   if (!j.is_object()) throw Error(error_text("", "mlp", "expected a config object"));
-  static const char* const kKeys[] = {"type",       "n_input_dims",      "n_output_dims", "n_neurons",
-                                      "n_hidden_layers", "activation", "output_activation", "simd",
-                                      "precision"};
-  for (auto it = j.begin(); it != j.end(); ++it)
-    if (std::none_of(std::begin(kKeys), std::end(kKeys), [&](const char* k) { return it.key() == k; }))
-      throw Error(error_text("", "mlp." + it.key(),
-                             "unknown key; expected n_input_dims, n_output_dims, n_neurons, n_hidden_layers, "
-                             "activation, output_activation, simd or precision"));
+  const JsonField f(j, "", "mlp");
+  f.reject_unknown({"n_input_dims", "n_output_dims", "n_neurons", "n_hidden_layers", "activation",
+                    "output_activation", "simd", "precision"},
+                   "type", "unknown key");
+  auto get_int = [&](const char* key, int def, int lo, int hi) {
+    return j.contains(key) ? int(f.member(key).integer(lo, hi)) : def;
+  };
+  auto get_string = [&](const char* key, const char* def) { return j.contains(key) ? f.member(key).string() : std::string(def); };
   MlpConfig c;
-  c.n_input_dims = get_int(j, "n_input_dims", c.n_input_dims, 1, 1 << 16);
-  c.n_output_dims = get_int(j, "n_output_dims", c.n_output_dims, 1, 1 << 16);
-  c.n_neurons = get_int(j, "n_neurons", c.n_neurons, 1, 4096);
-  c.n_hidden_layers = get_int(j, "n_hidden_layers", c.n_hidden_layers, 0, 64);
-  const std::string act = get_string(j, "activation", "relu");
+  c.n_input_dims = get_int("n_input_dims", c.n_input_dims, 1, 1 << 16);
+  c.n_output_dims = get_int("n_output_dims", c.n_output_dims, 1, 1 << 16);
+  c.n_neurons = get_int("n_neurons", c.n_neurons, 1, 4096);
+  c.n_hidden_layers = get_int("n_hidden_layers", c.n_hidden_layers, 0, 64);
+  const std::string act = get_string("activation", "relu");
   if (act != "relu") throw Error(error_text("", "mlp.activation", "expected \"relu\", got \"" + act + "\""));
-  const std::string out = get_string(j, "output_activation", "none");
+  const std::string out = get_string("output_activation", "none");
   if (out == "none")
     c.output_activation = OutputActivation::kNone;
   else if (out == "sigmoid")
@@ -138,7 +123,7 @@ MlpConfig parse_config(const nlohmann::json& j) {
     c.output_activation = OutputActivation::kExp;
   else
     throw Error(error_text("", "mlp.output_activation", "expected none, sigmoid or exp, got \"" + out + "\""));
-  const std::string simd = get_string(j, "simd", "auto");
+  const std::string simd = get_string("simd", "auto");
   if (simd == "auto")
     c.simd = SimdPath::kAuto;
   else if (simd == "avx512")
@@ -149,7 +134,7 @@ MlpConfig parse_config(const nlohmann::json& j) {
     c.simd = SimdPath::kScalar;
   else
     throw Error(error_text("", "mlp.simd", "expected auto, avx512, avx2 or scalar, got \"" + simd + "\""));
-  c.precision = precision_from_string(get_string(j, "precision", "fp32"));
+  c.precision = precision_from_string(get_string("precision", "fp32"));
   return c;
 }
 
