@@ -12,7 +12,7 @@
 #include <sstream>
 
 #include "app/commands.h"
-#include "core/camera/camera_path.h"
+#include "core/camera/camera_path_io.h"
 #include "core/data/dataset_io.h"
 #include "core/util/error.h"
 #include "core/util/file_util.h"

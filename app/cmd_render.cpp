@@ -8,7 +8,8 @@
 
 #include "app/commands.h"
 #include "app/progress.h"
-#include "core/camera/camera_path.h"
+#include "core/camera/camera_path_generators.h"
+#include "core/camera/camera_path_io.h"
 #include "core/data/dataset_io.h"
 #include "core/util/error.h"
 #include "core/util/log.h"

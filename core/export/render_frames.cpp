@@ -7,6 +7,7 @@
 #include <limits>
 #include <set>
 
+#include "core/camera/camera_path_io.h"
 #include "core/util/crc32.h"
 #include "core/util/error.h"
 #include "core/util/file_util.h"

@@ -33,7 +33,7 @@
 #include <vector>
 
 #include "core/camera/camera.h"
-#include "core/camera/camera_path.h"
+#include "core/camera/camera_path_spline.h"
 #include "core/image/image.h"
 #include "core/nerf/nerf_model.h"
 #include "core/image/video_writer.h"

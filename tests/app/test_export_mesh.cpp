@@ -9,7 +9,8 @@
 #include <memory>
 #include <regex>
 
-#include "core/camera/camera_path.h"
+#include "core/camera/camera_path_generators.h"
+#include "core/camera/camera_path_io.h"
 #include "core/data/dataset_io.h"
 #include "core/mesh/marching_cubes.h"
 #include "core/mesh/mesh.h"

@@ -8,7 +8,7 @@
 #include <fstream>
 #include <string>
 
-#include "core/camera/camera_path.h"
+#include "core/camera/camera_path_io.h"
 #include "core/image/image_io.h"
 #include "core/image/video_writer.h"
 #include "tests/app/run_pleno.h"

@@ -5,7 +5,9 @@
 #include <cmath>
 #include <string>
 
-#include "core/camera/camera_path.h"
+#include "core/camera/camera_path_generators.h"
+#include "core/camera/camera_path_io.h"
+#include "core/camera/camera_path_spline.h"
 #include "core/util/error.h"
 
 namespace pleno {

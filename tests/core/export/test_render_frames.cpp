@@ -6,6 +6,7 @@
 #include <cstdlib>
 #include <filesystem>
 
+#include "core/camera/camera_path_generators.h"
 #include "core/util/error.h"
 #include "core/nerf/field.h"
 #include "core/image/image_io.h"
