@@ -1,5 +1,6 @@
 #pragma once
-// CRC-32 (IEEE 802.3, as zlib and PNG): crc32_update(crc32_update(0, a), b) == crc32 of a+b.
+// CRC-32 (IEEE 802.3, as zlib and PNG), computed by zlib: crc32_update(crc32_update(0, a), b) ==
+// crc32 of a+b. Snapshots and the render manifest store it.
 #include <cstddef>
 #include <cstdint>
 
