@@ -9,6 +9,7 @@
 
 #include "app/commands.h"
 #include "app/progress.h"
+#include "app/training_options.h"
 #include "core/nerf/field.h"
 #include "core/data/dataset_io.h"
 #include "core/util/error.h"
@@ -96,11 +97,7 @@ int run_bench(const BenchArgs& a) {
   auto data = std::make_shared<const Dataset>(load_dataset(a.data, dopts));
   const std::vector<View>& views = data->test.empty() ? data->val : data->test;
   if (views.empty()) throw Error(error_text(a.data, "test", "the dataset has no test or val views to evaluate"));
-  TrainerOptions o;
-  o.model = a.model;
-  o.target_samples = a.batch;
-  o.seed = a.seed;
-  Trainer trainer(data, o);
+  Trainer trainer(data, trainer_options({a.model, a.batch, 0.0f, a.seed}));
   for (const std::string& l : resolve_training_config(trainer).lines) log_info("config: " + l);
   std::vector<BenchRow> rows;
   double train_seconds = 0;

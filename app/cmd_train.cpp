@@ -72,12 +72,7 @@ int run_training(const TrainArgs& a) {
   if (!a.resume.empty()) {
     trainer = std::make_unique<Trainer>(data, load_snapshot(a.resume));
   } else {
-    TrainerOptions o;
-    o.model = a.model;
-    o.target_samples = a.batch;
-    o.lr = a.lr;
-    o.seed = a.seed;
-    trainer = std::make_unique<Trainer>(data, o);
+    trainer = std::make_unique<Trainer>(data, trainer_options(a));
   }
   std::error_code ec;
   std::filesystem::create_directories(a.out, ec);
@@ -181,7 +176,8 @@ Action add_train_command(CLI::App& root) {
       ->capture_default_str()
       ->check(CLI::Range(0, 1 << 20));
   sub->add_option("--batch", args->batch, "Target samples per step")->capture_default_str()->check(CLI::Range(1024, 1 << 22));
-  sub->add_option("--lr", args->lr, "Adam learning rate")->capture_default_str();
+  sub->add_option("--lr", args->lr, "Adam learning rate (default: the model's, 1e-2 ngp, 2e-3 nerf)")
+      ->check(CLI::NonNegativeNumber);
   sub->add_option("--seed", args->seed, "Random seed")->capture_default_str();
   sub->add_option("--threads", args->threads, "Worker threads (0: all cores)")->capture_default_str();
   sub->add_option("--downscale", args->downscale, "Downscale images by this factor")->check(CLI::Range(1, 64));

@@ -3,20 +3,19 @@
 #include <cstdint>
 #include <string>
 
+#include "app/training_options.h"
+
 namespace pleno::app {
 
-struct TrainArgs {
+// model, batch, lr (0 = the model's default) and seed: TrainingChoice, shared with `pleno bench`.
+struct TrainArgs : TrainingChoice {
   std::string data = "builtin:default";
-  std::string model = "ngp";
   double seconds = 0;      // training wall-clock budget (0 = use steps)
   int64_t steps = 0;       // step budget (0 = use seconds)
   std::string out = "runs/train";
   double eval_every = 0;   // seconds of training between test evaluations (0 = only at the end)
   int eval_views = 8;      // views per intermediate evaluation
   int final_views = 0;     // views of the final evaluation and renders (0 = all)
-  int64_t batch = 1 << 18; // target samples per step
-  float lr = 1e-2f;
-  uint64_t seed = 0;
   int threads = 0;
   int downscale = 1;
   bool json = false;
