@@ -24,9 +24,6 @@ Action add_make_scene_command(CLI::App& root);
 // equivalent when there is no display or no viewer.
 int run_default_job();
 
-// For commands whose issue has not landed: says so on stderr, returns 1.
-int not_built_yet(const std::string& command, const std::string& what);
-
 // Thrown by actions for a usage problem CLI11 cannot see (e.g. an invalid option combination);
 // main prints it with the command's usage hint and exits 2.
 struct UsageError : std::runtime_error {

@@ -11,15 +11,6 @@
 #include "app/commands.h"
 #include "core/util/error.h"
 
-namespace pleno::app {
-
-int not_built_yet(const std::string& command, const std::string& what) {
-  std::fprintf(stderr, "pleno %s: not built yet: %s\n", command.c_str(), what.c_str());
-  return 1;
-}
-
-}  // namespace pleno::app
-
 int main(int argc, char** argv) {
   using namespace pleno::app;
   // Training allocates and frees buffers of tens of MB every step. glibc would serve each from a
