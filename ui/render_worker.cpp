@@ -178,26 +178,10 @@ void RenderWorker::render_band(const RenderRequest& req, const Intrinsics& level
       m_work.aux[dst * 2 + 1] = img.samples[src];
     }
   if (!req.normals) return;
-  // Normals where the pixel is mostly opaque, at its expected-depth point.
-  std::vector<float> pts;
-  std::vector<size_t> idx;
-  for (int y = y0; y < y1; ++y)
-    for (int x = 0; x < w; ++x) {
-      const size_t i = size_t(y) * w + x;
-      const float d = m_work.aux[i * 2];
-      if (m_work.rgba[i * 4 + 3] < 0.3f || !std::isfinite(d)) {
-        for (int c = 0; c < 3; ++c) m_work.normals[i * 3 + c] = 0;
-        continue;
-      }
-      const Ray ray = pixel_center_ray(level, req.c2w, x, y);
-      const Eigen::Vector3f p = ray.origin + ray.direction * d;
-      pts.insert(pts.end(), {p.x(), p.y(), p.z()});
-      idx.push_back(i);
-    }
-  std::vector<float> nrm(pts.size());
-  density_normals(*req.model, pts.data(), int64_t(idx.size()), 4.0f * req.model->step_size(), nrm.data());
-  for (size_t k = 0; k < idx.size(); ++k)
-    for (int c = 0; c < 3; ++c) m_work.normals[idx[k] * 3 + c] = nrm[k * 3 + c];
+  // Normals by the renderer's rule (core/nerf/probes.h), so this mode and `pleno render --modes
+  // normals` mask and shade the same pixels.
+  pixel_normals(*req.model, level, req.c2w, y0, y1, m_work.rgba.data() + 3, 4, m_work.aux.data(), 2,
+                m_work.normals.data());
 }
 
 void RenderWorker::run() {

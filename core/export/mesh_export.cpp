@@ -7,6 +7,7 @@
 
 #include "core/util/error.h"
 #include "core/camera/rays.h"
+#include "core/nerf/probes.h"
 #include "core/util/thread_pool.h"
 
 namespace pleno {
@@ -220,28 +221,19 @@ Mesh export_point_cloud(const NerfModel& model, const std::vector<View>& views, 
       m.colours[size_t(i) * 3 + size_t(c)] = keep[size_t(i)].c[c];
     }
   if (o.normals && np > 0) {
-    // Central differences of the density over one marching step; pointing out of the surface,
-    // towards the camera that saw the point when the gradient vanishes.
-    const float eps = model.step_size();
+    // The density-gradient normals of the viewer and the renderer (core/nerf/probes.h), pointing
+    // out of the surface; towards the camera that saw the point where the gradient vanishes.
     m.normals.resize(size_t(np) * 3);
     const int64_t chunk = 1 << 15;
-    std::vector<float> pos(size_t(chunk) * 18), sigma(size_t(chunk) * 6);
     for (int64_t b = 0; b < np; b += chunk) {
       const int64_t n = std::min(chunk, np - b);
-      for (int64_t i = 0; i < n; ++i)
-        for (int s = 0; s < 6; ++s)
-          for (int c = 0; c < 3; ++c)
-            pos[size_t(i * 6 + s) * 3 + size_t(c)] =
-                m.positions[size_t(b + i) * 3 + size_t(c)] + (c == s / 2 ? (s % 2 ? eps : -eps) : 0.0f);
-      model.density_world(pos.data(), n * 6, sigma.data());
+      ui::density_normals(model, &m.positions[size_t(b) * 3], n, &m.normals[size_t(b) * 3]);
       for (int64_t i = 0; i < n; ++i) {
-        Eigen::Vector3f g;
-        for (int c = 0; c < 3; ++c) g[c] = sigma[size_t(i * 6 + c * 2 + 1)] - sigma[size_t(i * 6 + c * 2)];
-        Eigen::Vector3f nrm = -g;
-        if (!(nrm.squaredNorm() > 1e-20f) || !nrm.allFinite())
-          nrm = -Eigen::Map<const Eigen::Vector3f>(keep[size_t(b + i)].d);
-        nrm.normalize();
-        for (int c = 0; c < 3; ++c) m.normals[size_t(b + i) * 3 + size_t(c)] = nrm[c];
+        float* nrm = &m.normals[size_t(b + i) * 3];
+        if (nrm[0] == 0 && nrm[1] == 0 && nrm[2] == 0) {
+          const Eigen::Vector3f d = -Eigen::Map<const Eigen::Vector3f>(keep[size_t(b + i)].d).normalized();
+          for (int c = 0; c < 3; ++c) nrm[c] = d[c];
+        }
       }
     }
   }

@@ -8,6 +8,7 @@
 #include <set>
 
 #include "core/camera/camera_path_io.h"
+#include "core/nerf/probes.h"
 #include "core/util/crc32.h"
 #include "core/util/error.h"
 #include "core/util/file_util.h"
@@ -31,46 +32,6 @@ float srgb_to_linear(float c) {
 
 double seconds_since(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-}
-
-// Surface normals from the density gradient (central differences) at each pixel's mean hit point,
-// for pixels at least half opaque.
-void estimate_normals(const NerfModel& model, const Intrinsics& intr, const Pose& c2w, Frame* f) {
-  const int64_t n = int64_t(f->width) * f->height;
-  f->normals.assign(size_t(n) * 3, 0.0f);
-  std::vector<int64_t> pixels;
-  std::vector<Eigen::Vector3f> dirs;
-  std::vector<float> pos;
-  for (int64_t p = 0; p < n; ++p) {
-    if (!(f->alpha[size_t(p)] >= 0.5f) || !std::isfinite(f->depth[size_t(p)])) continue;
-    const Ray r = pixel_center_ray(intr, c2w, int(p % f->width), int(p / f->width));
-    const Eigen::Vector3f x = r.origin + f->depth[size_t(p)] * r.direction;
-    pixels.push_back(p);
-    dirs.push_back(r.direction);
-    for (int a = 0; a < 3; ++a) pos.push_back(x[a]);
-  }
-  if (pixels.empty()) return;
-  // Four marching steps: wide enough to average the hash grid's finest cells.
-  const float h = 4.0f * model.step_size();
-  const size_t m = pixels.size();
-  std::vector<float> probe(m * 6 * 3), sigma(m * 6);
-  for (size_t i = 0; i < m; ++i)
-    for (int a = 0; a < 3; ++a)
-      for (int s = 0; s < 2; ++s) {
-        float* q = &probe[(i * 6 + size_t(a * 2 + s)) * 3];
-        for (int b = 0; b < 3; ++b) q[b] = pos[i * 3 + size_t(b)];
-        q[a] += s == 0 ? h : -h;
-      }
-  model.density_world(probe.data(), int64_t(m * 6), sigma.data());
-  for (size_t i = 0; i < m; ++i) {
-    Eigen::Vector3f g;
-    for (int a = 0; a < 3; ++a) g[a] = sigma[i * 6 + size_t(a * 2)] - sigma[i * 6 + size_t(a * 2 + 1)];
-    const float len = g.norm();
-    if (!(len > 0) || !std::isfinite(len)) continue;
-    Eigen::Vector3f nrm = -g / len;        // density grows into the surface
-    if (nrm.dot(dirs[i]) > 0) nrm = -nrm;  // face the camera
-    for (int a = 0; a < 3; ++a) f->normals[size_t(pixels[i]) * 3 + size_t(a)] = nrm[a];
-  }
 }
 
 bool has_mode(const std::vector<FrameMode>& modes, FrameMode m) {
@@ -359,7 +320,11 @@ Frame render_frame(const NerfModel& model, const Intrinsics& intr, const Pose& c
     f.alpha[p] = float(std::min(1.0, alpha[p] * inv));
     f.depth[p] = dden[p] > 0 ? float(dnum[p] / dden[p]) : std::numeric_limits<float>::infinity();
   }
-  if (o.normals) estimate_normals(model, intr, c2w, &f);
+  if (o.normals) {
+    // The viewer's rule (core/nerf/probes.h), so both show the same normals.
+    f.normals.assign(n * 3, 0.0f);
+    ui::pixel_normals(model, intr, c2w, 0, f.height, f.alpha.data(), 1, f.depth.data(), 1, f.normals.data());
+  }
   return f;
 }
 

@@ -149,8 +149,11 @@ OccupancyPoints occupancy_points(const NerfModel& model, int max_res) {
   return out;
 }
 
-void density_normals(const NerfModel& model, const float* points, int64_t n, float h, float* normals) {
+bool has_surface_normal(float opacity, float depth) { return opacity >= kNormalMinOpacity && std::isfinite(depth); }
+
+void density_normals(const NerfModel& model, const float* points, int64_t n, float* normals) {
   if (n <= 0) return;
+  const float h = kNormalStepMarches * model.step_size();
   std::vector<float> pos(size_t(n) * 18), sigma(size_t(n) * 6);
   for (int64_t i = 0; i < n; ++i)
     for (int k = 0; k < 6; ++k) {
@@ -165,6 +168,33 @@ void density_normals(const NerfModel& model, const float* points, int64_t n, flo
     const float len = g.norm();
     const Eigen::Vector3f nn = (std::isfinite(len) && len > 1e-12f) ? Eigen::Vector3f(-g / len) : Eigen::Vector3f::Zero();
     for (int a = 0; a < 3; ++a) normals[i * 3 + a] = nn[a];
+  }
+}
+
+void pixel_normals(const NerfModel& model, const Intrinsics& intr, const Pose& c2w, int y0, int y1,
+                   const float* opacity, int opacity_stride, const float* depth, int depth_stride, float* normals) {
+  const int w = intr.width;
+  std::vector<float> pts;
+  std::vector<Eigen::Vector3f> dirs;
+  std::vector<size_t> idx;
+  for (int y = y0; y < y1; ++y)
+    for (int x = 0; x < w; ++x) {
+      const size_t i = size_t(y) * size_t(w) + size_t(x);
+      for (int c = 0; c < 3; ++c) normals[i * 3 + c] = 0.0f;
+      const float d = depth[i * size_t(depth_stride)];
+      if (!has_surface_normal(opacity[i * size_t(opacity_stride)], d)) continue;
+      const Ray ray = pixel_center_ray(intr, c2w, x, y);
+      const Eigen::Vector3f p = ray.origin + ray.direction * d;
+      pts.insert(pts.end(), {p.x(), p.y(), p.z()});
+      dirs.push_back(ray.direction);
+      idx.push_back(i);
+    }
+  std::vector<float> nrm(pts.size());
+  density_normals(model, pts.data(), int64_t(idx.size()), nrm.data());
+  for (size_t k = 0; k < idx.size(); ++k) {
+    Eigen::Vector3f n(nrm[k * 3], nrm[k * 3 + 1], nrm[k * 3 + 2]);
+    if (n.dot(dirs[k]) > 0) n = -n;  // face the camera
+    for (int c = 0; c < 3; ++c) normals[idx[k] * 3 + c] = n[c];
   }
 }
 

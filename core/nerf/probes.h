@@ -5,6 +5,7 @@
 #include <Eigen/Core>
 #include <vector>
 
+#include "core/camera/camera.h"
 #include "core/nerf/nerf_model.h"
 
 namespace pleno::ui {
@@ -63,9 +64,25 @@ struct OccupancyPoints {
 };
 OccupancyPoints occupancy_points(const NerfModel& model, int max_res = 64);
 
-// Normals from the density gradient: n = -grad sigma / |grad sigma| by central differences with
-// step h (world units) at each point. points [n, 3] world -> normals [n, 3] (zero where the
-// gradient vanishes).
-void density_normals(const NerfModel& model, const float* points, int64_t n, float h, float* normals);
+// Surface normals from the density gradient, one rule for the viewer's normals mode,
+// `pleno render --modes normals` and the point-cloud export (so they agree):
+// n = -grad sigma / |grad sigma| by central differences with a step of kNormalStepMarches marching
+// steps (wide enough to average the hash grid's finest cells), and only for pixels at least
+// kNormalMinOpacity opaque with a finite depth.
+inline constexpr float kNormalStepMarches = 4.0f;
+inline constexpr float kNormalMinOpacity = 0.5f;
+
+// Whether a pixel of this opacity and expected depth gets a normal.
+bool has_surface_normal(float opacity, float depth);
+
+// points [n, 3] world -> normals [n, 3], unit, zero where the gradient vanishes or is not finite.
+void density_normals(const NerfModel& model, const float* points, int64_t n, float* normals);
+
+// Normals of rows [y0, y1) of a width-wide image through the pixel-centre rays of intr and c2w, at
+// each pixel's expected-depth point, turned to face the camera; zero where has_surface_normal is
+// false. Pixel i = y * width + x reads opacity[i * opacity_stride], depth[i * depth_stride] and
+// writes normals[i * 3 .. i * 3 + 2].
+void pixel_normals(const NerfModel& model, const Intrinsics& intr, const Pose& c2w, int y0, int y1,
+                   const float* opacity, int opacity_stride, const float* depth, int depth_stride, float* normals);
 
 }  // namespace pleno::ui

@@ -11,6 +11,7 @@
 #include "core/nerf/field.h"
 #include "core/image/image_io.h"
 #include "core/export/render_frames.h"
+#include "core/nerf/probes.h"
 #include "core/image/video_writer.h"
 #include "tests/temp_dir.h"
 
@@ -250,6 +251,52 @@ TEST(VideoWriter, MissingOrFailingFfmpegIsAClearError) {
     EXPECT_FALSE(fs::exists(file));
   }
   ::unsetenv("PLENO_FFMPEG");
+}
+
+}  // namespace
+}  // namespace pleno
+
+namespace pleno {
+namespace {
+
+// The viewer (ui/render_worker.cpp: opacity in an RGBA buffer, depth in a 2-float aux buffer, a
+// band of rows at a time) and `pleno render --modes normals` (render_frame) must give the same
+// normals and mask the same pixels for the same camera: they used 0.3 and 0.5 opacity before.
+TEST(RenderFrames, NormalsMatchTheViewersProbePath) {
+  // The untrained field has opaque pixels, pixels between the old thresholds and empty ones.
+  const auto model = small_model();
+  const Intrinsics intr = small_intrinsics(24, 16);
+  FrameOptions fo;
+  fo.normals = true;
+  const Frame f = render_frame(*model, intr, front_pose(), fo);
+  const size_t n = size_t(f.width) * size_t(f.height);
+  ASSERT_EQ(f.normals.size(), n * 3);
+
+  std::vector<float> rgba(n * 4), aux(n * 2), viewer(n * 3, 7.0f);
+  for (size_t i = 0; i < n; ++i) {
+    rgba[i * 4 + 3] = f.alpha[i];
+    aux[i * 2] = f.depth[i];
+  }
+  for (int y0 = 0; y0 < f.height; y0 += 5)
+    ui::pixel_normals(*model, intr, front_pose(), y0, std::min(f.height, y0 + 5), rgba.data() + 3, 4, aux.data(), 2,
+                      viewer.data());
+  int masked = 0, shown = 0, between = 0;
+  for (size_t i = 0; i < n; ++i) {
+    const bool has = ui::has_surface_normal(f.alpha[i], f.depth[i]);
+    const Eigen::Vector3f a(&f.normals[i * 3]), b(&viewer[i * 3]);
+    EXPECT_EQ(a, b) << "pixel " << i;
+    if (has) {
+      ++shown;
+      EXPECT_NEAR(a.norm(), 1.0f, 1e-4f) << "pixel " << i;
+    } else {
+      ++masked;
+      EXPECT_EQ(a, Eigen::Vector3f::Zero()) << "pixel " << i;
+    }
+    between += f.alpha[i] >= 0.3f && f.alpha[i] < ui::kNormalMinOpacity;
+  }
+  EXPECT_GT(shown, 0);
+  EXPECT_GT(masked, 0);
+  EXPECT_GT(between, 0);  // pixels the viewer's old 0.3 threshold would have given a normal
 }
 
 }  // namespace
