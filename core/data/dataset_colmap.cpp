@@ -516,10 +516,7 @@ Dataset load_colmap_dataset(const std::string& spec, const DatasetOptions& optio
     views[i].name = specs[i].name;
     views[i].c2w = specs[i].c2w;
   }
-  parallel_for_each_index(int64_t(views.size()), [&](int64_t i) {
-    load_pixels(specs[i], /*load_depth=*/false, &views[i]);
-    downscale_view(views[i], options.downscale);
-  });
+  load_frames(specs, options.downscale, views);
 
   Dataset ds;
   ds.source = spec;

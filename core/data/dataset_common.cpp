@@ -144,6 +144,13 @@ void parallel_for_each_index(int64_t n, const std::function<void(int64_t)>& fn) 
     if (e) std::rethrow_exception(e);
 }
 
+void load_frames(const std::vector<FrameSpec>& specs, int downscale, std::vector<View>& views) {
+  parallel_for_each_index(int64_t(views.size()), [&](int64_t i) {
+    load_pixels(specs[size_t(i)], /*load_depth=*/false, &views[size_t(i)]);
+    downscale_view(views[size_t(i)], downscale);
+  });
+}
+
 void probe_frames(const std::string& source, std::vector<FrameSpec>& frames, const DatasetOptions& options) {
   parallel_for_each_index(int64_t(frames.size()),
                           [&](int64_t i) { frames[size_t(i)].info = probe_image(frames[size_t(i)].image_path); });

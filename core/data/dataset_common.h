@@ -88,6 +88,10 @@ void probe_frames(const std::string& source, std::vector<FrameSpec>& frames, con
 // 8-bit PNG/JPEG -> image_u8, 16-bit PNG / EXR -> image_f; grey -> RGB, grey+alpha -> RGBA.
 void load_pixels(const FrameSpec& spec, bool load_depth, View* v);
 
+// Decodes every spec's image into views[i] (no depth) and downscales it by `downscale`, in
+// parallel; the first error by frame order is thrown.
+void load_frames(const std::vector<FrameSpec>& specs, int downscale, std::vector<View>& views);
+
 // Runs fn(i) for i in [0, n) on the global pool; rethrows the first exception by index, so the
 // message does not depend on thread timing.
 void parallel_for_each_index(int64_t n, const std::function<void(int64_t)>& fn);

@@ -212,10 +212,7 @@ Dataset load_transforms_dataset(const std::string& spec, const DatasetOptions& o
     views[i].intrinsics = lens_intrinsics(file, flavour, camera_model, frames[frame_of[i]], specs[i].field,
                                           specs[i].image_path, specs[i].info.width, specs[i].info.height);
   }
-  parallel_for_each_index(int64_t(views.size()), [&](int64_t i) {
-    load_pixels(specs[i], /*load_depth=*/false, &views[i]);
-    downscale_view(views[i], options.downscale);
-  });
+  load_frames(specs, options.downscale, views);
 
   Dataset ds;
   ds.source = spec;
