@@ -11,6 +11,7 @@
 
 #include "app/commands.h"
 #include "app/progress.h"
+#include "app/training_options.h"
 #include "core/nerf/field.h"
 #include "core/data/dataset_io.h"
 #include "core/util/error.h"
@@ -142,10 +143,7 @@ int run_bench(const BenchArgs& a) {
   auto data = std::make_shared<const Dataset>(load_dataset(a.data, dopts));
   const std::vector<View>& views = data->test.empty() ? data->val : data->test;
   if (views.empty()) throw Error(error_text(a.data, "test", "the dataset has no test or val views to evaluate"));
-  TrainerOptions o;
-  o.model = a.model;
-  o.target_samples = a.batch;
-  o.seed = a.seed;
+  TrainerOptions o = trainer_options({a.model, a.batch, 0.0f, a.seed});
   // The learning-rate schedule spans the whole run: up to the last budget.
   if (by_steps)
     o.budget_steps = int64_t(std::llround(budgets.back()));

@@ -72,11 +72,7 @@ int run_training(const TrainArgs& a) {
   if (!a.resume.empty()) {
     trainer = std::make_unique<Trainer>(data, load_snapshot(a.resume));
   } else {
-    TrainerOptions o;
-    o.model = a.model;
-    o.target_samples = a.batch;
-    o.lr = a.lr;
-    o.seed = a.seed;
+    TrainerOptions o = trainer_options(a);
     // The learning-rate schedule decays over the run's budget (a resumed run keeps its own).
     o.budget_steps = a.steps;
     o.budget_seconds = a.seconds > 0 ? a.seconds : (a.steps > 0 ? 0 : 60.0);
@@ -184,7 +180,8 @@ Action add_train_command(CLI::App& root) {
       ->capture_default_str()
       ->check(CLI::Range(0, 1 << 20));
   sub->add_option("--batch", args->batch, "Target samples per step")->capture_default_str()->check(CLI::Range(1024, 1 << 22));
-  sub->add_option("--lr", args->lr, "Adam learning rate")->capture_default_str();
+  sub->add_option("--lr", args->lr, "Adam learning rate (default: the model's, 1e-2 ngp, 2e-3 nerf)")
+      ->check(CLI::NonNegativeNumber);
   sub->add_option("--seed", args->seed, "Random seed")->capture_default_str();
   sub->add_option("--threads", args->threads, "Worker threads (0: all cores)")->capture_default_str();
   sub->add_option("--downscale", args->downscale, "Downscale images by this factor")->check(CLI::Range(1, 64));

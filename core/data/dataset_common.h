@@ -23,8 +23,7 @@
 
 namespace pleno {
 
-// ---- JSON ----
-
+// ---- JSON (checks: core/util/json.h's JsonField; matrices: core/camera/pose_json.h) ----
 
 // Optional finite number: the frame's key wins over the top-level key. frame_field names the
 // frame in errors ("frames[3]"). Errors name the field and what was expected. where (optional)
@@ -34,11 +33,6 @@ std::optional<double> number_key(const JsonFile& file, const nlohmann::json& fra
 
 // The frames array of a transforms file: present, an array, not empty.
 const nlohmann::json& frames_array(const JsonFile& file);
-
-// A 4x4 camera-to-world matrix: finite numbers, last row [0, 0, 0, 1], orthonormal rotation with
-// determinant +1 (tolerance 1e-3); the error says which (singular, reflection, scaled or sheared).
-// Returns the top 3 rows, as stored (no convention change).
-Pose parse_transform(const JsonFile& file, const std::string& field, const nlohmann::json& m);
 
 // ---- paths ----
 
@@ -93,6 +87,10 @@ void probe_frames(const std::string& source, std::vector<FrameSpec>& frames, con
 // Decodes the frame's image (and depth when load_depth and the frame names one) into v:
 // 8-bit PNG/JPEG -> image_u8, 16-bit PNG / EXR -> image_f; grey -> RGB, grey+alpha -> RGBA.
 void load_pixels(const FrameSpec& spec, bool load_depth, View* v);
+
+// Decodes every spec's image into views[i] (no depth) and downscales it by `downscale`, in
+// parallel; the first error by frame order is thrown.
+void load_frames(const std::vector<FrameSpec>& specs, int downscale, std::vector<View>& views);
 
 // Runs fn(i) for i in [0, n) on the global pool; rethrows the first exception by index, so the
 // message does not depend on thread timing.
