@@ -32,7 +32,7 @@ struct BenchArgs {
   std::string data, model = "ngp", out = "runs/bench", budgets = "15,60,300";
   std::string steps;            // step checkpoints instead of second budgets ("250,500,1000")
   std::string trainer_json;     // merged over the trainer options (experiments: any TrainerOptions key)
-  int64_t batch = 1 << 18;
+  int64_t batch = kCommandBatch;
   int max_views = 0, downscale = 1, threads = 0;
   uint64_t seed = 0;
   bool json = false;

@@ -8,8 +8,10 @@
 
 namespace pleno::app {
 
-// Samples per step of the commands (instant-ngp's 2^18; the viewer keeps TrainerOptions' 2^16).
-inline constexpr int64_t kCommandBatch = 1 << 18;
+// Trained samples per step of the commands (the viewer keeps TrainerOptions' 2^16). Half of
+// instant-ngp's 2^18: on two cores more, smaller steps learn more per second (lego_half, 60 s:
+// 371 steps and 25.23 dB at 2^17 against 248 and 25.15 at 2^18; bench/RESULTS.md).
+inline constexpr int64_t kCommandBatch = 1 << 17;
 
 struct TrainingChoice {
   std::string model = "ngp";

@@ -185,8 +185,11 @@ nlohmann::json ngp_default_config() {
       {"grid",
        {{"type", "hash_grid"},
         {"n_dims_in", 3},
-        {"n_levels", 16},
-        {"n_features_per_level", 2},
+        // instant-ngp's current default (8 x 4 instead of the paper's 16 x 2): half the random
+        // table gathers for the same table size and MLP input width. lego_half, 60 s, 2^17
+        // samples a step: 426 steps and 25.49 dB against 371 and 25.23 (bench/RESULTS.md).
+        {"n_levels", 8},
+        {"n_features_per_level", 4},
         {"log2_hashmap_size", 19},
         {"base_resolution", 16},
         {"finest_resolution", 2048}}},

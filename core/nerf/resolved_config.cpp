@@ -143,10 +143,11 @@ ResolvedConfig resolve_training_config(const Trainer& trainer) {
     budget_text += (budget_text.empty() ? "" : " or ") + strprintf("%g s of training", o.budget_seconds);
   const std::string warm = o.lr_warmup_steps > 0 ? strprintf("linear warm-up from 1%% over %d steps, ", o.lr_warmup_steps)
                                                   : std::string("no warm-up, ");
-  line(budget ? strprintf("learning rate: %sconstant until %.0f%% of the budget (%s), then exponential decay to "
+  line(budget && o.lr_final_factor != 1.0f ? strprintf("learning rate: %sconstant until %.0f%% of the budget (%s), then exponential decay to "
                           "x%g at its end",
                           warm.c_str(), 100.0 * o.lr_decay_start, budget_text.c_str(), o.lr_final_factor)
-              : strprintf("learning rate: %sthen constant (no budget, so no decay)", warm.c_str()));
+              : strprintf("learning rate: %sthen constant (%s)", warm.c_str(),
+                          budget ? "lr_final_factor 1: no decay" : "no budget, so no decay"));
   return r;
 }
 

@@ -63,9 +63,12 @@ struct TrainerOptions {
   // rate warms up and then stays constant.
   int64_t budget_steps = 0;
   double budget_seconds = 0;
+  // Measured on lego_half, a decay to x0.03 over the second half of the budget costs 0.7 dB at
+  // 60 s and gains nothing at 500 steps (the field is far from converged in minutes on a CPU),
+  // so the default keeps the rate constant; the mechanism stays for long runs.
   int lr_warmup_steps = 0;         // linear from 1% of lr over these steps
   float lr_decay_start = 0.5f;     // fraction of the budget where the decay starts
-  float lr_final_factor = 0.03f;   // lr multiplier at the end of the budget (exponential from lr_decay_start)
+  float lr_final_factor = 1.0f;    // lr multiplier at the end of the budget (exponential from lr_decay_start)
   bool random_background = true;
   float transmittance_stop = 1e-4f;  // early ray termination
   uint64_t seed = 0;

@@ -28,7 +28,8 @@ TrainerOptions small_options() {
   o.target_samples = 1 << 13;
   o.occupancy_resolution = 32;
   // A smaller hash table keeps the test fast; the recipe is otherwise the default.
-  o.field_overrides = {{"grid", {{"log2_hashmap_size", 15}, {"n_levels", 8}, {"finest_resolution", 256}}}};
+  o.field_overrides = {
+      {"grid", {{"log2_hashmap_size", 15}, {"n_levels", 8}, {"n_features_per_level", 2}, {"finest_resolution", 256}}}};
   o.seed = 3;
   return o;
 }
