@@ -62,7 +62,7 @@ std::vector<double> parse_budgets(const std::string& s) {
       if (!(v > 0)) throw std::invalid_argument("");
       out.push_back(v);
     } catch (const std::exception&) {
-      throw UsageError("--budgets: expected positive seconds separated by commas, got \"" + s + "\"");
+      throw UsageError("--budgets / --steps: expected positive numbers separated by commas, got \"" + s + "\"");
     }
   }
   if (out.empty()) throw UsageError("--budgets: expected at least one budget");
@@ -84,13 +84,14 @@ constexpr ReferencePoint kLegoReference[] = {
     {"Instant-NGP, RTX 3090 (published)", 300, 34000, 36.4}, {"nerfacc instant-ngp, TITAN RTX (published)", 288, 20000, 35.67},
 };
 
-// The published lego curve at `steps` (log-linear between its points), for the per-step comparison.
+// The published instant-ngp lego curve at `steps` (log-linear between its points; NaN before its
+// first point with a step count, the last value after its last), for the per-step comparison.
 double reference_psnr_at_steps(double steps) {
   const ReferencePoint* prev = nullptr;
   for (const auto& p : kLegoReference) {
     if (p.steps <= 0 || std::string(p.system).find("Instant") == std::string::npos) continue;
     if (steps <= p.steps) {
-      if (!prev) return p.psnr;
+      if (!prev) return steps == p.steps ? p.psnr : std::nan("");
       const double x = std::log(steps / prev->steps) / std::log(p.steps / prev->steps);
       return prev->psnr + x * (p.psnr - prev->psnr);
     }
@@ -217,9 +218,15 @@ int run_bench(const BenchArgs& a) {
   const bool lego = folder.find("lego") != std::string::npos;
   write_psnr_plots(a.out, rows, a.model, lego);
   if (lego)
-    for (const auto& r : rows)
-      std::printf("at %lld steps: %.2f dB; published instant-ngp curve (full-resolution lego) %.2f dB\n",
-                  (long long)r.steps, r.psnr, reference_psnr_at_steps(double(r.steps)));
+    for (const auto& r : rows) {
+      const double ref = reference_psnr_at_steps(double(r.steps));
+      if (std::isnan(ref))
+        std::printf("at %lld steps: %.2f dB; the published instant-ngp curve starts at 565 steps\n",
+                    (long long)r.steps, r.psnr);
+      else
+        std::printf("at %lld steps: %.2f dB; published instant-ngp curve (full-resolution lego) %.2f dB\n",
+                    (long long)r.steps, r.psnr, ref);
+    }
   std::printf("wrote %s/bench.md, bench.csv, bench.json, bench_psnr.png and bench_psnr_steps.png\n", a.out.c_str());
   if (a.json) std::printf("%s\n", nlohmann::json({{"model", a.model}, {"results", results}}).dump().c_str());
   return 0;

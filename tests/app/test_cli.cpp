@@ -57,4 +57,26 @@ TEST(Cli, TrainFinalViewsLimitsTheFinalEvaluation) {
   EXPECT_EQ(run("train '" + scene + "' --steps 2 --final-views -1 --out " + out).code, 2);
 }
 
+// bench --steps evaluates at step counts (the JSON rows carry them), draws PSNR against steps,
+// and --trainer sets any trainer option (the resolved config shows it).
+TEST(Cli, BenchAtStepCheckpointsWithTrainerOptions) {
+  const std::string out = ::testing::TempDir() + "pleno_cli_bench_steps";
+  const std::string scene = "builtin:default?size=16&views=4&test_views=2&supersample=1";
+  Result r = run("bench '" + scene + "' --steps 2,3 --batch 4096 --json --out " + out +
+                 " --trainer '{\"compact\": false, \"lr_final_factor\": 0.5}'");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("\"steps\":2"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("\"steps\":3"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("compaction: off"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("decay to x0.5"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("budget (3 steps)"), std::string::npos) << r.out;
+  for (const char* f : {"/bench_psnr.png", "/bench_psnr_steps.png", "/bench.json"}) {
+    FILE* fp = std::fopen((out + f).c_str(), "rb");
+    EXPECT_NE(fp, nullptr) << f;
+    if (fp) std::fclose(fp);
+  }
+  EXPECT_EQ(run("bench '" + scene + "' --steps 2 --out " + out + " --trainer '{not json'").code, 2);
+  EXPECT_EQ(run("bench '" + scene + "' --steps 0 --out " + out).code, 2);
+}
+
 }  // namespace
