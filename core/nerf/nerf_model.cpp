@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <functional>
 #include <limits>
 
 #include "core/util/error.h"
@@ -150,6 +151,46 @@ void NerfModel::sample_inputs(const MarchedRays& m, const Eigen::Vector3f* origi
                      origins, dirs, pos, sample_dirs);
 }
 
+void NerfModel::march_round(const std::vector<int32_t>& alive, const Eigen::Vector3f* origins,
+                            const Eigen::Vector3f* dirs, const float* jitter, float near,
+                            const std::vector<float>& t_resume, int steps, const std::function<int(int32_t)>& room_of,
+                            MarchedRays* m, std::vector<Eigen::Vector3f>* ro, std::vector<Eigen::Vector3f>* rd,
+                            std::vector<float>* seg) const {
+  ThreadPool& pool = ThreadPool::global();
+  const int64_t na = int64_t(alive.size());
+  // Into fixed slots of `steps` samples per ray, then packed.
+  seg->resize(size_t(na) * size_t(steps) * 2);
+  m->offsets.assign(size_t(na) + 1, 0);
+  ro->resize(size_t(na));
+  rd->resize(size_t(na));
+  pool.parallel_for(na, [&](int64_t b, int64_t e, int) {
+    for (int64_t i = b; i < e; ++i) {
+      const int32_t r = alive[size_t(i)];
+      (*ro)[size_t(i)] = origins[r];
+      (*rd)[size_t(i)] = dirs[r];
+      float* slot = seg->data() + size_t(i) * size_t(steps) * 2;
+      // The first round starts at the box with the ray's jitter; later rounds resume exactly
+      // where the last sample ended, on the same step lattice.
+      const float t = t_resume[size_t(r)];
+      m->offsets[size_t(i) + 1] = t < 0.0f ? march(origins[r], dirs[r], near, jitter ? jitter[r] : 0.5f, room_of(r), slot)
+                                            : march(origins[r], dirs[r], t, 0.0f, room_of(r), slot);
+    }
+  }, 64);
+  for (int64_t i = 0; i < na; ++i) m->offsets[size_t(i) + 1] += m->offsets[size_t(i)];
+  const int64_t ns = m->n_samples();
+  m->t0.resize(size_t(ns));
+  m->t1.resize(size_t(ns));
+  pool.parallel_for(na, [&](int64_t b, int64_t e, int) {
+    for (int64_t i = b; i < e; ++i) {
+      const float* slot = seg->data() + size_t(i) * size_t(steps) * 2;
+      for (int64_t s = m->offsets[size_t(i)], k = 0; s < m->offsets[size_t(i) + 1]; ++s, ++k) {
+        m->t0[size_t(s)] = slot[2 * k];
+        m->t1[size_t(s)] = slot[2 * k + 1];
+      }
+    }
+  }, 64);
+}
+
 MarchedRays NerfModel::march_to_opacity(const Eigen::Vector3f* origins, const Eigen::Vector3f* dirs,
                                         const float* jitter, int64_t n, float near, int max_samples, float t_stop,
                                         int64_t round_samples, std::vector<float>* pos_out,
@@ -178,37 +219,8 @@ MarchedRays NerfModel::march_to_opacity(const Eigen::Vector3f* origins, const Ei
     const int64_t na = int64_t(alive.size());
     const int steps = int(std::clamp<int64_t>(round_samples / na, std::min(kMinRoundSteps, max_per_ray), max_per_ray));
     auto room_of = [&](int32_t r) { return std::min(steps, max_per_ray - taken[size_t(r)]); };
-    seg.resize(size_t(na) * size_t(steps) * 2);
-    m.offsets.assign(size_t(na) + 1, 0);
-    ro.resize(size_t(na));
-    rd.resize(size_t(na));
-    pool.parallel_for(na, [&](int64_t b, int64_t e, int) {
-      for (int64_t i = b; i < e; ++i) {
-        const int32_t r = alive[size_t(i)];
-        ro[size_t(i)] = origins[r];
-        rd[size_t(i)] = dirs[r];
-        float* slot = seg.data() + size_t(i) * size_t(steps) * 2;
-        // The first round starts at the box with the ray's jitter; later rounds resume exactly
-        // where the last sample ended, on the same step lattice.
-        const float t = t_resume[size_t(r)];
-        m.offsets[size_t(i) + 1] = t < 0.0f ? march(ro[size_t(i)], rd[size_t(i)], near, jitter ? jitter[r] : 0.5f,
-                                                    room_of(r), slot)
-                                             : march(ro[size_t(i)], rd[size_t(i)], t, 0.0f, room_of(r), slot);
-      }
-    }, 64);
-    for (int64_t i = 0; i < na; ++i) m.offsets[size_t(i) + 1] += m.offsets[size_t(i)];
+    march_round(alive, origins, dirs, jitter, near, t_resume, steps, room_of, &m, &ro, &rd, &seg);
     const int64_t ns = m.n_samples();
-    m.t0.resize(size_t(ns));
-    m.t1.resize(size_t(ns));
-    pool.parallel_for(na, [&](int64_t b, int64_t e, int) {
-      for (int64_t i = b; i < e; ++i) {
-        const float* slot = seg.data() + size_t(i) * size_t(steps) * 2;
-        for (int64_t s = m.offsets[size_t(i)], k = 0; s < m.offsets[size_t(i) + 1]; ++s, ++k) {
-          m.t0[size_t(s)] = slot[2 * k];
-          m.t1[size_t(s)] = slot[2 * k + 1];
-        }
-      }
-    }, 64);
     sample_inputs(m, ro.data(), rd.data(), &pos, &sdirs);
     sigma.resize(size_t(ns));
     if (ns > 0) {
@@ -329,38 +341,8 @@ RenderedImage NerfModel::render(const Intrinsics& intr, const Pose& c2w, const R
       const int steps = int(std::clamp<int64_t>(round_samples / na, min_steps, max_per_ray));
       // Samples a live ray may take this round.
       auto room_of = [&](int32_t r) { return std::min(steps, max_per_ray - evaluated[size_t(r)]); };
-      // March up to `steps` more samples of each live ray, into fixed slots, then pack.
-      seg.resize(size_t(na) * size_t(steps) * 2);
-      m.offsets.assign(size_t(na) + 1, 0);
-      ro.resize(size_t(na));
-      rd.resize(size_t(na));
-      pool.parallel_for(na, [&](int64_t b, int64_t e, int) {
-        for (int64_t i = b; i < e; ++i) {
-          const int32_t r = alive[size_t(i)];
-          ro[size_t(i)] = origins[size_t(r)];
-          rd[size_t(i)] = ray_dirs[size_t(r)];
-          const int room = room_of(r);
-          float* slot = seg.data() + size_t(i) * size_t(steps) * 2;
-          // The first round starts at the box with the midpoint jitter; later rounds resume
-          // exactly where the last sample ended, on the same step lattice.
-          const float t = t_resume[size_t(r)];
-          m.offsets[size_t(i) + 1] = t < 0.0f ? march(ro[size_t(i)], rd[size_t(i)], 0.0f, 0.5f, room, slot)
-                                               : march(ro[size_t(i)], rd[size_t(i)], t, 0.0f, room, slot);
-        }
-      }, 64);
-      for (int64_t i = 0; i < na; ++i) m.offsets[size_t(i) + 1] += m.offsets[size_t(i)];
+      march_round(alive, origins.data(), ray_dirs.data(), nullptr, 0.0f, t_resume, steps, room_of, &m, &ro, &rd, &seg);
       const int64_t ns = m.n_samples();
-      m.t0.resize(size_t(ns));
-      m.t1.resize(size_t(ns));
-      pool.parallel_for(na, [&](int64_t b, int64_t e, int) {
-        for (int64_t i = b; i < e; ++i) {
-          const float* slot = seg.data() + size_t(i) * size_t(steps) * 2;
-          for (int64_t s = m.offsets[size_t(i)], k = 0; s < m.offsets[size_t(i) + 1]; ++s, ++k) {
-            m.t0[size_t(s)] = slot[2 * k];
-            m.t1[size_t(s)] = slot[2 * k + 1];
-          }
-        }
-      }, 64);
       sample_inputs(m, ro.data(), rd.data(), &pos, &dirs);
       sigma.resize(size_t(ns));
       rgb.resize(size_t(ns) * 3);

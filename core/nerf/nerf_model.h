@@ -11,6 +11,7 @@
 //    network is evaluated at the midpoints of all of them (core/render/sampler.h). The grid is unused
 //    (kept at one always-occupied cell) and never updated.
 #include <Eigen/Geometry>
+#include <functional>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <vector>
@@ -130,6 +131,15 @@ class NerfModel {
 
  private:
   RenderedImage render_hierarchical(const Intrinsics& intr, const Pose& c2w, const RenderOptions& opts) const;
+  // One round of render's and march_to_opacity's marching: up to room_of(r) more samples of each
+  // live ray r (alive: indices into origins/dirs), packed over the live rays into *m; a ray with
+  // t_resume[r] < 0 starts from `near` with jitter[r] (0.5 when jitter is null), the others
+  // resume at t_resume[r] on the same step lattice. ro, rd: the live rays' origins and
+  // directions; seg: scratch of steps slots per ray.
+  void march_round(const std::vector<int32_t>& alive, const Eigen::Vector3f* origins, const Eigen::Vector3f* dirs,
+                   const float* jitter, float near, const std::vector<float>& t_resume, int steps,
+                   const std::function<int(int32_t)>& room_of, MarchedRays* m, std::vector<Eigen::Vector3f>* ro,
+                   std::vector<Eigen::Vector3f>* rd, std::vector<float>* seg) const;
 
   std::unique_ptr<Field> m_field;
   FieldSampling m_sampling;
