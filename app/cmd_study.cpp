@@ -41,7 +41,8 @@ int run_quadrature(const StudyArgs& a) {
       " per field; background (0.2, 0.3, 0.4); early termination at T < " + std::to_string(a.t_stop) +
       ".\n"
       "N: uniform = samples/ray; hierarchical = coarse samples (+2N fine); march_* = steps per box diagonal.\n"
-      "march_exact uses the field's exact analytic occupancy (an oracle grid); march_grid a sampled voxel grid (" +
+      "march_* use the trainer's marcher (OccupancyGrid::march): march_exact through a 256^3 grid marked from the "
+      "field's exact analytic support (an oracle grid), march_grid through a grid sampled from the density (" +
       std::to_string(a.grid) +
       "^3, dilated by one cell).\n"
       "Times are wall clock on this machine, including sampling, field evaluation and compositing.\n\n";

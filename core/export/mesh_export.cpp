@@ -227,7 +227,7 @@ Mesh export_point_cloud(const NerfModel& model, const std::vector<View>& views, 
     const int64_t chunk = 1 << 15;
     for (int64_t b = 0; b < np; b += chunk) {
       const int64_t n = std::min(chunk, np - b);
-      ui::density_normals(model, &m.positions[size_t(b) * 3], n, &m.normals[size_t(b) * 3]);
+      density_normals(model, &m.positions[size_t(b) * 3], n, &m.normals[size_t(b) * 3]);
       for (int64_t i = 0; i < n; ++i) {
         float* nrm = &m.normals[size_t(b + i) * 3];
         if (nrm[0] == 0 && nrm[1] == 0 && nrm[2] == 0) {

@@ -323,7 +323,7 @@ Frame render_frame(const NerfModel& model, const Intrinsics& intr, const Pose& c
   if (o.normals) {
     // The viewer's rule (core/nerf/probes.h), so both show the same normals.
     f.normals.assign(n * 3, 0.0f);
-    ui::pixel_normals(model, intr, c2w, 0, f.height, f.alpha.data(), 1, f.depth.data(), 1, f.normals.data());
+    pixel_normals(model, intr, c2w, 0, f.height, f.alpha.data(), 1, f.depth.data(), 1, f.normals.data());
   }
   return f;
 }

@@ -79,63 +79,27 @@ void NerfModel::update_grid(uint64_t seed, float decay, float fraction) {
                 m_step, seed, decay, fraction);
 }
 
-void MarchedRays::truncate(int64_t n) {
-  if (n >= n_rays()) return;
-  offsets.resize(size_t(n) + 1);
-  t0.resize(size_t(offsets.back()));
-  t1.resize(size_t(offsets.back()));
-}
-
-MarchedRays NerfModel::march_rays(const Eigen::Vector3f* origins, const Eigen::Vector3f* dirs, const float* jitter,
-                                  int64_t n, float near, int max_samples) const {
-  MarchedRays out;
-  out.offsets.assign(size_t(n) + 1, 0);
-  ThreadPool& pool = ThreadPool::global();
-  // Each thread appends its (contiguous) rays' samples to its own buffer; the buffers are then
-  // concatenated in thread order, which is ray order.
-  std::vector<std::vector<float>> bufs(size_t(pool.size()));
-  std::vector<int64_t> first_ray(size_t(pool.size()), -1);
-  pool.parallel_for(n, [&](int64_t b, int64_t e, int t) {
-    std::vector<float>& buf = bufs[size_t(t)];
-    std::vector<float> scratch(size_t(max_samples) * 2);
-    first_ray[size_t(t)] = b;
-    for (int64_t r = b; r < e; ++r) {
-      const int c = march(origins[r], dirs[r], near, jitter ? jitter[r] : 0.5f, max_samples, scratch.data());
-      out.offsets[size_t(r) + 1] = c;
-      buf.insert(buf.end(), scratch.begin(), scratch.begin() + 2 * c);
-    }
-  }, 64);
-  for (int64_t r = 0; r < n; ++r) out.offsets[size_t(r) + 1] += out.offsets[size_t(r)];
-  out.t0.resize(size_t(out.n_samples()));
-  out.t1.resize(size_t(out.n_samples()));
-  pool.run_on_all([&](int t) {
-    if (first_ray[size_t(t)] < 0) return;
-    const std::vector<float>& buf = bufs[size_t(t)];
-    const int64_t base = out.offsets[size_t(first_ray[size_t(t)])];
-    for (size_t k = 0; k < buf.size() / 2; ++k) {
-      out.t0[size_t(base) + k] = buf[2 * k];
-      out.t1[size_t(base) + k] = buf[2 * k + 1];
-    }
+SampleBuffer NerfModel::march_rays(const Eigen::Vector3f* origins, const Eigen::Vector3f* dirs, const float* jitter,
+                                   int64_t n, float near, int max_samples) const {
+  return pack_marches(n, max_samples, [&](int64_t r, float* t_out) {
+    return march(origins[r], dirs[r], near, jitter ? jitter[r] : 0.5f, max_samples, t_out);
   });
-  return out;
 }
 
-namespace {
-// Field inputs of every sample s of every ray r: the box position (clamped to [0, 1]^3) at
-// t_of(s) along the ray, and the ray's direction.
-template <class TOf>
-void fill_sample_inputs(const NerfModel& model, const std::vector<int64_t>& offsets, TOf t_of,
-                        const Eigen::Vector3f* origins, const Eigen::Vector3f* dirs, std::vector<float>* pos,
-                        std::vector<float>* sample_dirs) {
-  const int64_t ns = offsets.back();
+// Field inputs of every sample of every ray: the box position (clamped to [0, 1]^3) at the
+// sample's t along the ray, and the ray's direction.
+void NerfModel::sample_inputs(const SampleBuffer& sb, const Eigen::Vector3f* origins, const Eigen::Vector3f* dirs,
+                              std::vector<float>* pos, std::vector<float>* sample_dirs) const {
+  const std::vector<int64_t>& offsets = sb.offsets;
+  const int64_t ns = sb.n_samples();
   pos->resize(size_t(ns) * 3);
   sample_dirs->resize(size_t(ns) * 3);
   float* p_out = pos->data();
   float* d_out = sample_dirs->data();
-  ThreadPool::global().parallel_for(int64_t(offsets.size()) - 1, [&](int64_t b, int64_t e, int) {
+  ThreadPool::global().parallel_for(sb.n_rays(), [&](int64_t b, int64_t e, int) {
     for (int64_t r = b; r < e; ++r)
       for (int64_t s = offsets[size_t(r)]; s < offsets[size_t(r) + 1]; ++s) {
-        const Eigen::Vector3f p = model.to_unit(origins[r] + dirs[r] * t_of(s));
+        const Eigen::Vector3f p = to_unit(origins[r] + dirs[r] * sb.t[size_t(s)]);
         for (int a = 0; a < 3; ++a) {
           p_out[s * 3 + a] = std::clamp(p[a], 0.0f, 1.0f);
           d_out[s * 3 + a] = dirs[r][a];
@@ -143,18 +107,11 @@ void fill_sample_inputs(const NerfModel& model, const std::vector<int64_t>& offs
       }
   }, 64);
 }
-}  // namespace
-
-void NerfModel::sample_inputs(const MarchedRays& m, const Eigen::Vector3f* origins, const Eigen::Vector3f* dirs,
-                              std::vector<float>* pos, std::vector<float>* sample_dirs) const {
-  fill_sample_inputs(*this, m.offsets, [&](int64_t s) { return 0.5f * (m.t0[size_t(s)] + m.t1[size_t(s)]); },
-                     origins, dirs, pos, sample_dirs);
-}
 
 void NerfModel::march_round(const std::vector<int32_t>& alive, const Eigen::Vector3f* origins,
                             const Eigen::Vector3f* dirs, const float* jitter, float near,
                             const std::vector<float>& t_resume, int steps, const std::function<int(int32_t)>& room_of,
-                            MarchedRays* m, std::vector<Eigen::Vector3f>* ro, std::vector<Eigen::Vector3f>* rd,
+                            SampleBuffer* m, std::vector<Eigen::Vector3f>* ro, std::vector<Eigen::Vector3f>* rd,
                             std::vector<float>* seg) const {
   ThreadPool& pool = ThreadPool::global();
   const int64_t na = int64_t(alive.size());
@@ -177,21 +134,20 @@ void NerfModel::march_round(const std::vector<int32_t>& alive, const Eigen::Vect
     }
   }, 64);
   for (int64_t i = 0; i < na; ++i) m->offsets[size_t(i) + 1] += m->offsets[size_t(i)];
-  const int64_t ns = m->n_samples();
-  m->t0.resize(size_t(ns));
-  m->t1.resize(size_t(ns));
+  m->resize_samples();
   pool.parallel_for(na, [&](int64_t b, int64_t e, int) {
     for (int64_t i = b; i < e; ++i) {
       const float* slot = seg->data() + size_t(i) * size_t(steps) * 2;
       for (int64_t s = m->offsets[size_t(i)], k = 0; s < m->offsets[size_t(i) + 1]; ++s, ++k) {
         m->t0[size_t(s)] = slot[2 * k];
         m->t1[size_t(s)] = slot[2 * k + 1];
+        m->t[size_t(s)] = 0.5f * (slot[2 * k] + slot[2 * k + 1]);
       }
     }
   }, 64);
 }
 
-MarchedRays NerfModel::march_to_opacity(const Eigen::Vector3f* origins, const Eigen::Vector3f* dirs,
+SampleBuffer NerfModel::march_to_opacity(const Eigen::Vector3f* origins, const Eigen::Vector3f* dirs,
                                         const float* jitter, int64_t n, float near, int max_samples, float t_stop,
                                         int64_t round_samples, std::vector<float>* pos_out,
                                         std::vector<float>* dirs_out, int64_t* evaluated, bool feed_grid) {
@@ -206,14 +162,14 @@ MarchedRays NerfModel::march_to_opacity(const Eigen::Vector3f* origins, const Ei
   struct Round {
     std::vector<int32_t> rays;        // live rays of the round
     std::vector<int64_t> offsets;     // [rays + 1] over the round's kept samples
-    std::vector<float> t0, t1, pos, dirs;
+    std::vector<float> t0, t1, t, pos, dirs;
   };
   std::vector<Round> rounds;
   std::vector<int32_t> alive(static_cast<size_t>(n));
   for (int64_t r = 0; r < n; ++r) alive[size_t(r)] = int32_t(r);
   std::vector<float> seg, pos, sdirs, sigma;
   std::vector<Eigen::Vector3f> ro, rd;
-  MarchedRays m;
+  SampleBuffer m;
   int64_t n_evaluated = 0;
   while (!alive.empty()) {
     const int64_t na = int64_t(alive.size());
@@ -252,6 +208,7 @@ MarchedRays NerfModel::march_to_opacity(const Eigen::Vector3f* origins, const Ei
     const int64_t nk = rd_out.offsets.back();
     rd_out.t0.resize(size_t(nk));
     rd_out.t1.resize(size_t(nk));
+    rd_out.t.resize(size_t(nk));
     rd_out.pos.resize(size_t(nk) * 3);
     rd_out.dirs.resize(size_t(nk) * 3);
     pool.parallel_for(na, [&](int64_t b, int64_t e, int) {
@@ -259,6 +216,7 @@ MarchedRays NerfModel::march_to_opacity(const Eigen::Vector3f* origins, const Ei
         const int64_t src = m.offsets[size_t(i)], dst = rd_out.offsets[size_t(i)], c = counts[size_t(i)];
         std::copy_n(m.t0.begin() + src, c, rd_out.t0.begin() + dst);
         std::copy_n(m.t1.begin() + src, c, rd_out.t1.begin() + dst);
+        std::copy_n(m.t.begin() + src, c, rd_out.t.begin() + dst);
         std::copy_n(pos.begin() + 3 * src, 3 * c, rd_out.pos.begin() + 3 * dst);
         std::copy_n(sdirs.begin() + 3 * src, 3 * c, rd_out.dirs.begin() + 3 * dst);
       }
@@ -270,14 +228,13 @@ MarchedRays NerfModel::march_to_opacity(const Eigen::Vector3f* origins, const Ei
     alive.resize(keep);
   }
   // Pack ray after ray: a ray's samples are its rounds' kept samples in round order.
-  MarchedRays out;
+  SampleBuffer out;
   out.offsets.assign(size_t(n) + 1, 0);
   for (const Round& rr : rounds)
     for (size_t i = 0; i < rr.rays.size(); ++i) out.offsets[size_t(rr.rays[i]) + 1] += rr.offsets[i + 1] - rr.offsets[i];
   for (int64_t r = 0; r < n; ++r) out.offsets[size_t(r) + 1] += out.offsets[size_t(r)];
   const int64_t total = out.n_samples();
-  out.t0.resize(size_t(total));
-  out.t1.resize(size_t(total));
+  out.resize_samples();
   pos_out->resize(size_t(total) * 3);
   dirs_out->resize(size_t(total) * 3);
   std::vector<int64_t> fill(out.offsets.begin(), out.offsets.end() - 1);  // next free slot of each ray
@@ -288,6 +245,7 @@ MarchedRays NerfModel::march_to_opacity(const Eigen::Vector3f* origins, const Ei
         const int64_t src = rr.offsets[size_t(i)], c = rr.offsets[size_t(i) + 1] - src, dst = fill[size_t(r)];
         std::copy_n(rr.t0.begin() + src, c, out.t0.begin() + dst);
         std::copy_n(rr.t1.begin() + src, c, out.t1.begin() + dst);
+        std::copy_n(rr.t.begin() + src, c, out.t.begin() + dst);
         std::copy_n(rr.pos.begin() + 3 * src, 3 * c, pos_out->begin() + 3 * dst);
         std::copy_n(rr.dirs.begin() + 3 * src, 3 * c, dirs_out->begin() + 3 * dst);
         fill[size_t(r)] += c;
@@ -318,7 +276,7 @@ RenderedImage NerfModel::render(const Intrinsics& intr, const Pose& c2w, const R
   const int max_per_ray = std::max(1, opts.max_samples_per_ray);
   std::vector<float> pos, dirs, sigma, rgb, seg;
   std::vector<Eigen::Vector3f> ro, rd;  // origins and directions of the live rays
-  MarchedRays m;                        // this round's samples of the live rays
+  SampleBuffer m;                       // this round's samples of the live rays
   for (int64_t begin = 0; begin < n_pixels; begin += opts.rays_per_batch) {
     const int64_t nr = std::min<int64_t>(opts.rays_per_batch, n_pixels - begin);
     std::vector<Eigen::Vector3f> origins(static_cast<size_t>(nr)), ray_dirs(static_cast<size_t>(nr));
@@ -405,11 +363,6 @@ SampleBuffer NerfModel::fine_samples(const SampleBuffer& coarse, const float* co
   io.seed = seed;
   io.uniform_mix = 0.0f;
   return sample_importance(coarse.view(), w.data(), io);
-}
-
-void NerfModel::sample_inputs(const SampleBuffer& sb, const Eigen::Vector3f* origins, const Eigen::Vector3f* dirs,
-                              std::vector<float>* pos, std::vector<float>* sample_dirs) const {
-  fill_sample_inputs(*this, sb.offsets, [&](int64_t s) { return sb.t[size_t(s)]; }, origins, dirs, pos, sample_dirs);
 }
 
 RenderedImage NerfModel::render_hierarchical(const Intrinsics& intr, const Pose& c2w, const RenderOptions& opts) const {

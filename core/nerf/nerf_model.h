@@ -38,18 +38,6 @@ struct RenderedImage {
   std::vector<float> samples;  // [h * w], field evaluations spent on each pixel
 };
 
-// Samples of many rays marched through the occupancy grid, packed per ray (CSR).
-struct MarchedRays {
-  std::vector<int64_t> offsets{0};  // [n_rays + 1]
-  std::vector<float> t0, t1;        // [n_samples], world t of each segment
-
-  int64_t n_rays() const { return int64_t(offsets.size()) - 1; }
-  int64_t n_samples() const { return offsets.back(); }
-  int count(int64_t ray) const { return int(offsets[size_t(ray) + 1] - offsets[size_t(ray)]); }
-  // Keeps the first n rays.
-  void truncate(int64_t n);
-};
-
 class NerfModel {
  public:
   // occupancy_cascades > 1 (scenes whose box is 2^(cascades-1) times their content, see
@@ -88,8 +76,8 @@ class NerfModel {
             float* t_out) const;
 
   // Marches n rays (world origins, unit directions; jitter in [0, 1) per ray, or null for the
-  // segment midpoints) in parallel. Memory grows with the samples found, not n * max_samples.
-  MarchedRays march_rays(const Eigen::Vector3f* origins, const Eigen::Vector3f* dirs, const float* jitter, int64_t n,
+  // segment midpoints) in parallel (pack_marches): segments evaluated at their midpoints.
+  SampleBuffer march_rays(const Eigen::Vector3f* origins, const Eigen::Vector3f* dirs, const float* jitter, int64_t n,
                          float near, int max_samples) const;
   // Marches n rays as march_rays does, but in rounds of a few samples per ray, evaluating the
   // density of each round (no colour) and stopping each ray where compositing would (its
@@ -99,15 +87,10 @@ class NerfModel {
   // as sample_inputs) and, when `evaluated` is not null, adds how many samples the density
   // pass evaluated. With feed_grid every density evaluated is also accumulate()d into the
   // occupancy grid (hence not const). round_samples: about how many samples a round takes in all.
-  MarchedRays march_to_opacity(const Eigen::Vector3f* origins, const Eigen::Vector3f* dirs, const float* jitter,
+  SampleBuffer march_to_opacity(const Eigen::Vector3f* origins, const Eigen::Vector3f* dirs, const float* jitter,
                                int64_t n, float near, int max_samples, float t_stop, int64_t round_samples,
                                std::vector<float>* pos, std::vector<float>* sample_dirs, int64_t* evaluated,
                                bool feed_grid = true);
-  // Field inputs of every marched sample: box positions [n_samples, 3] (segment midpoints) and
-  // directions [n_samples, 3].
-  void sample_inputs(const MarchedRays& marched, const Eigen::Vector3f* origins, const Eigen::Vector3f* dirs,
-                     std::vector<float>* pos, std::vector<float>* sample_dirs) const;
-
   // Hierarchical sampling (hierarchical() only). Coarse: n_coarse stratified segments over each
   // ray's interval in the box (from `near`), evaluated at a uniform point of each stratum when
   // jitter (training), else at the midpoints; rays that miss the box get none. Fine: n_fine
@@ -117,8 +100,8 @@ class NerfModel {
   SampleBuffer coarse_samples(const Eigen::Vector3f* origins, const Eigen::Vector3f* dirs, int64_t n, float near,
                               bool jitter, uint64_t seed) const;
   SampleBuffer fine_samples(const SampleBuffer& coarse, const float* coarse_weights, bool jitter, uint64_t seed) const;
-  // Field inputs of sampled segments (evaluated at s.t): box positions [n_samples, 3] and
-  // directions [n_samples, 3].
+  // Field inputs of sampled or marched segments (evaluated at s.t): box positions [n_samples, 3]
+  // and directions [n_samples, 3].
   void sample_inputs(const SampleBuffer& s, const Eigen::Vector3f* origins, const Eigen::Vector3f* dirs,
                      std::vector<float>* pos, std::vector<float>* sample_dirs) const;
 
@@ -138,7 +121,7 @@ class NerfModel {
   // directions; seg: scratch of steps slots per ray.
   void march_round(const std::vector<int32_t>& alive, const Eigen::Vector3f* origins, const Eigen::Vector3f* dirs,
                    const float* jitter, float near, const std::vector<float>& t_resume, int steps,
-                   const std::function<int(int32_t)>& room_of, MarchedRays* m, std::vector<Eigen::Vector3f>* ro,
+                   const std::function<int(int32_t)>& room_of, SampleBuffer* m, std::vector<Eigen::Vector3f>* ro,
                    std::vector<Eigen::Vector3f>* rd, std::vector<float>* seg) const;
 
   std::unique_ptr<Field> m_field;

@@ -6,7 +6,7 @@
 
 #include "core/camera/rays.h"
 
-namespace pleno::ui {
+namespace pleno {
 
 RayProfile probe_ray(const NerfModel& model, const Eigen::Vector3f& origin, const Eigen::Vector3f& direction,
                      int samples) {
@@ -198,4 +198,4 @@ void pixel_normals(const NerfModel& model, const Intrinsics& intr, const Pose& c
   }
 }
 
-}  // namespace pleno::ui
+}  // namespace pleno

@@ -8,7 +8,7 @@
 #include "core/camera/camera.h"
 #include "core/nerf/nerf_model.h"
 
-namespace pleno::ui {
+namespace pleno {
 
 // The field sampled uniformly along a ray inside the scene box (the occupancy grid is ignored
 // on purpose: the plot shows what the field holds, also where the grid skips).
@@ -85,4 +85,4 @@ void density_normals(const NerfModel& model, const float* points, int64_t n, flo
 void pixel_normals(const NerfModel& model, const Intrinsics& intr, const Pose& c2w, int y0, int y1,
                    const float* opacity, int opacity_stride, const float* depth, int depth_stride, float* normals);
 
-}  // namespace pleno::ui
+}  // namespace pleno

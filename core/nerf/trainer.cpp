@@ -351,7 +351,7 @@ StepStats Trainer::step() {
   // 2. March. With compaction, in rounds with a density-only pass that stops each ray where it
   //    becomes opaque: only the samples before that point are kept (and trained), and the
   //    densities feed the occupancy grid. Without, every marched sample is trained.
-  MarchedRays marched;
+  SampleBuffer marched;
   std::vector<float> pos, sdir;
   if (m_options.compact) {
     marched = model.march_to_opacity(rays.origins.data(), rays.dirs.data(), rays.jitter.data(), n_rays_marched,

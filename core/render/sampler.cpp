@@ -156,82 +156,17 @@ SampleBuffer sample_importance(const PackedSamples& coarse, const float* w, cons
   });
 }
 
-namespace {
-
-// Candidate segments of one ray: fixed or exponential steps, clipped to [t_near, t_far].
-template <class Emit>
-void step_ray(int64_t r, const RayInterval& iv, const MarchOptions& opt, Emit&& emit) {
-  if (iv.empty() || !std::isfinite(iv.t_far)) return;
-  const double tn = iv.t_near, tf = iv.t_far;
-  const double step = std::max(double(opt.step), 1e-9);
-  const double u = opt.jitter ? double(hash_uniform(opt.seed, uint64_t(r), 0xA11CEull)) : 1.0;
-  int emitted = 0;
-  if (opt.cone_angle <= 0.0f) {
-    // Grid t_near + (k - 1 + u) step from the index, so 4096 steps carry no accumulated error.
-    for (int64_t k = 0; emitted < opt.max_samples; ++k) {
-      const double a = std::max(tn, tn + (double(k) - 1.0 + u) * step);
-      const double z = std::min(tf, tn + (double(k) + u) * step);
-      if (a >= tf) break;
-      if (z > a && emit(float(a), float(z))) ++emitted;
+SampleBuffer pack_marches(int64_t n_rays, int max_samples, const MarchOneFn& march_one) {
+  const int cap = std::max(0, max_samples);
+  return build_parallel(n_rays, 64, [&](int64_t r, LocalSamples& out) -> int64_t {
+    thread_local std::vector<float> scratch;
+    scratch.resize(size_t(cap) * 2);
+    const int c = cap > 0 ? march_one(r, scratch.data()) : 0;
+    for (int k = 0; k < c; ++k) {
+      const float a = scratch[2 * size_t(k)], z = scratch[2 * size_t(k) + 1];
+      out.push(a, z, 0.5f * (a + z));
     }
-  } else {
-    double t = tn;
-    bool first = true;
-    while (t < tf && emitted < opt.max_samples) {
-      double dt = std::clamp(t * double(opt.cone_angle), step, std::max(step, double(opt.max_step)));
-      if (first) {
-        dt *= u;
-        first = false;
-      }
-      const double z = std::min(tf, t + dt);
-      if (z > t && emit(float(t), float(z))) ++emitted;
-      t = z;
-    }
-  }
-}
-
-}  // namespace
-
-SampleBuffer march_rays(const RayBatch& rays, const std::vector<RayInterval>& intervals, const MarchOptions& opt,
-                        const OccupancyFn& occupied) {
-  return build_parallel(rays.size(), 16, [&](int64_t r, LocalSamples& out) -> int64_t {
-    const Eigen::Vector3f o = rays.origin(r), d = rays.direction(r);
-    int64_t n = 0;
-    step_ray(r, intervals[size_t(r)], opt, [&](float a, float z) {
-      const float m = 0.5f * (a + z);
-      if (!occupied(o + m * d)) return false;
-      out.push(a, z, m);
-      ++n;
-      return true;
-    });
-    return n;
-  });
-}
-
-SampleBuffer march_rays_batch(const RayBatch& rays, const std::vector<RayInterval>& intervals, const MarchOptions& opt,
-                              const OccupancyBatchFn& occupied) {
-  return build_parallel(rays.size(), 16, [&](int64_t r, LocalSamples& out) -> int64_t {
-    // One query per ray: all candidate midpoints at once, then keep the occupied ones. The cap
-    // applies to candidates here (a superset of what march_rays emits when the cap binds).
-    const Eigen::Vector3f o = rays.origin(r), d = rays.direction(r);
-    std::vector<float> seg, pts;
-    step_ray(r, intervals[size_t(r)], opt, [&](float a, float z) {
-      seg.push_back(a);
-      seg.push_back(z);
-      const Eigen::Vector3f p = o + (0.5f * (a + z)) * d;
-      pts.insert(pts.end(), {p.x(), p.y(), p.z()});
-      return true;
-    });
-    const int64_t n_cand = int64_t(seg.size() / 2);
-    std::vector<uint8_t> occ(size_t(n_cand), 0);
-    if (n_cand > 0) occupied(pts.data(), n_cand, occ.data());
-    int64_t n = 0;
-    for (int64_t k = 0; k < n_cand; ++k)
-      if (occ[size_t(k)]) {
-        out.push(seg[2 * k], seg[2 * k + 1], 0.5f * (seg[2 * k] + seg[2 * k + 1]));
-        ++n;
-      }
-    return n;
+    return c;
   });
 }
 

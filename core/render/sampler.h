@@ -1,7 +1,6 @@
 #pragma once
 // Placing samples along rays: uniform stratified, hierarchical importance sampling from coarse
-// weights (NeRF), and occupancy-guided marching. Samplers never see the field: the marcher asks
-// a caller-supplied occupancy callback (the trainer's grid, or an analytic bound in studies).
+// weights (NeRF), and packing the occupancy grid's marches. Samplers never see the field.
 //
 // All produce packed segments (SampleBuffer, core/render/volume_renderer.h), front to back per ray,
 // non-overlapping, inside each ray's [t_near, t_far]; `t` is where to evaluate the field.
@@ -10,7 +9,6 @@
 #include <Eigen/Core>
 #include <cstdint>
 #include <functional>
-#include <limits>
 #include <vector>
 
 #include "core/camera/rays.h"
@@ -50,27 +48,13 @@ struct ImportanceOptions {
 SampleBuffer sample_importance(const PackedSamples& coarse, const float* coarse_weights,
                                const ImportanceOptions& options);
 
-struct MarchOptions {
-  float step = 1.7320508f / 1024.0f;  // world units (instant-ngp: sqrt(3) / 1024 in the unit cube)
-  // Exponential stepping: step_k = clamp(t_k * cone_angle, step, max_step); 0 = fixed steps.
-  float cone_angle = 0.0f;
-  float max_step = std::numeric_limits<float>::infinity();
-  int max_samples = 1 << 16;  // cap of emitted samples per ray
-  bool jitter = false;        // random offset of the step grid per ray (training)
-  uint64_t seed = 0;
-};
-
-// occupied(p): is the world point p (a segment midpoint) possibly non-empty? Called concurrently
-// from the pool's threads: must be thread-safe and must not use the pool.
-using OccupancyFn = std::function<bool(const Eigen::Vector3f& p)>;
-// Batch form: points [n, 3] world space -> occupied [n] (0 or 1). Same threading contract.
-using OccupancyBatchFn = std::function<void(const float* points, int64_t n, uint8_t* occupied)>;
-
-// Steps each ray through [t_near, t_far] and keeps the segments whose midpoint is occupied.
-// Segments are clipped to the interval, so a ray's kept segments cover exactly its occupied steps.
-SampleBuffer march_rays(const RayBatch& rays, const std::vector<RayInterval>& intervals, const MarchOptions& options,
-                        const OccupancyFn& occupied);
-SampleBuffer march_rays_batch(const RayBatch& rays, const std::vector<RayInterval>& intervals,
-                              const MarchOptions& options, const OccupancyBatchFn& occupied);
+// Marching through occupancy (OccupancyGrid::march, core/render/occupancy_grid.h, is the one
+// marcher: the trainer, the renders and the quadrature study all step through it). march_one(ray,
+// t_out) writes up to max_samples (t_begin, t_end) pairs of one ray into t_out [2 * max_samples]
+// and returns their count; it is called concurrently from the pool's threads (thread-safe, must
+// not use the pool). Packs every ray's segments, front to back, evaluated at their midpoints.
+// Memory grows with the samples found, not n_rays * max_samples.
+using MarchOneFn = std::function<int(int64_t ray, float* t_out)>;
+SampleBuffer pack_marches(int64_t n_rays, int max_samples, const MarchOneFn& march_one);
 
 }  // namespace pleno

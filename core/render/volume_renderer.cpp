@@ -1,5 +1,6 @@
 #include "core/render/volume_renderer.h"
 
+#include <algorithm>
 #include <cassert>
 
 #include "core/util/thread_pool.h"
@@ -86,6 +87,12 @@ inline const float* background_of(const CompositeOptions& o, int64_t ray) {
 }
 
 }  // namespace
+
+void SampleBuffer::truncate(int64_t n) {
+  if (n >= n_rays()) return;
+  offsets.resize(size_t(std::max<int64_t>(n, 0)) + 1);
+  resize_samples();
+}
 
 std::vector<float> SampleBuffer::positions(const float* origins, const float* directions) const {
   std::vector<float> p(size_t(n_samples()) * 3);

@@ -75,6 +75,14 @@ struct SampleBuffer {
   int64_t n_samples() const { return offsets.back(); }
   int64_t count(int64_t ray) const { return offsets[size_t(ray) + 1] - offsets[size_t(ray)]; }
   PackedSamples view() const { return PackedSamples{n_rays(), offsets.data(), t0.data(), t1.data()}; }
+  // Keeps the first n rays (and their samples).
+  void truncate(int64_t n);
+  // Sizes t0, t1 and t for offsets.back() samples.
+  void resize_samples() {
+    t0.resize(size_t(n_samples()));
+    t1.resize(size_t(n_samples()));
+    t.resize(size_t(n_samples()));
+  }
   // Positions origin + t * direction of every sample: [n_samples, 3], world space. `origins` and
   // `directions` are [n_rays, 3].
   std::vector<float> positions(const float* origins, const float* directions) const;

@@ -78,7 +78,7 @@ class BoxField final : public AnalyticField {
   Eigen::Vector3f colour(const Eigen::Vector3f& p) const override {
     return (m_colour.c0 + m_colour.G * p.cast<double>()).cast<float>();
   }
-  bool occupied(const Eigen::Vector3f& p) const override { return m_object.contains(p.cast<double>()); }
+  bool occupies(const Eigen::AlignedBox3f& cell) const override { return m_object.intersects(cell.cast<double>()); }
   void exact(const Eigen::Vector3d& o, const Eigen::Vector3d& d, double tn, double tf, const Eigen::Vector3d& bg,
              Eigen::Vector3d* rgb, double* opacity) const override {
     std::vector<std::pair<Interval, double>> pieces;
@@ -126,9 +126,13 @@ class ShellField final : public AnalyticField {
   Eigen::Vector3f colour(const Eigen::Vector3f& p) const override {
     return (m_colour.c0 + m_colour.G * p.cast<double>()).cast<float>();
   }
-  bool occupied(const Eigen::Vector3f& p) const override {
-    const double r = p.cast<double>().norm();
-    return r >= m_r_in && r <= m_r_out;
+  bool occupies(const Eigen::AlignedBox3f& cell) const override {
+    // The cell's nearest and farthest points from the centre bracket the radii it holds.
+    const Eigen::AlignedBox3d c = cell.cast<double>();
+    const double near = c.exteriorDistance(Eigen::Vector3d::Zero());
+    Eigen::Vector3d far;
+    for (int a = 0; a < 3; ++a) far[a] = std::max(std::abs(c.min()[a]), std::abs(c.max()[a]));
+    return near <= m_r_out && far.norm() >= m_r_in;
   }
   void exact(const Eigen::Vector3d& o, const Eigen::Vector3d& d, double tn, double tf, const Eigen::Vector3d& bg,
              Eigen::Vector3d* rgb, double* opacity) const override {
@@ -179,8 +183,8 @@ class GaussianField final : public AnalyticField {
     return float(m_amp * std::exp(-(p.cast<double>() - m_centre).squaredNorm() / (2 * m_s * m_s)));
   }
   Eigen::Vector3f colour(const Eigen::Vector3f&) const override { return m_colour.cast<float>(); }
-  bool occupied(const Eigen::Vector3f& p) const override {
-    return (p.cast<double>() - m_centre).squaredNorm() < 36.0 * m_s * m_s;  // sigma > A e^-18
+  bool occupies(const Eigen::AlignedBox3f& cell) const override {
+    return cell.cast<double>().squaredExteriorDistance(m_centre) < 36.0 * m_s * m_s;  // sigma > A e^-18
   }
   void exact(const Eigen::Vector3d& o, const Eigen::Vector3d& d, double tn, double tf, const Eigen::Vector3d& bg,
              Eigen::Vector3d* rgb, double* opacity) const override {

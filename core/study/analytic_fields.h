@@ -21,9 +21,9 @@ class AnalyticField {
   virtual Eigen::AlignedBox3f interest() const = 0;
   virtual float density(const Eigen::Vector3f& p) const = 0;
   virtual Eigen::Vector3f colour(const Eigen::Vector3f& p) const = 0;
-  // Exact occupancy (the support, or for the Gaussian the ball where sigma > A e^-18): the
-  // "perfect grid" the occupancy-guided marcher is studied with.
-  virtual bool occupied(const Eigen::Vector3f& p) const = 0;
+  // Whether the exact support (for the Gaussian the ball where sigma > A e^-18) meets the closed
+  // box `cell`: marks the exact occupancy grid, the best a grid of that resolution can do.
+  virtual bool occupies(const Eigen::AlignedBox3f& cell) const = 0;
   // Closed form over [tn, tf] of the ray o + t d (d unit length), on background bg.
   virtual void exact(const Eigen::Vector3d& o, const Eigen::Vector3d& d, double tn, double tf,
                      const Eigen::Vector3d& bg, Eigen::Vector3d* rgb, double* opacity) const = 0;

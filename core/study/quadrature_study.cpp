@@ -12,6 +12,7 @@
 #include "core/util/log.h"
 #include "core/image/plot.h"
 #include "core/camera/rays.h"
+#include "core/render/occupancy_grid.h"
 #include "core/render/sampler.h"
 #include "core/util/thread_pool.h"
 
@@ -62,63 +63,76 @@ void evaluate_field(const AnalyticField& f, const SampleBuffer& s, const RayBatc
       16);
 }
 
-// A voxel occupancy grid over the field's bounds, built from density samples only.
-class VoxelGrid {
- public:
-  VoxelGrid(const AnalyticField& f, int res, int per_axis, float threshold, int dilate)
-      : m_box(f.bounds()), m_res(res) {
-    m_cells.assign(size_t(res) * res * res, 0);
-    const Eigen::Vector3f cell = m_box.sizes() / float(res);
-    ThreadPool::global().parallel_for(
-        int64_t(res) * res * res,
-        [&](int64_t b, int64_t e, int) {
-          for (int64_t c = b; c < e; ++c) {
-            const int x = int(c % res), y = int((c / res) % res), z = int(c / (int64_t(res) * res));
-            const Eigen::Vector3f lo = m_box.min() + cell.cwiseProduct(Eigen::Vector3f(float(x), float(y), float(z)));
-            bool occ = false;
-            for (int k = 0; k < per_axis * per_axis * per_axis && !occ; ++k) {
-              const Eigen::Vector3f u((k % per_axis + 0.5f) / per_axis, ((k / per_axis) % per_axis + 0.5f) / per_axis,
-                                      (k / (per_axis * per_axis) + 0.5f) / per_axis);
-              occ = f.density(lo + cell.cwiseProduct(u)) > threshold;
-            }
-            m_cells[size_t(c)] = occ;
-          }
-        },
-        64);
-    // Dilate by `dilate` cells: a sampled cell test misses features between its sample points
-    // (cube edges, thin shells, Gaussian tails below the threshold), the neighbours catch them.
-    for (int it = 0; it < dilate; ++it) {
-      std::vector<uint8_t> grown = m_cells;
-      for (int z = 0; z < res; ++z)
-        for (int y = 0; y < res; ++y)
-          for (int x = 0; x < res; ++x) {
-            if (!m_cells[(size_t(z) * res + y) * res + x]) continue;
-            for (int dz = -1; dz <= 1; ++dz)
-              for (int dy = -1; dy <= 1; ++dy)
-                for (int dx = -1; dx <= 1; ++dx) {
-                  const int X = x + dx, Y = y + dy, Z = z + dz;
-                  if (X >= 0 && Y >= 0 && Z >= 0 && X < res && Y < res && Z < res)
-                    grown[(size_t(Z) * res + Y) * res + X] = 1;
-                }
-          }
-      m_cells.swap(grown);
-    }
-  }
-  bool occupied(const Eigen::Vector3f& p) const {
-    const Eigen::Vector3f u = (p - m_box.min()).cwiseQuotient(m_box.sizes()) * float(m_res);
-    const int x = std::clamp(int(u.x()), 0, m_res - 1), y = std::clamp(int(u.y()), 0, m_res - 1),
-              z = std::clamp(int(u.z()), 0, m_res - 1);
-    return m_cells[(size_t(z) * m_res + y) * m_res + x] != 0;
-  }
-  double fraction_occupied() const {
-    return double(std::count(m_cells.begin(), m_cells.end(), 1)) / double(m_cells.size());
-  }
+// Occupancy grids over the field's bounds (res^3 cells), for the trainer's marcher
+// (OccupancyGrid::march). `occupied(lo, size)` decides a cell from its corner and size.
+template <class CellTest>
+OccupancyGrid study_grid(const AnalyticField& f, int res, CellTest&& occupied) {
+  const Eigen::AlignedBox3f box = f.bounds();
+  const Eigen::Vector3f cell = box.sizes() / float(res);
+  std::vector<float> values(size_t(res) * res * res, 0.0f);
+  ThreadPool::global().parallel_for(
+      int64_t(res) * res * res,
+      [&](int64_t b, int64_t e, int) {
+        for (int64_t c = b; c < e; ++c) {
+          const int x = int(c % res), y = int((c / res) % res), z = int(c / (int64_t(res) * res));
+          const Eigen::Vector3f lo = box.min() + cell.cwiseProduct(Eigen::Vector3f(float(x), float(y), float(z)));
+          values[size_t(c)] = occupied(lo, cell) ? 1.0f : 0.0f;
+        }
+      },
+      64);
+  // Values 1 (occupied) and 0: any threshold the grid derives from their mean lies between.
+  OccupancyGrid grid(res);
+  grid.set_state(std::move(values), 1);
+  return grid;
+}
 
- private:
-  Eigen::AlignedBox3f m_box;
-  int m_res;
-  std::vector<uint8_t> m_cells;
-};
+// From density samples only: per_axis^3 points per cell, occupied when any exceeds threshold,
+// then dilated by `dilate` cells (a sampled cell test misses features between its sample points:
+// cube edges, thin shells, Gaussian tails below the threshold; the neighbours catch them).
+OccupancyGrid sampled_grid(const AnalyticField& f, int res, int per_axis, float threshold, int dilate) {
+  const OccupancyGrid sampled = study_grid(f, res, [&](const Eigen::Vector3f& lo, const Eigen::Vector3f& size) {
+    for (int k = 0; k < per_axis * per_axis * per_axis; ++k) {
+      const Eigen::Vector3f u((k % per_axis + 0.5f) / per_axis, ((k / per_axis) % per_axis + 0.5f) / per_axis,
+                              (k / (per_axis * per_axis) + 0.5f) / per_axis);
+      if (f.density(lo + size.cwiseProduct(u)) > threshold) return true;
+    }
+    return false;
+  });
+  if (dilate <= 0) return sampled;
+  const Eigen::Vector3f origin = f.bounds().min(), cell = f.bounds().sizes() / float(res);
+  return study_grid(f, res, [&](const Eigen::Vector3f& lo, const Eigen::Vector3f&) {
+    const Eigen::Vector3f u = (lo - origin).cwiseQuotient(cell);
+    const int x = int(std::lround(u.x())), y = int(std::lround(u.y())), z = int(std::lround(u.z()));
+    for (int dz = -dilate; dz <= dilate; ++dz)
+      for (int dy = -dilate; dy <= dilate; ++dy)
+        for (int dx = -dilate; dx <= dilate; ++dx) {
+          const int X = x + dx, Y = y + dy, Z = z + dz;
+          if (X >= 0 && Y >= 0 && Z >= 0 && X < res && Y < res && Z < res && sampled.occupied_cell(X, Y, Z))
+            return true;
+        }
+    return false;
+  });
+}
+
+// From the exact support: the best any grid of this resolution can do.
+OccupancyGrid exact_grid(const AnalyticField& f, int res) {
+  return study_grid(f, res, [&](const Eigen::Vector3f& lo, const Eigen::Vector3f& size) {
+    return f.occupies(Eigen::AlignedBox3f(lo, lo + size));
+  });
+}
+
+// The rays marched through `grid` (over the field's bounds) with the trainer's marcher at a fixed
+// world step, from each ray's box entry, segments evaluated at their midpoints.
+SampleBuffer march_study(const OccupancyGrid& grid, const AnalyticField& f, const RayBatch& rays,
+                         const std::vector<RayInterval>& iv, float step, int max_samples) {
+  const Eigen::Vector3f lo = f.bounds().min(), inv = f.bounds().sizes().cwiseInverse();
+  return pack_marches(rays.size(), max_samples, [&](int64_t r, float* t_out) {
+    const RayInterval& v = iv[size_t(r)];
+    if (v.empty() || !std::isfinite(v.t_far)) return 0;
+    const Eigen::Vector3f o = (rays.origin(r) - lo).cwiseProduct(inv), d = rays.direction(r).cwiseProduct(inv);
+    return grid.march(o.data(), d.data(), v.t_near, v.t_far, step, 0.0f, max_samples, t_out);
+  });
+}
 
 struct RunResult {
   CompositeResult out;
@@ -180,10 +194,14 @@ std::vector<QuadratureRow> run_quadrature_study(const QuadratureStudyOptions& op
     }
 
     const auto t_grid = Clock::now();
-    const VoxelGrid grid(f, opt.grid_resolution, opt.grid_samples_per_axis, opt.grid_threshold, opt.grid_dilate);
+    const OccupancyGrid grid =
+        sampled_grid(f, opt.grid_resolution, opt.grid_samples_per_axis, opt.grid_threshold, opt.grid_dilate);
     const double grid_seconds = std::chrono::duration<double>(Clock::now() - t_grid).count();
-    log_info(strprintf("study quadrature: %s: voxel grid %d^3, %.3f%% occupied, built in %.3f s", f.name().c_str(),
-                       opt.grid_resolution, 100.0 * grid.fraction_occupied(), grid_seconds));
+    const OccupancyGrid exact = exact_grid(f, opt.exact_resolution);
+    log_info(strprintf("study quadrature: %s: sampled grid %d^3 %.3f%% occupied (built in %.3f s), exact grid %d^3 "
+                       "%.3f%%",
+                       f.name().c_str(), opt.grid_resolution, 100.0 * grid.occupied_fraction(), grid_seconds,
+                       opt.exact_resolution, 100.0 * exact.occupied_fraction()));
 
     // Times `run` (repeated up to min_seconds), scores the last result, appends a row.
     auto measure = [&](const std::string& method, int setting, double setup, auto&& run) {
@@ -228,15 +246,14 @@ std::vector<QuadratureRow> run_quadrature_study(const QuadratureStudyOptions& op
       });
     const float diag = f.bounds().diagonal().norm();
     for (int n = 64; n <= 8192; n *= 4) {
-      MarchOptions mo;
-      mo.step = diag / float(n);
-      mo.max_samples = 1 << 20;
+      const float step = diag / float(n);
+      const int max_samples = 2 * n + 2;  // a ray crosses at most a diagonal of steps
       measure("march_exact", n, 0.0, [&] {
-        SampleBuffer s = march_rays(rays, iv, mo, [&](const Eigen::Vector3f& p) { return f.occupied(p); });
+        SampleBuffer s = march_study(exact, f, rays, iv, step, max_samples);
         return RunResult{render(s, false), double(s.n_samples())};
       });
       measure("march_grid", n, grid_seconds, [&] {
-        SampleBuffer s = march_rays(rays, iv, mo, [&](const Eigen::Vector3f& p) { return grid.occupied(p); });
+        SampleBuffer s = march_study(grid, f, rays, iv, step, max_samples);
         return RunResult{render(s, false), double(s.n_samples())};
       });
     }

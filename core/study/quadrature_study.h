@@ -8,12 +8,13 @@
 //   uniform       N stratified midpoint samples over the ray's box interval, N = 8 .. 4096
 //   hierarchical  N coarse uniform + 2N importance samples from the coarse weights (NeRF); the
 //                 cost includes the coarse pass
-//   march_exact   occupancy-guided marching with step = box diagonal / N, where the occupancy
-//                 "grid" is the field's EXACT analytic support (an oracle: the best any grid can do)
-//   march_grid    the same marcher over a real voxel occupancy grid (grid_resolution^3) built by
-//                 sampling the density (grid_samples_per_axis^3 points per cell, occupied when
-//                 any exceeds grid_threshold, then dilated by grid_dilate cells); its build time
-//                 is reported as setup, not per ray
+//   march_exact   the trainer's occupancy marcher (OccupancyGrid::march) with step = box
+//                 diagonal / N through an exact_resolution^3 grid whose cells are marked from the
+//                 field's EXACT analytic support (an oracle: the best a grid that fine can do)
+//   march_grid    the same marcher through a grid_resolution^3 grid built by sampling the
+//                 density (grid_samples_per_axis^3 points per cell, occupied when any exceeds
+//                 grid_threshold, then dilated by grid_dilate cells); its build time is reported
+//                 as setup, not per ray
 // Timed per run: sampling, field evaluation at every sample, compositing. Errors are not timed.
 #include <cstdint>
 #include <nlohmann/json.hpp>
@@ -32,6 +33,7 @@ struct QuadratureStudyOptions {
   int grid_samples_per_axis = 4;
   float grid_threshold = 0.01f;     // 1 / world unit
   int grid_dilate = 1;              // cells of dilation after sampling (conservative occupancy)
+  int exact_resolution = 256;       // cells per axis of march_exact's grid
   double min_seconds = 0.05;        // repeat each configuration until its runs total this (>= 1 run)
   std::vector<std::string> fields;  // names to run (empty: all of quadrature_study_fields())
 };

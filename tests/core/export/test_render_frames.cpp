@@ -278,11 +278,11 @@ TEST(RenderFrames, NormalsMatchTheViewersProbePath) {
     aux[i * 2] = f.depth[i];
   }
   for (int y0 = 0; y0 < f.height; y0 += 5)
-    ui::pixel_normals(*model, intr, front_pose(), y0, std::min(f.height, y0 + 5), rgba.data() + 3, 4, aux.data(), 2,
+    pixel_normals(*model, intr, front_pose(), y0, std::min(f.height, y0 + 5), rgba.data() + 3, 4, aux.data(), 2,
                       viewer.data());
   int masked = 0, shown = 0, between = 0;
   for (size_t i = 0; i < n; ++i) {
-    const bool has = ui::has_surface_normal(f.alpha[i], f.depth[i]);
+    const bool has = has_surface_normal(f.alpha[i], f.depth[i]);
     const Eigen::Vector3f a(&f.normals[i * 3]), b(&viewer[i * 3]);
     EXPECT_EQ(a, b) << "pixel " << i;
     if (has) {
@@ -292,7 +292,7 @@ TEST(RenderFrames, NormalsMatchTheViewersProbePath) {
       ++masked;
       EXPECT_EQ(a, Eigen::Vector3f::Zero()) << "pixel " << i;
     }
-    between += f.alpha[i] >= 0.3f && f.alpha[i] < ui::kNormalMinOpacity;
+    between += f.alpha[i] >= 0.3f && f.alpha[i] < kNormalMinOpacity;
   }
   EXPECT_GT(shown, 0);
   EXPECT_GT(masked, 0);

@@ -102,7 +102,7 @@ TEST(Trainer, RenderWithEarlyTerminationEqualsWholeRays) {
       origins[p] = r.origin;
       dirs[p] = r.direction;
     }
-    const MarchedRays m = model.march_rays(origins.data(), dirs.data(), nullptr, n, 0.0f, ro.max_samples_per_ray);
+    const SampleBuffer m = model.march_rays(origins.data(), dirs.data(), nullptr, n, 0.0f, ro.max_samples_per_ray);
     std::vector<float> pos, sample_dirs;
     model.sample_inputs(m, origins.data(), dirs.data(), &pos, &sample_dirs);
     std::vector<float> sigma(m.n_samples()), rgb(m.n_samples() * 3);
@@ -152,17 +152,17 @@ TEST(Trainer, CompactedSamplesGiveTheWholeMarchsGradient) {
     jitter[p] = float((p * 37) % 100) / 100.0f;
   }
   const float t_stop = 0.05f;  // rays of this young scene stop well inside it
-  const MarchedRays full = model.march_rays(origins.data(), dirs.data(), jitter.data(), n, 0.0f, 1024);
+  const SampleBuffer full = model.march_rays(origins.data(), dirs.data(), jitter.data(), n, 0.0f, 1024);
   std::vector<float> pos, sdir;
   model.sample_inputs(full, origins.data(), dirs.data(), &pos, &sdir);
   std::vector<float> cpos, cdir;
   int64_t evaluated = 0;
-  const MarchedRays kept = model.march_to_opacity(origins.data(), dirs.data(), jitter.data(), n, 0.0f, 1024, t_stop,
+  const SampleBuffer kept = model.march_to_opacity(origins.data(), dirs.data(), jitter.data(), n, 0.0f, 1024, t_stop,
                                                   4096, &cpos, &cdir, &evaluated, false);
   const Field& field = model.field();
   const float* params = model.params().data();
   // The gradient of 0.5 * |pred - 0.3|^2 over all rays, from the given samples.
-  auto gradient = [&](const MarchedRays& m, const std::vector<float>& p, const std::vector<float>& d,
+  auto gradient = [&](const SampleBuffer& m, const std::vector<float>& p, const std::vector<float>& d,
                       std::vector<int32_t>* composited) {
     const int64_t ns = m.n_samples();
     std::vector<float> sigma(ns), rgb(ns * 3), pred(n * 3), d_pred(n * 3), d_sigma(ns), d_rgb(ns * 3);

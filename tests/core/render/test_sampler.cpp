@@ -1,12 +1,13 @@
 // Samplers: stratified (deterministic, partitions the interval), hierarchical inverse-CDF
-// (concentrates where the coarse weights are, keeps coarse boundaries), occupancy marching
-// (keeps exactly the occupied steps; exponential steps grow with t).
+// (concentrates where the coarse weights are, keeps coarse boundaries), packed grid marches (in
+// ray order, exactly the occupied steps of the one marcher, OccupancyGrid::march).
 #include <gtest/gtest.h>
 
 #include <algorithm>
 #include <cmath>
 #include <random>
 
+#include "core/render/occupancy_grid.h"
 #include "core/render/sampler.h"
 #include "core/render/volume_renderer.h"
 
@@ -134,84 +135,81 @@ TEST(Sampler, ImportanceWithZeroWeightsIsUniformAndKeepsGaps) {
   }
 }
 
-TEST(Sampler, MarchKeepsExactlyTheOccupiedSteps) {
-  RayBatch rays;
-  rays.resize(3);
-  rays.set(0, Ray{{-2, 0, 0}, {1, 0, 0}});
-  rays.set(1, Ray{{-2, 5, 0}, {1, 0, 0}});  // never occupied
-  rays.set(2, Ray{{0, 0, 0}, {0, 0, 1}});
-  std::vector<RayInterval> iv = {{1.0f, 3.0f}, {1.0f, 3.0f}, {0.0f, 1.0f}};
-  // Occupied: the slab 0.25 <= x <= 0.5 (ray 0) and z <= 0.1 (ray 2).
-  OccupancyFn occ = [](const Eigen::Vector3f& p) {
-    return (p.x() >= 0.25f && p.x() <= 0.5f && std::abs(p.y()) < 1) || (p.z() <= 0.1f && p.x() == 0);
-  };
-  MarchOptions o;
-  o.step = 0.01f;
-  SampleBuffer s = march_rays(rays, iv, o, occ);
-  expect_well_formed(s, iv);
-  EXPECT_EQ(s.count(0), 25);
-  EXPECT_EQ(s.count(1), 0);
-  EXPECT_EQ(s.count(2), 10);
-  for (int64_t i = 0; i < s.count(0); ++i) EXPECT_NEAR(s.t1[size_t(i)] - s.t0[size_t(i)], 0.01f, 1e-6f);
-  // The batch callback gives the same samples.
-  OccupancyBatchFn batch = [&](const float* p, int64_t n, uint8_t* out) {
-    for (int64_t i = 0; i < n; ++i) out[i] = occ(Eigen::Vector3f(p[3 * i], p[3 * i + 1], p[3 * i + 2]));
-  };
-  SampleBuffer sb = march_rays_batch(rays, iv, o, batch);
-  EXPECT_EQ(sb.offsets, s.offsets);
-  EXPECT_EQ(sb.t0, s.t0);
-  // Everything occupied: the steps partition the interval, the last step clipped.
-  o.step = 0.3f;
-  SampleBuffer all = march_rays(rays, iv, o, [](const Eigen::Vector3f&) { return true; });
-  EXPECT_EQ(all.count(0), 7);
-  EXPECT_EQ(all.t1[6], 3.0f);
-  EXPECT_NEAR(all.t1[6] - all.t0[6], 0.2f, 1e-6f);
-  o.max_samples = 3;
-  SampleBuffer capped = march_rays(rays, iv, o, [](const Eigen::Vector3f&) { return true; });
-  EXPECT_EQ(capped.count(0), 3);
+TEST(Sampler, PackMarchesKeepsEachRaysSegmentsInRayOrder) {
+  // Ray r emits r segments [r + k, r + k + 0.5] (none for ray 0), capped at max_samples = 5.
+  const int64_t n = 300;
+  const SampleBuffer s = pack_marches(n, 5, [](int64_t r, float* t) {
+    const int c = int(std::min<int64_t>(r, 5));
+    for (int k = 0; k < c; ++k) {
+      t[2 * k] = float(r + k);
+      t[2 * k + 1] = float(r + k) + 0.5f;
+    }
+    return c;
+  });
+  ASSERT_EQ(s.n_rays(), n);
+  EXPECT_EQ(s.count(0), 0);
+  EXPECT_EQ(s.count(3), 3);
+  EXPECT_EQ(s.count(299), 5);
+  for (int64_t r = 0; r < n; ++r)
+    for (int64_t i = s.offsets[size_t(r)], k = 0; i < s.offsets[size_t(r) + 1]; ++i, ++k) {
+      ASSERT_EQ(s.t0[size_t(i)], float(r + k));
+      ASSERT_EQ(s.t1[size_t(i)], float(r + k) + 0.5f);
+      ASSERT_EQ(s.t[size_t(i)], float(r + k) + 0.25f);  // the midpoint
+    }
+  EXPECT_EQ(pack_marches(4, 0, [](int64_t, float*) { return 1; }).n_samples(), 0);
+  SampleBuffer t = s;
+  t.truncate(4);
+  EXPECT_EQ(t.n_rays(), 4);
+  EXPECT_EQ(t.n_samples(), 0 + 1 + 2 + 3);
+  EXPECT_EQ(t.t.size(), size_t(6));
 }
 
-TEST(Sampler, MarchExponentialStepsGrowAndJitterIsDeterministic) {
-  RayBatch rays;
-  rays.resize(1);
-  rays.set(0, Ray{{0, 0, 0}, {0, 0, -1}});
-  std::vector<RayInterval> iv = {{0.1f, 100.0f}};
-  MarchOptions o;
-  o.step = 0.01f;
-  o.cone_angle = 1.0f / 16;
-  o.max_step = 1.0f;
-  SampleBuffer s = march_rays(rays, iv, o, [](const Eigen::Vector3f&) { return true; });
-  expect_well_formed(s, iv);
-  EXPECT_EQ(s.t1.back(), 100.0f);
-  EXPECT_NEAR(s.t1[0] - s.t0[0], 0.01f, 1e-6f);  // near: the minimum step
-  const size_t k = size_t(s.n_samples()) - 2;
-  EXPECT_NEAR(s.t1[k] - s.t0[k], 1.0f, 1e-4f);  // far: the maximum step
-  EXPECT_LT(s.n_samples(), 400);                // vs 9990 fixed steps
-  o.jitter = true;
-  o.seed = 5;
-  SampleBuffer j1 = march_rays(rays, iv, o, [](const Eigen::Vector3f&) { return true; });
-  SampleBuffer j2 = march_rays(rays, iv, o, [](const Eigen::Vector3f&) { return true; });
-  EXPECT_EQ(j1.t0, j2.t0);
-  EXPECT_EQ(j1.t0[0], 0.1f);
-  EXPECT_NE(j1.t1[0], s.t1[0]);
+// A 128^3 grid over [-1, 1]^3 whose occupied cells are exactly the cube [-0.25, 0.25]^3 (its faces
+// lie on cell faces).
+OccupancyGrid cube_grid() {
+  const int res = 128;
+  std::vector<float> v(size_t(res) * res * res, 0.0f);
+  for (int z = 0; z < res; ++z)
+    for (int y = 0; y < res; ++y)
+      for (int x = 0; x < res; ++x)
+        if (x >= 48 && x < 80 && y >= 48 && y < 80 && z >= 48 && z < 80) v[(size_t(z) * res + y) * res + x] = 1.0f;
+  OccupancyGrid g(res);
+  g.set_state(std::move(v), 1);
+  return g;
 }
 
-TEST(Sampler, MarchPlusCompositeMatchesUniformWhenOccupancyIsExact) {
-  // A cube of constant density: marching with the exact occupancy skips the empty space and
-  // gives the same opacity as dense uniform sampling.
+TEST(Sampler, GridMarchPlusCompositeMatchesTheExactOpacity) {
+  // A cube of constant density: marching the grid skips the empty space and every step inside
+  // the cube is kept, so the opacity is the closed form.
+  const OccupancyGrid g = cube_grid();
   const Eigen::AlignedBox3f box(Eigen::Vector3f::Constant(-1), Eigen::Vector3f::Constant(1));
-  const Eigen::AlignedBox3f cube(Eigen::Vector3f::Constant(-0.25f), Eigen::Vector3f::Constant(0.25f));
   RayBatch rays;
-  rays.resize(1);
+  rays.resize(2);
   rays.set(0, Ray{{-3, 0.1f, 0.05f}, {1, 0, 0}});
-  std::vector<RayInterval> iv = intersect_aabb(rays, box);
-  MarchOptions o;
-  o.step = 1.0f / 512;
-  SampleBuffer s = march_rays(rays, iv, o, [&](const Eigen::Vector3f& p) { return cube.contains(p); });
+  rays.set(1, Ray{{-3, 0.6f, 0.05f}, {1, 0, 0}});  // passes beside the cube
+  const std::vector<RayInterval> iv = intersect_aabb(rays, box);
+  const float step = 1.0f / 512;
+  auto march_one = [&](int64_t r, float* t) {
+    // Box units: [-1, 1] -> [0, 1] is p / 2 + 0.5.
+    const Eigen::Vector3f o = rays.origin(r) * 0.5f + Eigen::Vector3f::Constant(0.5f), d = rays.direction(r) * 0.5f;
+    return g.march(o.data(), d.data(), iv[size_t(r)].t_near, iv[size_t(r)].t_far, step, 0.0f, 4096, t);
+  };
+  const SampleBuffer s = pack_marches(2, 4096, march_one);
+  expect_well_formed(s, iv);
+  EXPECT_EQ(s.count(0), 256);
+  EXPECT_EQ(s.count(1), 0);
   std::vector<float> sigma(size_t(s.n_samples()), 4.0f), rgb(size_t(s.n_samples()) * 3, 1.0f);
   CompositeResult r = composite(s.view(), sigma.data(), rgb.data(), CompositeOptions{});
-  EXPECT_EQ(s.n_samples(), 256);
   EXPECT_NEAR(r.opacity[0], 1 - std::exp(-4.0 * 0.5), 1e-5);
+  EXPECT_EQ(r.opacity[1], 0.0f);
+  // Packed marches are the single-ray marches, in ray order.
+  std::vector<float> one(2 * 4096);
+  const int c = march_one(0, one.data());
+  ASSERT_EQ(c, 256);
+  for (int k = 0; k < c; ++k) {
+    EXPECT_EQ(s.t0[size_t(k)], one[2 * size_t(k)]);
+    EXPECT_EQ(s.t1[size_t(k)], one[2 * size_t(k) + 1]);
+  }
 }
 
 }  // namespace
