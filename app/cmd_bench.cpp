@@ -163,12 +163,18 @@ int run_bench(const BenchArgs& a) {
   for (const std::string& l : resolve_training_config(trainer).lines) log_info("config: " + l);
   std::vector<BenchRow> rows;
   double train_seconds = 0;
-  int64_t samples = 0;
+  int64_t samples = 0, marched = 0;
+  double phase[4] = {0, 0, 0, 0};  // march, forward + backward, optimiser, occupancy refresh
   for (double budget : budgets) {
     while (by_steps ? double(trainer.steps()) < budget : train_seconds < budget) {
       StepStats s = trainer.step();
       train_seconds += s.seconds;
       samples += s.samples;
+      marched += s.marched;
+      phase[0] += s.seconds_march;
+      phase[1] += s.seconds_train;
+      phase[2] += s.seconds_optimizer;
+      phase[3] += s.seconds_grid;
     }
     EvalOptions eo;
     eo.max_views = a.max_views;
@@ -179,6 +185,12 @@ int run_bench(const BenchArgs& a) {
                     1.0 - trainer.model().grid().occupied_fraction()});
     std::fprintf(stderr, "%.1f s: %lld steps, test PSNR %.2f dB, SSIM %.4f, %.2fM trained samples/s\n", train_seconds,
                  (long long)trainer.steps(), er.mean_psnr, er.mean_ssim, samples / train_seconds / 1e6);
+    const double per_step = 1e3 / double(std::max<int64_t>(1, trainer.steps()));
+    std::fprintf(stderr,
+                 "  per step so far: march %.1f ms (density pass over %.2fx the trained samples), forward+backward "
+                 "%.1f ms, optimiser %.1f ms, occupancy refresh %.1f ms\n",
+                 phase[0] * per_step, double(marched) / double(std::max<int64_t>(1, samples)), phase[1] * per_step,
+                 phase[2] * per_step, phase[3] * per_step);
   }
 
   // samples/ray: test renders (train: marched per training ray); space skipped: share of the box

@@ -50,6 +50,26 @@ class Field {
                         const float* d_sigma, const float* d_rgb, float* d_params) const = 0;
   // Density only (occupancy-grid updates, density slices, meshing): pos [n, 3] -> sigma [n].
   virtual void density(const float* pos, int64_t n, const float* params, float* sigma) const = 0;
+
+  // The position encoding a density pass computes and a later forward of the same points and
+  // parameters can reuse instead of computing it again (ngp: the hash-grid features; the
+  // trainer's compaction pass evaluates densities first and trains the samples it keeps).
+  // Its width per point; 0 when the field has none to share.
+  virtual int encoding_width() const { return 0; }
+  // density(), also writing the encoding [n, encoding_width()] when encoding_width() > 0.
+  virtual void density_encoded(const float* pos, int64_t n, const float* params, float* sigma,
+                               float* encoding) const {
+    (void)encoding;
+    density(pos, n, params, sigma);
+  }
+  // forward() given the encoding density_encoded() wrote for these points and parameters (null:
+  // computed here). Same outputs and context as forward(pos, ...).
+  virtual std::unique_ptr<FieldContext> forward_encoded(const float* encoding, const float* pos, const float* dir,
+                                                        int64_t n, const float* params, float* sigma, float* rgb,
+                                                        bool need_context) const {
+    (void)encoding;
+    return forward(pos, dir, n, params, sigma, rgb, need_context);
+  }
   // Plain double-precision forward from the modules' references: what the fp32 forward and
   // the finite-difference gradient check (tests/core/nerf/test_gradients.cpp) are measured against.
   virtual void forward_reference(const double* pos, const double* dir, int64_t n, const double* params, double* sigma,

@@ -150,7 +150,8 @@ void NerfModel::march_round(const std::vector<int32_t>& alive, const Eigen::Vect
 SampleBuffer NerfModel::march_to_opacity(const Eigen::Vector3f* origins, const Eigen::Vector3f* dirs,
                                         const float* jitter, int64_t n, float near, int max_samples, float t_stop,
                                         int64_t round_samples, std::vector<float>* pos_out,
-                                        std::vector<float>* dirs_out, int64_t* evaluated, bool feed_grid) {
+                                        std::vector<float>* dirs_out, std::vector<float>* encoding_out,
+                                        int64_t* evaluated, bool feed_grid) {
   ThreadPool& pool = ThreadPool::global();
   constexpr int kMinRoundSteps = 4;
   const int max_per_ray = std::max(1, max_samples);
@@ -162,12 +163,14 @@ SampleBuffer NerfModel::march_to_opacity(const Eigen::Vector3f* origins, const E
   struct Round {
     std::vector<int32_t> rays;        // live rays of the round
     std::vector<int64_t> offsets;     // [rays + 1] over the round's kept samples
-    std::vector<float> t0, t1, t, pos, dirs;
+    std::vector<float> t0, t1, t, pos, dirs, enc;
   };
   std::vector<Round> rounds;
   std::vector<int32_t> alive(static_cast<size_t>(n));
   for (int64_t r = 0; r < n; ++r) alive[size_t(r)] = int32_t(r);
-  std::vector<float> seg, pos, sdirs, sigma;
+  // The field's encoding of each round's samples, kept for the training forward.
+  const int64_t ew = encoding_out ? m_field->encoding_width() : 0;
+  std::vector<float> seg, pos, sdirs, sigma, enc;
   std::vector<Eigen::Vector3f> ro, rd;
   SampleBuffer m;
   int64_t n_evaluated = 0;
@@ -180,7 +183,8 @@ SampleBuffer NerfModel::march_to_opacity(const Eigen::Vector3f* origins, const E
     sample_inputs(m, ro.data(), rd.data(), &pos, &sdirs);
     sigma.resize(size_t(ns));
     if (ns > 0) {
-      m_field->density(pos.data(), ns, m_params.data(), sigma.data());
+      enc.resize(size_t(ns * ew));
+      m_field->density_encoded(pos.data(), ns, m_params.data(), sigma.data(), ew > 0 ? enc.data() : nullptr);
       if (feed_grid) m_grid.accumulate(pos.data(), sigma.data(), ns, m_step);
     }
     n_evaluated += ns;
@@ -211,6 +215,7 @@ SampleBuffer NerfModel::march_to_opacity(const Eigen::Vector3f* origins, const E
     rd_out.t.resize(size_t(nk));
     rd_out.pos.resize(size_t(nk) * 3);
     rd_out.dirs.resize(size_t(nk) * 3);
+    rd_out.enc.resize(size_t(nk * ew));
     pool.parallel_for(na, [&](int64_t b, int64_t e, int) {
       for (int64_t i = b; i < e; ++i) {
         const int64_t src = m.offsets[size_t(i)], dst = rd_out.offsets[size_t(i)], c = counts[size_t(i)];
@@ -219,6 +224,7 @@ SampleBuffer NerfModel::march_to_opacity(const Eigen::Vector3f* origins, const E
         std::copy_n(m.t.begin() + src, c, rd_out.t.begin() + dst);
         std::copy_n(pos.begin() + 3 * src, 3 * c, rd_out.pos.begin() + 3 * dst);
         std::copy_n(sdirs.begin() + 3 * src, 3 * c, rd_out.dirs.begin() + 3 * dst);
+        std::copy_n(enc.begin() + ew * src, ew * c, rd_out.enc.begin() + ew * dst);
       }
     }, 64);
     rounds.push_back(std::move(rd_out));
@@ -237,6 +243,7 @@ SampleBuffer NerfModel::march_to_opacity(const Eigen::Vector3f* origins, const E
   out.resize_samples();
   pos_out->resize(size_t(total) * 3);
   dirs_out->resize(size_t(total) * 3);
+  if (encoding_out) encoding_out->resize(size_t(total * ew));
   std::vector<int64_t> fill(out.offsets.begin(), out.offsets.end() - 1);  // next free slot of each ray
   for (const Round& rr : rounds) {
     pool.parallel_for(int64_t(rr.rays.size()), [&](int64_t b, int64_t e, int) {
@@ -248,6 +255,7 @@ SampleBuffer NerfModel::march_to_opacity(const Eigen::Vector3f* origins, const E
         std::copy_n(rr.t.begin() + src, c, out.t.begin() + dst);
         std::copy_n(rr.pos.begin() + 3 * src, 3 * c, pos_out->begin() + 3 * dst);
         std::copy_n(rr.dirs.begin() + 3 * src, 3 * c, dirs_out->begin() + 3 * dst);
+        if (ew > 0) std::copy_n(rr.enc.begin() + ew * src, ew * c, encoding_out->begin() + ew * dst);
         fill[size_t(r)] += c;
       }
     }, 256);

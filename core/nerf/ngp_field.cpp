@@ -91,12 +91,31 @@ class NgpField final : public Field {
     return ctx;
   }
 
+  int encoding_width() const override { return m_grid->n_outputs(); }
+
+  std::unique_ptr<FieldContext> forward_encoded(const float* encoding, const float* pos, const float* dir, int64_t n,
+                                                const float* params, float* sigma, float* rgb,
+                                                bool need_context) const override {
+    if (!encoding) return forward(pos, dir, n, params, sigma, rgb, need_context);
+    auto ctx = std::make_unique<NgpContext>();
+    forward_into(ctx.get(), pos, dir, n, params, sigma, rgb, need_context, encoding);
+    if (!need_context) return nullptr;
+    return ctx;
+  }
+
+  // features: the hash-grid features of pos (density_encoded), or null to compute them.
   void forward_into(NgpContext* ctx, const float* pos, const float* dir, int64_t n, const float* params, float* sigma,
-                    float* rgb, bool need_context) const {
+                    float* rgb, bool need_context, const float* features = nullptr) const {
     const int nf = m_grid->n_outputs();
     ctx->features.resize(size_t(n) * nf);
     ctx->h.resize(size_t(n) * m_geo);
-    ctx->grid_ctx = m_grid->forward(pos, n, params, ctx->features.data(), need_context);
+    if (features) {
+      // The hash grid keeps no context of its own (its backward recomputes the corners from pos).
+      std::memcpy(ctx->features.data(), features, sizeof(float) * size_t(n) * size_t(nf));
+      ctx->grid_ctx = need_context ? std::make_unique<ModuleContext>() : nullptr;
+    } else {
+      ctx->grid_ctx = m_grid->forward(pos, n, params, ctx->features.data(), need_context);
+    }
     ctx->density_ctx =
         m_density->forward(ctx->features.data(), n, params + m_off_density, ctx->h.data(), need_context);
     const int nc = m_colour->n_inputs();
@@ -140,13 +159,20 @@ class NgpField final : public Field {
   }
 
   void density(const float* pos, int64_t n, const float* params, float* sigma) const override {
+    density_encoded(pos, n, params, sigma, nullptr);
+  }
+
+  void density_encoded(const float* pos, int64_t n, const float* params, float* sigma,
+                       float* encoding) const override {
     // In chunks, as forward: the grid update asks for all 128^3 cells at once.
+    const int nf = m_grid->n_outputs();
     const int64_t chunk = std::min(n, kInferenceChunk);
-    UninitVector<float> features(size_t(chunk) * m_grid->n_outputs()), h(size_t(chunk) * m_geo);
+    UninitVector<float> scratch(encoding ? 0 : size_t(chunk) * nf), h(size_t(chunk) * m_geo);
     for (int64_t b = 0; b < n; b += chunk) {
       const int64_t m = std::min(chunk, n - b);
-      m_grid->forward(pos + 3 * b, m, params, features.data(), false);
-      m_density->forward(features.data(), m, params + m_off_density, h.data(), false);
+      float* features = encoding ? encoding + size_t(b) * nf : scratch.data();
+      m_grid->forward(pos + 3 * b, m, params, features, false);
+      m_density->forward(features, m, params + m_off_density, h.data(), false);
       for (int64_t i = 0; i < m; ++i) sigma[b + i] = density_activation(h[size_t(i) * m_geo]);
     }
   }

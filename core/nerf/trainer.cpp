@@ -267,8 +267,8 @@ double Trainer::progress() const {
 
 double Trainer::learning_rate() const { return double(m_options.lr) * m_options.lr_factor(m_step, progress()); }
 
-void Trainer::train_chunk(const PackedSamples& s, const float* pos, const float* dir, const float* params,
-                          float* d_params, const float* target, const float* background, int64_t n_batch, double* loss,
+void Trainer::train_chunk(const PackedSamples& s, const float* pos, const float* dir, const float* encoding,
+                          const float* params, float* d_params, const float* target, const float* background, int64_t n_batch, double* loss,
                           double* sq_err, float* weights_out) {
   const Field& field = m_model->field();
   const int64_t nr = s.n_rays, ns = s.n_samples();
@@ -279,7 +279,7 @@ void Trainer::train_chunk(const PackedSamples& s, const float* pos, const float*
   m_pred.resize(size_t(nr) * 3);
   m_d_pred.resize(size_t(nr) * 3);
   std::unique_ptr<FieldContext> ctx;
-  if (ns > 0) ctx = field.forward(pos, dir, ns, params, m_sigma.data(), m_rgb.data(), true);
+  if (ns > 0) ctx = field.forward_encoded(encoding, pos, dir, ns, params, m_sigma.data(), m_rgb.data(), true);
   CompositeOptions copts;
   copts.t_stop = m_options.transmittance_stop;
   copts.background_per_ray = background;
@@ -312,8 +312,10 @@ void Trainer::finish_step(StepStats* stats, bool has_samples, double loss, doubl
   a.lr = float(stats->lr);
   m_adam->set_config(a);
   bool applied = false;
+  const auto t_opt = std::chrono::steady_clock::now();
   if (has_samples && std::isfinite(loss) && std::isfinite(sq_err))
     applied = m_adam->step(m_model->params().data(), m_grads.data());
+  stats->seconds_optimizer = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_opt).count();
   if (!applied) {
     ++m_skipped;
     stats->skipped = true;
@@ -356,13 +358,16 @@ StepStats Trainer::step() {
   if (m_options.compact) {
     marched = model.march_to_opacity(rays.origins.data(), rays.dirs.data(), rays.jitter.data(), n_rays_marched,
                                      float(data.near), max_s, m_options.transmittance_stop, m_options.target_samples,
-                                     &pos, &sdir, &stats.marched, m_options.occupancy_from_samples);
+                                     &pos, &sdir, &m_encoding, &stats.marched, m_options.occupancy_from_samples);
   } else {
     marched = model.march_rays(rays.origins.data(), rays.dirs.data(), rays.jitter.data(), n_rays_marched,
                                float(data.near), max_s);
     model.sample_inputs(marched, rays.origins.data(), rays.dirs.data(), &pos, &sdir);
     stats.marched = marched.n_samples();
   }
+
+  const auto t_marched = std::chrono::steady_clock::now();
+  stats.seconds_march = std::chrono::duration<double>(t_marched - t_start).count();
 
   // 3. Keep only as many rays as fit the sample budget (the running estimate of samples per ray
   //    is off while the grid changes; early on every cell is occupied).
@@ -389,17 +394,24 @@ StepStats Trainer::step() {
     const PackedSamples packed{nr, chunk_offsets.data(), marched.t0.data() + s0, marched.t1.data() + s0};
     const std::vector<float> target = flatten(rays.target, size_t(r0), size_t(nr));
     const std::vector<float> bg = flatten(rays.background, size_t(r0), size_t(nr));
-    train_chunk(packed, pos.data() + s0 * 3, sdir.data() + s0 * 3, model.params().data(), m_grads.data(),
+    const int64_t ew = m_options.compact ? model.field().encoding_width() : 0;
+    train_chunk(packed, pos.data() + s0 * 3, sdir.data() + s0 * 3, ew > 0 ? m_encoding.data() + s0 * ew : nullptr,
+                model.params().data(), m_grads.data(),
                 target.data(), bg.data(), n_rays, &loss, &sq_err, nullptr);
     r0 = r1;
   }
+  stats.seconds_train = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_marched).count();
   finish_step(&stats, ns > 0, loss, sq_err, n_rays, t_start);
 
   // 5. Batch sizing and the occupancy grid.
   m_samples_per_ray = 0.8 * m_samples_per_ray + 0.2 * std::max(1.0, double(ns) / double(n_rays));
   if (m_step % m_options.occupancy_every == 0) {
+    const auto t_grid = std::chrono::steady_clock::now();
     const float fraction = m_step < m_options.occupancy_warmup ? 1.0f : m_options.occupancy_fraction;
     model.update_grid(mix_seeds(step_seed, 0xC0FFEE), m_options.occupancy_decay, fraction);
+    stats.seconds_grid = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_grid).count();
+    stats.seconds += stats.seconds_grid;
+    m_seconds += stats.seconds_grid;
   }
   return stats;
 }
@@ -444,12 +456,12 @@ StepStats Trainer::step_hierarchical() {
     const std::vector<float> bg = flatten(rays.background, size_t(r0), size_t(nr));
     weights.resize(size_t(coarse.n_samples()));
     model.sample_inputs(coarse, rays.origins.data() + r0, rays.dirs.data() + r0, &pos, &sdir);
-    train_chunk(coarse.view(), pos.data(), sdir.data(), model.coarse_params(), grads_coarse, target.data(), bg.data(),
+    train_chunk(coarse.view(), pos.data(), sdir.data(), nullptr, model.coarse_params(), grads_coarse, target.data(), bg.data(),
                 n_rays, &loss_coarse, &sq_coarse, weights.data());
     const SampleBuffer fine =
         model.fine_samples(coarse, weights.data(), true, mix_seeds(step_seed ^ 0xF12Eull, uint64_t(r0)));
     model.sample_inputs(fine, rays.origins.data() + r0, rays.dirs.data() + r0, &pos, &sdir);
-    train_chunk(fine.view(), pos.data(), sdir.data(), model.params().data(), grads_fine, target.data(), bg.data(),
+    train_chunk(fine.view(), pos.data(), sdir.data(), nullptr, model.params().data(), grads_fine, target.data(), bg.data(),
                 n_rays, &loss_fine, &sq_fine, nullptr);
     n_evaluations += coarse.n_samples() + fine.n_samples();
   }

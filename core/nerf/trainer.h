@@ -89,6 +89,10 @@ struct StepStats {
   int64_t marched = 0;       // samples marched (the density pass saw them; = samples without compaction)
   double lr = 0;             // learning rate of this step
   double seconds = 0;        // wall time of this step
+  // Where the step's wall time went (grid models; the hierarchical step fills only optimizer):
+  // ray sampling and marching with its density pass, forward + backward, the optimiser step
+  // (including the gradient check), the occupancy refresh.
+  double seconds_march = 0, seconds_train = 0, seconds_optimizer = 0, seconds_grid = 0;
   bool skipped = false;      // non-finite loss or gradient: no update applied
 };
 
@@ -123,10 +127,11 @@ class Trainer {
   StepStats step_hierarchical();
   // Forward, composite, loss and backward of one chunk of rays [r0, r0 + s.n_rays) of a batch of
   // n_batch rays: adds the loss (as its share of the batch mean) to *loss and the squared error to
-  // *sq_err, and the gradient into d_params. weights_out [s.n_samples()] when not null.
-  void train_chunk(const PackedSamples& s, const float* pos, const float* dir, const float* params, float* d_params,
-                   const float* target, const float* background, int64_t n_batch, double* loss, double* sq_err,
-                   float* weights_out);
+  // *sq_err, and the gradient into d_params. weights_out [s.n_samples()] when not null; encoding:
+  // the field's encoding of the samples (Field::forward_encoded) or null.
+  void train_chunk(const PackedSamples& s, const float* pos, const float* dir, const float* encoding,
+                   const float* params, float* d_params, const float* target, const float* background,
+                   int64_t n_batch, double* loss, double* sq_err, float* weights_out);
   // Adam step (skipped for a non-finite loss or gradient, or an empty batch) and the counters.
   void finish_step(StepStats* stats, bool has_samples, double loss, double sq_err, int64_t n_rays,
                    std::chrono::steady_clock::time_point t_start);
@@ -139,6 +144,8 @@ class Trainer {
   int64_t m_step = 0, m_skipped = 0;
   double m_seconds = 0;
   double m_samples_per_ray = 256.0;  // running estimate of trained samples per ray, sizing the next batch
+  // The compaction pass's encoding of the trained samples (reused by their forward).
+  std::vector<float> m_encoding;
   // Scratch of train_chunk, reused between chunks and steps.
   std::vector<float> m_sigma, m_rgb, m_d_sigma, m_d_rgb, m_pred, m_d_pred;
 };

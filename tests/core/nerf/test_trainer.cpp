@@ -155,18 +155,18 @@ TEST(Trainer, CompactedSamplesGiveTheWholeMarchsGradient) {
   const SampleBuffer full = model.march_rays(origins.data(), dirs.data(), jitter.data(), n, 0.0f, 1024);
   std::vector<float> pos, sdir;
   model.sample_inputs(full, origins.data(), dirs.data(), &pos, &sdir);
-  std::vector<float> cpos, cdir;
+  std::vector<float> cpos, cdir, cenc;
   int64_t evaluated = 0;
   const SampleBuffer kept = model.march_to_opacity(origins.data(), dirs.data(), jitter.data(), n, 0.0f, 1024, t_stop,
-                                                  4096, &cpos, &cdir, &evaluated, false);
+                                                  4096, &cpos, &cdir, &cenc, &evaluated, false);
   const Field& field = model.field();
   const float* params = model.params().data();
   // The gradient of 0.5 * |pred - 0.3|^2 over all rays, from the given samples.
   auto gradient = [&](const SampleBuffer& m, const std::vector<float>& p, const std::vector<float>& d,
-                      std::vector<int32_t>* composited) {
+                      std::vector<int32_t>* composited, const float* encoding = nullptr) {
     const int64_t ns = m.n_samples();
     std::vector<float> sigma(ns), rgb(ns * 3), pred(n * 3), d_pred(n * 3), d_sigma(ns), d_rgb(ns * 3);
-    auto ctx = field.forward(p.data(), d.data(), ns, params, sigma.data(), rgb.data(), true);
+    auto ctx = field.forward_encoded(encoding, p.data(), d.data(), ns, params, sigma.data(), rgb.data(), true);
     const PackedSamples ps{n, m.offsets.data(), m.t0.data(), m.t1.data()};
     CompositeOptions co;
     co.t_stop = t_stop;
@@ -184,6 +184,12 @@ TEST(Trainer, CompactedSamplesGiveTheWholeMarchsGradient) {
   std::vector<int32_t> composited_full, composited_kept;
   const std::vector<float> g_full = gradient(full, pos, sdir, &composited_full);
   const std::vector<float> g_kept = gradient(kept, cpos, cdir, &composited_kept);
+  // The density pass's hash-grid features of the kept samples, reused by their forward, give
+  // exactly the gradient the forward computes itself.
+  ASSERT_GT(field.encoding_width(), 0);
+  ASSERT_EQ(cenc.size(), size_t(kept.n_samples()) * size_t(field.encoding_width()));
+  std::vector<int32_t> composited_enc;
+  EXPECT_EQ(gradient(kept, cpos, cdir, &composited_enc, cenc.data()), g_kept);
   int64_t cut = 0;
   for (int r = 0; r < n; ++r) {
     ASSERT_EQ(kept.count(r), composited_full[r]) << "ray " << r;
