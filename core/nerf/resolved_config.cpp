@@ -75,6 +75,16 @@ ResolvedConfig resolve_training_config(const Trainer& trainer) {
                      "background)"
                    : "random background: off (asked), RGBA views train on the dataset's background");
 
+  // Pixel selection.
+  const bool error_map = o.error_map_resolution > 0 && !model.hierarchical();
+  j["pixel_selection"] = error_map ? nlohmann::json{{"type", "error_map"},
+                                                    {"cells_per_side", o.error_map_resolution},
+                                                    {"uniform_share", tidy(o.error_map_uniform)}}
+                                   : nlohmann::json{{"type", "uniform"}};
+  line(error_map ? strprintf("pixel selection: by error (%dx%d cells per view, %.0f%% of the rays uniform)",
+                             o.error_map_resolution, o.error_map_resolution, 100.0 * o.error_map_uniform)
+                 : std::string("pixel selection: uniform over the training views (error map off)"));
+
   // Field.
   const nlohmann::json field = model.field().config();
   j["model"] = o.model;

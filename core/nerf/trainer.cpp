@@ -43,6 +43,8 @@ nlohmann::json TrainerOptions::to_json() const {
           {"lr_decay_start", lr_decay_start},
           {"lr_final_factor", lr_final_factor},
           {"random_background", random_background},
+          {"error_map_resolution", error_map_resolution},
+          {"error_map_uniform", error_map_uniform},
           {"transmittance_stop", transmittance_stop},
           {"seed", seed}};
 }
@@ -78,6 +80,8 @@ TrainerOptions TrainerOptions::from_json(const nlohmann::json& j) {
   o.lr_decay_start = j.value("lr_decay_start", o.lr_decay_start);
   o.lr_final_factor = j.value("lr_final_factor", o.lr_final_factor);
   o.random_background = j.value("random_background", o.random_background);
+  o.error_map_resolution = j.value("error_map_resolution", o.error_map_resolution);
+  o.error_map_uniform = j.value("error_map_uniform", o.error_map_uniform);
   o.transmittance_stop = j.value("transmittance_stop", o.transmittance_stop);
   o.seed = j.value("seed", o.seed);
   return o;
@@ -154,23 +158,41 @@ void unpack_adam_state(const std::vector<float>& in, Adam* adam) {
 struct TrainingRays {
   std::vector<Eigen::Vector3f> origins, dirs, target, background;  // [n], world space
   std::vector<float> jitter;                                       // [n], in [0, 1)
+  std::vector<int32_t> cell;                                       // [n], error-map cell, or empty
 };
 
-TrainingRays sample_training_rays(const Dataset& data, const TrainerOptions& options, int n, uint64_t step_seed) {
+// Random pixels of random training views. With an error map (not empty), a share 1 - uniform of
+// the rays picks its cell by error and a pixel uniformly inside it.
+TrainingRays sample_training_rays(const Dataset& data, const TrainerOptions& options, int n, uint64_t step_seed,
+                                  const ErrorMap& error_map) {
   TrainingRays t;
   t.origins.resize(size_t(n));
   t.dirs.resize(size_t(n));
   t.target.resize(size_t(n));
   t.background.resize(size_t(n));
   t.jitter.resize(size_t(n));
+  const bool by_error = !error_map.empty();
+  if (by_error) t.cell.resize(size_t(n));
   ThreadPool::global().parallel_for(
       n,
       [&](int64_t b, int64_t e, int) {
         for (int64_t r = b; r < e; ++r) {
           std::mt19937_64 rng(mix_seeds(step_seed, uint64_t(r)));
           std::uniform_real_distribution<float> u(0.0f, 1.0f);
-          const View& v = data.train[size_t(rng() % data.train.size())];
-          const int x = int(rng() % uint64_t(v.width())), y = int(rng() % uint64_t(v.height()));
+          int vi = int(rng() % data.train.size());
+          const View* view = &data.train[size_t(vi)];
+          int x = int(rng() % uint64_t(view->width())), y = int(rng() % uint64_t(view->height()));
+          if (by_error && u(rng) >= options.error_map_uniform) {
+            const int64_t c = error_map.pick(double(rng() >> 11) * (1.0 / 9007199254740992.0));
+            vi = error_map.view_of(c);
+            view = &data.train[size_t(vi)];
+            int x0, x1, y0, y1;
+            error_map.pixels(c, view->width(), view->height(), &x0, &x1, &y0, &y1);
+            x = x0 + int(rng() % uint64_t(x1 - x0));
+            y = y0 + int(rng() % uint64_t(y1 - y0));
+          }
+          const View& v = *view;
+          if (by_error) t.cell[size_t(r)] = error_map.cell_of(vi, x, y, v.width(), v.height());
           const Ray ray = pixel_ray(v.intrinsics, v.c2w, x + u(rng), y + u(rng));
           t.origins[r] = ray.origin;
           t.dirs[r] = ray.direction;
@@ -349,7 +371,11 @@ StepStats Trainer::step() {
   const uint64_t step_seed = mix_seeds(m_options.seed, uint64_t(m_step));
 
   // 1. Rays: random pixels of random training views, jittered within the pixel; targets.
-  const TrainingRays rays = sample_training_rays(data, m_options, n_rays_marched, step_seed);
+  if (m_options.error_map_resolution > 0) {
+    if (m_error_map.empty()) m_error_map = ErrorMap(int(data.train.size()), m_options.error_map_resolution);
+    m_error_map.rebuild();
+  }
+  const TrainingRays rays = sample_training_rays(data, m_options, n_rays_marched, step_seed, m_error_map);
   // 2. March. With compaction, in rounds with a density-only pass that stops each ray where it
   //    becomes opaque: only the samples before that point are kept (and trained), and the
   //    densities feed the occupancy grid. Without, every marched sample is trained.
@@ -398,6 +424,17 @@ StepStats Trainer::step() {
     train_chunk(packed, pos.data() + s0 * 3, sdir.data() + s0 * 3, ew > 0 ? m_encoding.data() + s0 * ew : nullptr,
                 model.params().data(), m_grads.data(),
                 target.data(), bg.data(), n_rays, &loss, &sq_err, nullptr);
+    if (!rays.cell.empty()) {
+      // The error map follows each trained ray's squared error (mean over the channels), in ray order.
+      for (int k = 0; k < nr; ++k) {
+        float e = 0;
+        for (int c = 0; c < 3; ++c) {
+          const float d = m_pred[size_t(k) * 3 + c] - target[size_t(k) * 3 + c];
+          e += d * d / 3.0f;
+        }
+        m_error_map.record(rays.cell[size_t(r0 + k)], e);
+      }
+    }
     r0 = r1;
   }
   stats.seconds_train = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_marched).count();
@@ -425,7 +462,7 @@ StepStats Trainer::step_hierarchical() {
   const int n_rays = int(std::clamp<int64_t>(m_options.target_samples / (fs.n_coarse + fs.n_fine), 1,
                                              std::max(1, m_options.hierarchical_max_rays)));
   const uint64_t step_seed = mix_seeds(m_options.seed, uint64_t(m_step));
-  const TrainingRays rays = sample_training_rays(*m_dataset, m_options, n_rays, step_seed);
+  const TrainingRays rays = sample_training_rays(*m_dataset, m_options, n_rays, step_seed, ErrorMap());
   const SampleBuffer coarse_all = model.coarse_samples(rays.origins.data(), rays.dirs.data(), n_rays,
                                                        float(m_dataset->near), true, mix_seeds(step_seed, 0xC0A25Eull));
 

@@ -19,6 +19,7 @@
 #include <string>
 
 #include "core/data/dataset.h"
+#include "core/nerf/error_map.h"
 #include "core/nerf/nerf_model.h"
 #include "core/nn/loss.h"
 #include "core/nn/optimizer.h"
@@ -70,6 +71,14 @@ struct TrainerOptions {
   float lr_decay_start = 0.5f;     // fraction of the budget where the decay starts
   float lr_final_factor = 1.0f;    // lr multiplier at the end of the budget (exponential from lr_decay_start)
   bool random_background = true;
+  // Pixel selection by error (torch-ngp's error map; grid models): each training image is cut
+  // into error_map_resolution^2 cells holding a running mean of the squared error of the rays
+  // trained in them; a ray picks a cell with probability proportional to its error (with a
+  // share error_map_uniform of the rays picked uniformly, so no cell starves) and a pixel
+  // uniformly inside the cell. 0 = off (every pixel equally likely). The map is not saved in
+  // snapshots: a resumed run starts it afresh.
+  int error_map_resolution = 0;
+  float error_map_uniform = 0.25f;
   float transmittance_stop = 1e-4f;  // early ray termination
   uint64_t seed = 0;
 
@@ -146,6 +155,7 @@ class Trainer {
   double m_samples_per_ray = 256.0;  // running estimate of trained samples per ray, sizing the next batch
   // The compaction pass's encoding of the trained samples (reused by their forward).
   std::vector<float> m_encoding;
+  ErrorMap m_error_map;  // TrainerOptions::error_map_resolution > 0 (made at the first step)
   // Scratch of train_chunk, reused between chunks and steps.
   std::vector<float> m_sigma, m_rgb, m_d_sigma, m_d_rgb, m_pred, m_d_pred;
 };

@@ -61,6 +61,21 @@ TEST(Trainer, SameSeedSameParameters) {
   EXPECT_EQ(a.model().params(), b.model().params());
 }
 
+TEST(Trainer, ErrorMapSelectionIsDeterministicAndChangesThePixels) {
+  TrainerOptions o = small_options();
+  o.error_map_resolution = 8;
+  Trainer a(small_scene(), o), b(small_scene(), o), uniform(small_scene(), small_options());
+  for (int i = 0; i < 30; ++i) {
+    const StepStats s = a.step();
+    ASSERT_TRUE(std::isfinite(s.loss));
+    b.step();
+    uniform.step();
+  }
+  EXPECT_EQ(a.model().params(), b.model().params());
+  EXPECT_NE(a.model().params(), uniform.model().params());
+  EXPECT_EQ(a.skipped_steps(), 0);
+}
+
 TEST(Trainer, SnapshotRendersIdenticallyAndResumes) {
   Trainer t(small_scene(), small_options());
   for (int i = 0; i < 40; ++i) t.step();
