@@ -179,7 +179,7 @@ int run_bench(const BenchArgs& a) {
     EvalOptions eo;
     eo.max_views = a.max_views;
     eo.progress = eval_progress(strprintf(by_steps ? "%.0f steps: evaluating" : "%.0f s: evaluating", budget));
-    EvalResult er = evaluate(trainer.model(), *data, views, eo);
+    EvalResult er = evaluate(trainer.eval_model(), *data, views, eo);
     rows.push_back({train_seconds, er.mean_psnr, er.mean_ssim, samples / train_seconds, er.mean_samples_per_ray,
                     peak_memory_mb(), er.mean_render_seconds, trainer.steps(), trainer.mean_samples_per_ray(),
                     1.0 - trainer.model().grid().occupied_fraction()});

@@ -39,9 +39,9 @@ std::vector<nlohmann::json> registered_field_configs() {
   nlohmann::json ngp = ngp_default_config();
   ngp.merge_patch(
       {{"grid", {{"n_levels", 3}, {"log2_hashmap_size", 6}, {"base_resolution", 2}, {"finest_resolution", 16}}},
-       {"density_mlp", {{"n_neurons", 8}}},
+       {"density_mlp", {{"n_neurons", 8}, {"precision", "fp32"}}},  // checked against the fp64 reference
        {"direction_encoding", {{"degree", 2}}},
-       {"colour_mlp", {{"n_neurons", 8}}}});
+       {"colour_mlp", {{"n_neurons", 8}, {"precision", "fp32"}}}});
   return {
       small_nerf(16, 4, 2, "relu", true, true),       // the default's shape (skip mid-trunk), narrow
       small_nerf(12, 3, 0, "softplus", false, true),  // skip after the first layer, no bias input

@@ -10,6 +10,7 @@
 
 #include "core/util/error.h"
 #include "core/nerf/field.h"
+#include "core/nn/mlp.h"
 #include "core/util/thread_pool.h"
 #include "core/util/uninit_vector.h"
 #include "core/render/volume_renderer.h"
@@ -216,12 +217,22 @@ nlohmann::json ngp_default_config() {
         // samples a step: 426 steps and 25.49 dB against 371 and 25.23 (bench/RESULTS.md).
         {"n_levels", 8},
         {"n_features_per_level", 4},
-        {"log2_hashmap_size", 19},
+        // 2^18 entries a level instead of the paper's 2^19: the same PSNR per step on lego_half
+        // (23.84 / 25.76 / 27.21 dB at 250 / 500 / 1000 steps against 23.83 / 25.75 / 27.15),
+        // half the table bytes for the cache, the Adam pass and the gradient reset.
+        {"log2_hashmap_size", 18},
         {"base_resolution", 16},
         {"finest_resolution", 2048}}},
-      {"density_mlp", {{"n_neurons", 64}, {"n_hidden_layers", 1}, {"n_output_dims", 16}, {"output_activation", "none"}}},
+      // The MLPs' products in bf16 (fp32 accumulation, fp32 master weights; core/nn/mlp_bf16.h)
+      // where the CPU has avx512_bf16, as instant-ngp runs its MLPs in fp16: lego_half trains
+      // the same per step (25.82 dB at 500 steps against 25.75 in fp32) and ~10% faster.
+      {"density_mlp",
+       {{"n_neurons", 64}, {"n_hidden_layers", 1}, {"n_output_dims", 16}, {"output_activation", "none"},
+        {"precision", bf16_available() ? "bf16" : "fp32"}}},
       {"direction_encoding", {{"type", "spherical_harmonics"}, {"degree", 4}}},
-      {"colour_mlp", {{"n_neurons", 64}, {"n_hidden_layers", 2}, {"output_activation", "sigmoid"}}},
+      {"colour_mlp",
+       {{"n_neurons", 64}, {"n_hidden_layers", 2}, {"output_activation", "sigmoid"},
+        {"precision", bf16_available() ? "bf16" : "fp32"}}},
   };
 }
 

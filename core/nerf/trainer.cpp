@@ -46,6 +46,7 @@ nlohmann::json TrainerOptions::to_json() const {
           {"error_map_resolution", error_map_resolution},
           {"error_map_uniform", error_map_uniform},
           {"transmittance_stop", transmittance_stop},
+          {"ema_decay", ema_decay},
           {"seed", seed}};
 }
 
@@ -83,6 +84,7 @@ TrainerOptions TrainerOptions::from_json(const nlohmann::json& j) {
   o.error_map_resolution = j.value("error_map_resolution", o.error_map_resolution);
   o.error_map_uniform = j.value("error_map_uniform", o.error_map_uniform);
   o.transmittance_stop = j.value("transmittance_stop", o.transmittance_stop);
+  o.ema_decay = j.value("ema_decay", o.ema_decay);
   o.seed = j.value("seed", o.seed);
   return o;
 }
@@ -244,6 +246,16 @@ void Trainer::init() {
   m_grads.assign(m_model->params().size(), 0.0f);
 }
 
+const NerfModel& Trainer::eval_model() const {
+  if (!(m_options.ema_decay > 0) || m_ema_steps == 0) return *m_model;
+  if (!m_ema_model) m_ema_model = std::make_unique<NerfModel>(*m_model);
+  m_ema_model->grid() = m_model->grid();
+  std::vector<float>& p = m_ema_model->params();
+  const double debias = 1.0 / (1.0 - std::pow(double(m_options.ema_decay), double(m_ema_steps)));
+  for (size_t i = 0; i < p.size(); ++i) p[i] = float(double(m_ema[i]) * debias);
+  return *m_ema_model;
+}
+
 Snapshot Trainer::snapshot() const {
   Snapshot s;
   s.config = {{"field", m_model->field().config()},
@@ -341,6 +353,15 @@ void Trainer::finish_step(StepStats* stats, bool has_samples, double loss, doubl
   if (!applied) {
     ++m_skipped;
     stats->skipped = true;
+  } else if (m_options.ema_decay > 0) {
+    const std::vector<float>& p = m_model->params();
+    if (m_ema.size() != p.size()) m_ema.assign(p.size(), 0.0f);
+    const float d = m_options.ema_decay;
+    float* ema = m_ema.data();
+    ThreadPool::global().parallel_for(int64_t(p.size()), [&](int64_t b, int64_t e, int) {
+      for (int64_t i = b; i < e; ++i) ema[i] = d * ema[i] + (1.0f - d) * p[size_t(i)];
+    }, 1 << 14);
+    ++m_ema_steps;
   }
   ++m_step;
   stats->step = m_step;

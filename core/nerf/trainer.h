@@ -80,6 +80,10 @@ struct TrainerOptions {
   int error_map_resolution = 0;
   float error_map_uniform = 0.25f;
   float transmittance_stop = 1e-4f;  // early ray termination
+  // Evaluation with an exponential moving average of the parameters (instant-ngp's Ema optimiser
+  // wrapper, decay 0.95): ema = d ema + (1 - d) params after every applied step, debiased by
+  // 1 - d^t; eval_model() renders with it. 0 = off (renders use the trained parameters).
+  float ema_decay = 0.0f;
   uint64_t seed = 0;
 
   // Multiplier of lr for the step with 0-based index `step`, `progress` (0..1) of the budget done.
@@ -126,6 +130,9 @@ class Trainer {
   double learning_rate() const;
   double mean_samples_per_ray() const { return m_samples_per_ray; }
   const NerfModel& model() const { return *m_model; }
+  // The model evaluations and renders should use: model() with the parameters' moving average
+  // when TrainerOptions::ema_decay > 0 (refreshed on each call), else model() itself.
+  const NerfModel& eval_model() const;
   const TrainerOptions& options() const { return m_options; }
   const Dataset& dataset() const { return *m_dataset; }
 
@@ -155,7 +162,10 @@ class Trainer {
   double m_samples_per_ray = 256.0;  // running estimate of trained samples per ray, sizing the next batch
   // The compaction pass's encoding of the trained samples (reused by their forward).
   std::vector<float> m_encoding;
-  ErrorMap m_error_map;  // TrainerOptions::error_map_resolution > 0 (made at the first step)
+  ErrorMap m_error_map;
+  std::vector<float> m_ema;                      // ema_decay > 0: the moving average (not debiased)
+  int64_t m_ema_steps = 0;
+  mutable std::unique_ptr<NerfModel> m_ema_model;  // eval_model()'s copy  // TrainerOptions::error_map_resolution > 0 (made at the first step)
   // Scratch of train_chunk, reused between chunks and steps.
   std::vector<float> m_sigma, m_rgb, m_d_sigma, m_d_rgb, m_pred, m_d_pred;
 };
