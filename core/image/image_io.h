@@ -40,6 +40,9 @@ ImageU8 read_image_u8(const std::string& path, const ImageLimits& limits = {});
 ImageU16 read_image_u16(const std::string& path, const ImageLimits& limits = {});
 
 void write_png(const std::string& path, const ImageU8& img);
+// PNG/JPEG files held in memory (images embedded in a glTF binary); `name` labels the errors.
+std::vector<uint8_t> encode_png_bytes(const ImageU8& img, const std::string& name);
+ImageU8 decode_image_u8(const std::vector<uint8_t>& bytes, const std::string& name, const ImageLimits& limits = {});
 void write_png(const std::string& path, const ImageU16& img);
 void write_jpeg(const std::string& path, const ImageU8& img, int quality = 92);
 // By extension: .png (8-bit), .jpg/.jpeg, .exr (float, channels named R,G,B,A or Y).

@@ -249,6 +249,12 @@ ImageU16 read_image_u16(const std::string& path, const ImageLimits& limits) {
   return decode_stb<uint16_t>(path, bytes, limits);
 }
 
+std::vector<uint8_t> encode_png_bytes(const ImageU8& img, const std::string& name) { return encode_png(name, img); }
+
+ImageU8 decode_image_u8(const std::vector<uint8_t>& bytes, const std::string& name, const ImageLimits& limits) {
+  return decode_stb<uint8_t>(name, bytes, limits);
+}
+
 void write_png(const std::string& path, const ImageU8& img) {
   const std::vector<uint8_t> bytes = encode_png(path, img);
   write_file_atomic(path, bytes.data(), bytes.size());

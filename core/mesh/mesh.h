@@ -78,8 +78,32 @@ struct GltfCamera {
   double zfar = 1000.0;         // world units, > znear (glTF requires a finite far plane > znear when given)
 };
 
+// An image embedded in the glTF binary as its encoded file (PNG or JPEG bytes); decoding is the
+// caller's business (core/mesh does not depend on core/image).
+struct GlbImage {
+  std::string name;
+  std::string mime_type = "image/png";
+  std::vector<uint8_t> bytes;
+};
+
+// A textured material for the mesh: TEXCOORD_0 per vertex, the images as glTF textures (texture
+// i samples image i), image `base_colour` as the material's baseColorTexture (sRGB, as glTF
+// says), optionally unlit (KHR_materials_unlit: viewers show the texture as it is, without
+// shading), and an extension object of the caller's on the material (its name listed in
+// extensionsUsed, not extensionsRequired, so viewers that do not know it still open the file).
+struct GlbMaterial {
+  std::vector<float> uvs;  // [n_vertices, 2], glTF convention: (0, 0) the top-left of the image
+  std::vector<GlbImage> images;
+  int base_colour = -1;  // index into images, or -1
+  bool unlit = false;
+  bool nearest_filter = false;  // magnification/minification without interpolation
+  std::string extension_name;   // e.g. "PLENO_baked_radiance"; empty: none
+  std::string extension_json;   // a JSON object (texture indices in it are indices into images)
+};
+
 struct GlbOptions {
   std::vector<GltfCamera> cameras;
+  GlbMaterial material;  // used when it has images or uvs; else the vertex-colour material
   // Pleno worlds of Blender / NeRF-synthetic / instant-ngp scenes and the built-in scene are z-up;
   // glTF is y-up. true puts everything under a root node rotating z-up to y-up (-90 degrees about
   // x), so importers that convert glTF to z-up (Blender) show the scene as the dataset has it.
@@ -95,10 +119,15 @@ struct GlbContents {
   Mesh mesh;                        // colours re-encoded to sRGB, positions in Pleno world (the root rotation undone)
   std::vector<GltfCamera> cameras;  // c2w in Pleno world
   bool z_up = false;                // whether the root rotation was found
+  // The first primitive's material: TEXCOORD_0, the file's images in order (bytes as stored),
+  // base_colour = the image its baseColorTexture samples (-1: none), unlit, and the extension
+  // object named `extension_name` when the caller asks read_glb for one and the material has it.
+  GlbMaterial material;
 };
 // Reads what write_glb writes (the first mesh primitive; camera nodes at the root or under the
 // root rotation node). Throws pleno::Error naming the path.
-GlbContents read_glb(const std::string& path);
+// extension_name: a material extension to return (as JSON text) in material.extension_json.
+GlbContents read_glb(const std::string& path, const std::string& extension_name = "");
 
 float srgb_to_linear(float c);
 float linear_to_srgb(float c);

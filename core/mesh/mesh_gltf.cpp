@@ -1,9 +1,11 @@
 // glTF binary (.glb) writing and reading through tinygltf (Debian libtinygltf-dev, header-only
-// here: this file holds its implementation, without its image codecs since meshes carry none).
+// here: this file holds its implementation, without its image codecs: images travel as their
+// encoded bytes, which the callers encode and decode).
 #include <Eigen/Geometry>
 #include <cmath>
 #include <cstring>
 #include <functional>
+#include <nlohmann/json.hpp>
 
 #include "core/util/error.h"
 #include "core/util/file_util.h"
@@ -52,6 +54,51 @@ int add_array(tinygltf::Model& model, const void* data, size_t bytes, int count,
   acc.count = size_t(count);
   model.accessors.push_back(acc);
   return int(model.accessors.size()) - 1;
+}
+
+tinygltf::Value to_value(const nlohmann::json& j) {
+  if (j.is_object()) {
+    tinygltf::Value::Object o;
+    for (auto it = j.begin(); it != j.end(); ++it) o[it.key()] = to_value(it.value());
+    return tinygltf::Value(std::move(o));
+  }
+  if (j.is_array()) {
+    tinygltf::Value::Array a;
+    for (const auto& e : j) a.push_back(to_value(e));
+    return tinygltf::Value(std::move(a));
+  }
+  if (j.is_boolean()) return tinygltf::Value(j.get<bool>());
+  if (j.is_number_integer() || j.is_number_unsigned()) return tinygltf::Value(j.get<int>());
+  if (j.is_number()) return tinygltf::Value(j.get<double>());
+  if (j.is_string()) return tinygltf::Value(j.get<std::string>());
+  return tinygltf::Value();
+}
+
+nlohmann::json from_value(const tinygltf::Value& v) {
+  if (v.IsObject()) {
+    nlohmann::json o = nlohmann::json::object();
+    for (const std::string& k : v.Keys()) o[k] = from_value(v.Get(k));
+    return o;
+  }
+  if (v.IsArray()) {
+    nlohmann::json a = nlohmann::json::array();
+    for (size_t i = 0; i < v.ArrayLen(); ++i) a.push_back(from_value(v.Get(int(i))));
+    return a;
+  }
+  if (v.IsBool()) return v.Get<bool>();
+  if (v.IsInt()) return v.Get<int>();
+  if (v.IsNumber()) return v.GetNumberAsDouble();
+  if (v.IsString()) return v.Get<std::string>();
+  return nullptr;
+}
+
+// Keeps an embedded image's encoded bytes as they are (no codec is compiled in).
+bool keep_image_bytes(tinygltf::Image* image, const int, std::string*, std::string*, int, int,
+                      const unsigned char* bytes, int size, void*) {
+  image->image.assign(bytes, bytes + size);
+  image->width = image->height = -1;
+  image->as_is = true;
+  return true;
 }
 
 }  // namespace
@@ -122,6 +169,58 @@ void write_glb(const std::string& path, const Mesh& mesh, const GlbOptions& opti
     mat.pbrMetallicRoughness.metallicFactor = 0.0;
     mat.pbrMetallicRoughness.roughnessFactor = 1.0;
     mat.doubleSided = mesh.triangle_count() == 0;
+    const GlbMaterial& gm = options.material;
+    if (!gm.uvs.empty() || !gm.images.empty()) {
+      mat.name = "textured";
+      if (!gm.uvs.empty()) {
+        if (gm.uvs.size() != size_t(nv) * 2) throw_error(path, "TEXCOORD_0", "expected 2 texture coordinates per vertex");
+        prim.attributes["TEXCOORD_0"] = add_array(model, gm.uvs.data(), gm.uvs.size() * 4, nv,
+                                                  TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_VEC2,
+                                                  TINYGLTF_TARGET_ARRAY_BUFFER);
+      }
+      tinygltf::Sampler sampler;
+      const int filter = gm.nearest_filter ? TINYGLTF_TEXTURE_FILTER_NEAREST : TINYGLTF_TEXTURE_FILTER_LINEAR;
+      sampler.magFilter = filter;
+      sampler.minFilter = filter;
+      sampler.wrapS = sampler.wrapT = TINYGLTF_TEXTURE_WRAP_CLAMP_TO_EDGE;
+      model.samplers.push_back(sampler);
+      for (size_t i = 0; i < gm.images.size(); ++i) {
+        const GlbImage& gi = gm.images[i];
+        if (gi.bytes.empty()) throw_error(path, "image " + gi.name, "an embedded image has no bytes");
+        tinygltf::BufferView view;
+        view.buffer = 0;
+        view.byteOffset = model.buffers[0].data.size();
+        view.byteLength = gi.bytes.size();
+        model.buffers[0].data.insert(model.buffers[0].data.end(), gi.bytes.begin(), gi.bytes.end());
+        model.buffers[0].data.resize((model.buffers[0].data.size() + 3) & ~size_t(3), 0);
+        model.bufferViews.push_back(view);
+        tinygltf::Image img;
+        img.name = gi.name;
+        img.mimeType = gi.mime_type;
+        img.bufferView = int(model.bufferViews.size()) - 1;
+        model.images.push_back(img);
+        tinygltf::Texture tex;
+        tex.source = int(i);
+        tex.sampler = 0;
+        tex.name = gi.name;
+        model.textures.push_back(tex);
+      }
+      if (gm.base_colour >= 0) {
+        if (size_t(gm.base_colour) >= gm.images.size()) throw_error(path, "baseColorTexture", "image index out of range");
+        mat.pbrMetallicRoughness.baseColorTexture.index = gm.base_colour;
+        mat.pbrMetallicRoughness.baseColorTexture.texCoord = 0;
+      }
+      if (gm.unlit) {
+        mat.extensions["KHR_materials_unlit"] = tinygltf::Value(tinygltf::Value::Object());
+        model.extensionsUsed.push_back("KHR_materials_unlit");
+      }
+      if (!gm.extension_name.empty()) {
+        nlohmann::json ext = nlohmann::json::parse(gm.extension_json, nullptr, false);
+        if (!ext.is_object()) throw_error(path, gm.extension_name, "the extension must be a JSON object");
+        mat.extensions[gm.extension_name] = to_value(ext);
+        model.extensionsUsed.push_back(gm.extension_name);
+      }
+    }
     model.materials.push_back(mat);
     prim.material = 0;
     tinygltf::Mesh m;
@@ -271,9 +370,10 @@ Eigen::Isometry3d node_transform(const tinygltf::Node& n) {
 
 }  // namespace
 
-GlbContents read_glb(const std::string& path) {
+GlbContents read_glb(const std::string& path, const std::string& extension_name) {
   tinygltf::Model model;
   tinygltf::TinyGLTF io;
+  io.SetImageLoader(keep_image_bytes, nullptr);
   std::string err, warn;
   if (!io.LoadBinaryFromFile(&model, &err, &warn, path))
     throw_error(path, "", "cannot read as glTF binary: " + (err.empty() ? std::string("unknown error") : err));
@@ -298,6 +398,43 @@ GlbContents read_glb(const std::string& path) {
     }
     if (prim.indices >= 0) out.mesh.indices = read_indices(model, prim.indices, path);
     validate_mesh(out.mesh, path);
+    GlbMaterial& gm = out.material;
+    if (attr("TEXCOORD_0") >= 0) {
+      gm.uvs = read_floats(model, attr("TEXCOORD_0"), 2, path, "TEXCOORD_0");
+      if (gm.uvs.size() != size_t(out.mesh.vertex_count()) * 2)
+        throw_error(path, "TEXCOORD_0", "expected one texture coordinate per vertex");
+    }
+    for (const tinygltf::Image& img : model.images) {
+      GlbImage gi;
+      gi.name = img.name;
+      gi.mime_type = img.mimeType;
+      gi.bytes = img.image;
+      gm.images.push_back(std::move(gi));
+    }
+    // Texture index -> image index.
+    auto image_of = [&](int texture) {
+      if (texture < 0 || size_t(texture) >= model.textures.size()) return -1;
+      const int src = model.textures[size_t(texture)].source;
+      return src >= 0 && size_t(src) < model.images.size() ? src : -1;
+    };
+    if (prim.material >= 0 && size_t(prim.material) < model.materials.size()) {
+      const tinygltf::Material& mat = model.materials[size_t(prim.material)];
+      gm.base_colour = image_of(mat.pbrMetallicRoughness.baseColorTexture.index);
+      gm.unlit = mat.extensions.count("KHR_materials_unlit") > 0;
+      if (!extension_name.empty()) {
+        auto it = mat.extensions.find(extension_name);
+        if (it != mat.extensions.end()) {
+          gm.extension_name = extension_name;
+          gm.extension_json = from_value(it->second).dump();
+        }
+      }
+      if (gm.base_colour >= 0) {
+        const int tex = mat.pbrMetallicRoughness.baseColorTexture.index;
+        const int smp = model.textures[size_t(tex)].sampler;
+        if (smp >= 0 && size_t(smp) < model.samplers.size())
+          gm.nearest_filter = model.samplers[size_t(smp)].magFilter == TINYGLTF_TEXTURE_FILTER_NEAREST;
+      }
+    }
   }
   // Cameras anywhere in the default scene; Pleno world = the frame under the root rotation node.
   Eigen::Isometry3d world_from_gltf = Eigen::Isometry3d::Identity();

@@ -1,0 +1,314 @@
+#include "core/export/bake.h"
+
+#include <Eigen/Dense>
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+
+#include "core/export/mesh_export.h"
+#include "core/mesh/mesh_simplify.h"
+#include "core/util/error.h"
+#include "core/util/thread_pool.h"
+
+namespace pleno {
+
+namespace {
+
+double now_seconds() {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
+}
+
+// Outward directions in the local frame (z = normal): cos(theta) uniform in [kMinCos, 1] on a
+// golden-angle spiral, so the set covers the visible hemisphere without grazing views.
+constexpr float kMinCos = 0.15f;
+std::vector<Eigen::Vector3f> hemisphere_directions(int k) {
+  std::vector<Eigen::Vector3f> out;
+  const float golden = float(M_PI * (3.0 - std::sqrt(5.0)));
+  for (int i = 0; i < k; ++i) {
+    const float z = k == 1 ? 1.0f : 1.0f - (1.0f - kMinCos) * float(i) / float(k - 1);
+    const float r = std::sqrt(std::max(0.0f, 1 - z * z));
+    out.emplace_back(r * std::cos(golden * float(i)), r * std::sin(golden * float(i)), z);
+  }
+  return out;
+}
+
+// An orthonormal frame whose third axis is n.
+Eigen::Matrix3f frame_of(const Eigen::Vector3f& n) {
+  const Eigen::Vector3f a = std::abs(n.x()) < 0.9f ? Eigen::Vector3f::UnitX() : Eigen::Vector3f::UnitY();
+  const Eigen::Vector3f t = n.cross(a).normalized();
+  const Eigen::Vector3f b = n.cross(t);
+  Eigen::Matrix3f m;
+  m.col(0) = t;
+  m.col(1) = b;
+  m.col(2) = n;
+  return m;
+}
+
+// One texel to bake: its triangle and barycentric weights.
+struct Texel {
+  int32_t x, y;  // texture pixel
+  int32_t triangle;
+  float b1, b2;
+};
+
+}  // namespace
+
+float ModelBakeSource::default_threshold() const { return default_mesh_threshold(m_model); }
+
+Mesh ModelBakeSource::surface(int resolution, float threshold) const {
+  MeshExportOptions o;
+  o.resolution = resolution;
+  o.threshold = threshold;
+  o.colours = false;
+  return export_mesh(m_model, o);
+}
+
+void ModelBakeSource::density(const float* pos, int64_t n, float* sigma) const { m_model.density_world(pos, n, sigma); }
+
+void ModelBakeSource::radiance(const float* pos, const float* dir, int64_t n, float* rgb) const {
+  const int64_t chunk = 1 << 16;
+  std::vector<float> unit, sigma;
+  for (int64_t b = 0; b < n; b += chunk) {
+    const int64_t m = std::min(chunk, n - b);
+    unit.resize(size_t(m) * 3);
+    sigma.resize(size_t(m));
+    for (int64_t i = 0; i < m; ++i) {
+      const Eigen::Vector3f u =
+          m_model.to_unit(Eigen::Map<const Eigen::Vector3f>(pos + (b + i) * 3)).cwiseMax(0.0f).cwiseMin(1.0f);
+      for (int a = 0; a < 3; ++a) unit[size_t(i) * 3 + size_t(a)] = u[a];
+    }
+    m_model.field().forward(unit.data(), dir + b * 3, m, m_model.params().data(), sigma.data(), rgb + b * 3, false);
+  }
+}
+
+BakedScene bake(const BakeSource& src, const BakeOptions& o, BakeStats* stats) {
+  if (o.resolution < 8 || o.resolution > 2048) throw_error("", "resolution", "expected 8..2048 samples");
+  if (o.triangles < 1) throw_error("", "triangles", "expected at least 1");
+  if (o.texture_size < 16 || o.texture_size > 8192) throw_error("", "texture size", "expected 16..8192 texels");
+  if (o.degree < 0 || o.degree > 2) throw_error("", "degree", "expected 0, 1 or 2");
+  const int nb = view_basis_count(o.degree);
+  if (o.directions < 1 || o.directions > 256) throw_error("", "directions", "expected 1..256");
+  if (o.degree > 0 && o.directions < 2 * (nb + 1))
+    throw_error("", "directions", "expected at least " + std::to_string(2 * (nb + 1)) + " for degree " +
+                                      std::to_string(o.degree));
+  BakeStats local;
+  BakeStats& st = stats ? *stats : local;
+  st = BakeStats{};
+  const double t0 = now_seconds();
+  auto report = [&](const std::string& stage, double f) {
+    if (o.cancel && o.cancel->load()) throw BakeCancelled();
+    if (o.progress) o.progress(stage, f);
+  };
+
+  // 1. Surface.
+  report("surface", 0.0);
+  st.threshold = o.threshold > 0 ? o.threshold : src.default_threshold();
+  Mesh mesh = src.surface(o.resolution, st.threshold);
+  remove_small_components(&mesh, o.min_component_triangles);
+  st.triangles_marched = mesh.triangle_count();
+  st.seconds_surface = now_seconds() - t0;
+  if (mesh.triangle_count() == 0)
+    throw Error("nothing to bake: no surface where the density exceeds " + std::to_string(st.threshold) +
+                " (the field is empty space here; train longer or lower the threshold)");
+  report("simplify", 0.2);
+
+  // 2. Simplification.
+  const double t1 = now_seconds();
+  if (mesh.triangle_count() > o.triangles) {
+    SimplifyOptions so;
+    so.target_triangles = o.triangles;
+    mesh = simplify_mesh(mesh, so);
+  } else if (mesh.normals.empty()) {
+    compute_vertex_normals(&mesh);
+  }
+  st.seconds_simplify = now_seconds() - t1;
+  const int64_t nt = mesh.triangle_count();
+  st.triangles = nt;
+  report("atlas", 0.3);
+
+  // 3. Atlas: per-triangle cells; unweld so each corner has its own texture coordinate.
+  const int S = o.texture_size;
+  int c = S;
+  while (c > 1 && int64_t(S / c) * int64_t(S / c) < nt) --c;
+  if (c < 2)
+    throw_error("", "texture size",
+                std::to_string(S) + " texels cannot hold " + std::to_string(nt) +
+                    " triangles (2 x 2 texels each); use a larger texture or fewer triangles");
+  st.cell = c;
+  const int per_row = S / c;
+  BakedScene out;
+  out.box = src.box();
+  out.degree = o.degree;
+  out.mesh.positions.resize(size_t(nt) * 9);
+  out.mesh.normals.resize(size_t(nt) * 9);
+  out.mesh.indices.resize(size_t(nt) * 3);
+  out.uvs.resize(size_t(nt) * 6);
+  const float corner[3][2] = {{0.5f, 0.5f}, {float(c) - 0.5f, 0.5f}, {0.5f, float(c) - 0.5f}};
+  for (int64_t t = 0; t < nt; ++t) {
+    const int ox = int(t % per_row) * c, oy = int(t / per_row) * c;
+    for (int k = 0; k < 3; ++k) {
+      const uint32_t v = mesh.indices[size_t(t) * 3 + size_t(k)];
+      const size_t w = size_t(t) * 3 + size_t(k);
+      for (int a = 0; a < 3; ++a) {
+        out.mesh.positions[w * 3 + size_t(a)] = mesh.positions[size_t(v) * 3 + size_t(a)];
+        out.mesh.normals[w * 3 + size_t(a)] = mesh.normals[size_t(v) * 3 + size_t(a)];
+      }
+      out.mesh.indices[w] = uint32_t(w);
+      out.uvs[w * 2] = (float(ox) + corner[k][0]) / float(S);
+      out.uvs[w * 2 + 1] = (float(oy) + corner[k][1]) / float(S);
+    }
+  }
+  std::vector<Texel> texels;
+  for (int64_t t = 0; t < nt; ++t) {
+    const int ox = int(t % per_row) * c, oy = int(t / per_row) * c;
+    for (int j = 0; j < c; ++j)
+      for (int i = 0; i + j <= c && i < c; ++i) {
+        float b1 = float(i) / float(c - 1), b2 = float(j) / float(c - 1);
+        if (b1 + b2 > 1) {
+          const float s = b1 + b2;
+          b1 /= s;
+          b2 /= s;
+        }
+        texels.push_back(Texel{ox + i, oy + j, int32_t(t), b1, b2});
+      }
+  }
+  st.texels = int64_t(texels.size());
+
+  // 4. Texels.
+  const double t2 = now_seconds();
+  out.diffuse = ImageU8(S, S, 3, 0);
+  std::vector<std::vector<float>> coeff(static_cast<size_t>(nb));  // [nb][texels * 3]
+  for (auto& v : coeff) v.assign(texels.size() * 3, 0.0f);
+  const std::vector<Eigen::Vector3f> local_dirs = hemisphere_directions(o.degree == 0 ? std::max(1, o.directions) : o.directions);
+  const int K = int(local_dirs.size());
+  const int NS = std::max(1, o.normal_samples);
+  const Eigen::AlignedBox3d box = src.box();
+  const float h = float(box.sizes().maxCoeff() / o.resolution);  // one marching-cubes cell
+  const int64_t chunk = 8192;
+  std::vector<float> pos, sigma, dir, rgb;
+  std::vector<Eigen::Vector3f> surf(static_cast<size_t>(chunk)), nrm(static_cast<size_t>(chunk));
+  double sq_err = 0;
+  int64_t n_err = 0;
+  const int64_t n_tex = int64_t(texels.size());
+  for (int64_t b0 = 0; b0 < n_tex; b0 += chunk) {
+    report("texels", 0.3 + 0.7 * double(b0) / double(n_tex));
+    const int64_t n = std::min(chunk, n_tex - b0);
+    // Surface point and normal of each texel; the short ray along -n.
+    pos.resize(size_t(n * NS) * 3);
+    sigma.resize(size_t(n * NS));
+    for (int64_t i = 0; i < n; ++i) {
+      const Texel& tx = texels[size_t(b0 + i)];
+      const float b[3] = {1 - tx.b1 - tx.b2, tx.b1, tx.b2};
+      Eigen::Vector3f p(0, 0, 0), nn(0, 0, 0);
+      for (int k = 0; k < 3; ++k) {
+        const size_t w = size_t(tx.triangle) * 3 + size_t(k);
+        p += b[k] * Eigen::Map<const Eigen::Vector3f>(&out.mesh.positions[w * 3]);
+        nn += b[k] * Eigen::Map<const Eigen::Vector3f>(&out.mesh.normals[w * 3]);
+      }
+      if (!(nn.norm() > 1e-12f)) {
+        const size_t w = size_t(tx.triangle) * 3;
+        const Eigen::Vector3f a = Eigen::Map<const Eigen::Vector3f>(&out.mesh.positions[w * 3]);
+        const Eigen::Vector3f e1 = Eigen::Map<const Eigen::Vector3f>(&out.mesh.positions[(w + 1) * 3]) - a;
+        const Eigen::Vector3f e2 = Eigen::Map<const Eigen::Vector3f>(&out.mesh.positions[(w + 2) * 3]) - a;
+        nn = e1.cross(e2);
+        if (!(nn.norm() > 0)) nn = Eigen::Vector3f::UnitZ();
+      }
+      nn.normalize();
+      surf[size_t(i)] = p;
+      nrm[size_t(i)] = nn;
+      for (int s = 0; s < NS; ++s) {
+        const Eigen::Vector3f q = p + nn * (2 * h - (float(s) + 0.5f) * 4 * h / float(NS));
+        for (int a = 0; a < 3; ++a) pos[size_t(i * NS + s) * 3 + size_t(a)] = q[a];
+      }
+    }
+    src.density(pos.data(), n * NS, sigma.data());
+    const float dt = 4 * h / float(NS);
+    for (int64_t i = 0; i < n; ++i) {
+      double T = 1, wsum = 0;
+      Eigen::Vector3d acc(0, 0, 0);
+      for (int s = 0; s < NS; ++s) {
+        const double alpha = -std::expm1(-double(std::max(0.0f, sigma[size_t(i * NS + s)])) * dt);
+        const double w = T * alpha;
+        acc += w * Eigen::Map<const Eigen::Vector3f>(&pos[size_t(i * NS + s) * 3]).cast<double>();
+        wsum += w;
+        T *= 1 - alpha;
+      }
+      if (wsum > 1e-3) surf[size_t(i)] = (acc / wsum).cast<float>();
+    }
+    // The field's colour from K directions at each surface point.
+    pos.resize(size_t(n * K) * 3);
+    dir.resize(size_t(n * K) * 3);
+    rgb.resize(size_t(n * K) * 3);
+    for (int64_t i = 0; i < n; ++i) {
+      const Eigen::Matrix3f f = frame_of(nrm[size_t(i)]);
+      for (int k = 0; k < K; ++k) {
+        const Eigen::Vector3f d = -(f * local_dirs[size_t(k)]);
+        for (int a = 0; a < 3; ++a) {
+          pos[size_t(i * K + k) * 3 + size_t(a)] = surf[size_t(i)][a];
+          dir[size_t(i * K + k) * 3 + size_t(a)] = d[a];
+        }
+      }
+    }
+    src.radiance(pos.data(), dir.data(), n * K, rgb.data());
+    // Least squares per texel: colour = c0 + sum_k c_k (B_k(d) - mean_k(n)).
+    std::vector<double> err_part(size_t(ThreadPool::global().size() + 1), 0.0);
+    ThreadPool::global().parallel_for(
+        n,
+        [&](int64_t i0, int64_t i1, int worker) {
+          Eigen::MatrixXf A(K, nb + 1), Y(K, 3);
+          float basis[8], mean[8];
+          for (int64_t i = i0; i < i1; ++i) {
+            view_basis_mean(o.degree, nrm[size_t(i)], mean);
+            for (int k = 0; k < K; ++k) {
+              const Eigen::Vector3f d = Eigen::Map<const Eigen::Vector3f>(&dir[size_t(i * K + k) * 3]);
+              view_basis(o.degree, d, basis);
+              A(k, 0) = 1;
+              for (int q = 0; q < nb; ++q) A(k, q + 1) = basis[q] - mean[q];
+              for (int a = 0; a < 3; ++a) Y(k, a) = rgb[size_t(i * K + k) * 3 + size_t(a)];
+            }
+            Eigen::MatrixXf X;
+            if (nb == 0) {
+              X = Y.colwise().mean();
+            } else {
+              Eigen::MatrixXf AtA = A.transpose() * A;
+              for (int q = 1; q <= nb; ++q) AtA(q, q) += 1e-3f * float(K);
+              X = AtA.ldlt().solve(A.transpose() * Y);
+            }
+            err_part[size_t(worker)] += double((A * X - Y).squaredNorm());
+            const Texel& tx = texels[size_t(b0 + i)];
+            for (int a = 0; a < 3; ++a)
+              out.diffuse.at(tx.x, tx.y, a) = uint8_t(std::lround(std::clamp(X(0, a), 0.0f, 1.0f) * 255.0f));
+            for (int q = 0; q < nb; ++q)
+              for (int a = 0; a < 3; ++a) coeff[size_t(q)][size_t(b0 + i) * 3 + size_t(a)] = X(q + 1, a);
+          }
+        },
+        64);
+    for (double e : err_part) sq_err += e;
+    n_err += n * K * 3;
+  }
+  st.fit_rmse = n_err > 0 ? std::sqrt(sq_err / double(n_err)) : 0;
+  // Quantise each view coefficient with its own scale: the 99.9th percentile of its magnitude
+  // (a few ill-posed texels must not cost everyone's precision).
+  for (int q = 0; q < nb; ++q) {
+    std::vector<float> mag(coeff[size_t(q)].size());
+    for (size_t i = 0; i < mag.size(); ++i) mag[i] = std::abs(coeff[size_t(q)][i]);
+    float scale = 0;
+    if (!mag.empty()) {
+      const size_t at = std::min(mag.size() - 1, size_t(double(mag.size()) * 0.999));
+      std::nth_element(mag.begin(), mag.begin() + std::ptrdiff_t(at), mag.end());
+      scale = mag[at];
+    }
+    ImageU8 img(S, S, 3, 128);
+    for (int64_t i = 0; i < n_tex; ++i)
+      for (int a = 0; a < 3; ++a)
+        img.at(texels[size_t(i)].x, texels[size_t(i)].y, a) = encode_view_term(coeff[size_t(q)][size_t(i) * 3 + size_t(a)], scale);
+    out.view_terms.push_back(std::move(img));
+    out.view_scales.push_back(scale);
+  }
+  st.seconds_texels = now_seconds() - t2;
+  st.seconds_total = now_seconds() - t0;
+  report("done", 1.0);
+  return out;
+}
+
+}  // namespace pleno

@@ -1,0 +1,83 @@
+#pragma once
+// Baking a field into a BakedScene (core/export/baked_scene.h) for real-time rasterisation:
+//  1. surface: marching cubes over the density at the iso-density of mesh export (closed mesh);
+//     components smaller than min_component_triangles dropped (floaters);
+//  2. simplification to the triangle budget by quadric edge collapse (core/mesh/mesh_simplify.h);
+//  3. atlas: each triangle its own square cell of c x c texels (the largest c that fits the
+//     texture), a right triangle with its corners at the centres of the cell's corner texels, so
+//     bilinear filtering never reads another triangle's texels;
+//  4. texels: the surface point of each texel (barycentric, clamped to its triangle) is found
+//     again in the field by a short ray along the inward normal (the density-weighted mean
+//     point); there the field's colour is evaluated from `directions` view directions spread
+//     over the hemisphere that sees the surface, and the view model of the degree fitted to them
+//     by least squares (ridge-regularised so that directions no sample covers stay tame).
+#include <atomic>
+#include <functional>
+#include <string>
+
+#include "core/export/baked_scene.h"
+#include "core/nerf/nerf_model.h"
+#include "core/util/error.h"
+
+namespace pleno {
+
+// What is baked: a density and a radiance at world points.
+class BakeSource {
+ public:
+  virtual ~BakeSource() = default;
+  virtual Eigen::AlignedBox3d box() const = 0;
+  virtual float default_threshold() const = 0;
+  // Marching cubes over the density at `threshold`, resolution samples along the box's longest
+  // side, with outward normals.
+  virtual Mesh surface(int resolution, float threshold) const = 0;
+  // sigma [n] per world unit at world points pos [n, 3].
+  virtual void density(const float* pos, int64_t n, float* sigma) const = 0;
+  // rgb [n, 3] seen along unit directions dir [n, 3] at world points pos [n, 3].
+  virtual void radiance(const float* pos, const float* dir, int64_t n, float* rgb) const = 0;
+};
+
+// A trained model (skips empty occupancy cells while meshing, as mesh export does).
+class ModelBakeSource : public BakeSource {
+ public:
+  explicit ModelBakeSource(const NerfModel& model) : m_model(model) {}
+  Eigen::AlignedBox3d box() const override { return m_model.aabb(); }
+  float default_threshold() const override;
+  Mesh surface(int resolution, float threshold) const override;
+  void density(const float* pos, int64_t n, float* sigma) const override;
+  void radiance(const float* pos, const float* dir, int64_t n, float* rgb) const override;
+
+ private:
+  const NerfModel& m_model;
+};
+
+struct BakeOptions {
+  int resolution = 256;          // marching-cubes samples along the box's longest side
+  float threshold = 0;           // iso-density; <= 0: the source's default
+  int64_t triangles = 200000;    // budget after simplification
+  int texture_size = 2048;       // S: the textures are S x S
+  int degree = 1;                // view-dependent term: 0 (diffuse only), 1 or 2
+  int directions = 12;           // view directions evaluated per texel (>= 1; >= 2x the unknowns for degree > 0)
+  int normal_samples = 8;        // density samples of the short ray along the normal
+  int64_t min_component_triangles = 64;
+  // Called from the baking thread with (stage name, fraction of the whole bake done in [0, 1]).
+  std::function<void(const std::string&, double)> progress;
+  const std::atomic<bool>* cancel = nullptr;  // when set and true, bake() throws BakeCancelled
+};
+
+struct BakeStats {
+  int64_t triangles_marched = 0, triangles = 0, texels = 0;
+  int cell = 0;  // texels per atlas cell side
+  float threshold = 0;
+  double seconds_surface = 0, seconds_simplify = 0, seconds_texels = 0, seconds_total = 0;
+  double fit_rmse = 0;  // of the view model against the evaluated colours, over texels and directions
+};
+
+struct BakeCancelled : Error {
+  BakeCancelled() : Error("bake cancelled") {}
+};
+
+// Throws pleno::Error when there is nothing to bake (no surface above the threshold: the message
+// says so and gives the densest value found), or on bad options; BakeCancelled when cancelled.
+BakedScene bake(const BakeSource& source, const BakeOptions& options, BakeStats* stats = nullptr);
+
+}  // namespace pleno

@@ -1,0 +1,281 @@
+// Baking analytic fields with known answers (core/export/bake.h): a sphere of constant colour
+// bakes to that colour; a colour depending only on the view direction is reproduced within the
+// error of the view model's degree; the .glb carries the textures and Pleno's extension for
+// tinygltf and for read_baked_glb; plain and truncated glTF files; empty space.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <random>
+
+#include "core/export/bake.h"
+#include "core/export/baked_scene.h"
+#include "core/image/image_io.h"
+#include "core/mesh/marching_cubes.h"
+#include "core/mesh/mesh_simplify.h"
+#include "core/util/error.h"
+#include "tests/temp_dir.h"
+
+#define TINYGLTF_NO_STB_IMAGE
+#define TINYGLTF_NO_STB_IMAGE_WRITE
+#define TINYGLTF_NO_EXTERNAL_IMAGE
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wunused-parameter"
+#pragma GCC diagnostic ignored "-Wshadow"
+#include <tiny_gltf.h>
+#pragma GCC diagnostic pop
+
+namespace {
+
+using namespace pleno;
+using pleno::test::TempDir;
+
+// A ball of radius 0.5 at the origin with a sharp (but smooth) density edge, coloured by a
+// function of the view direction only.
+class BallSource : public BakeSource {
+ public:
+  explicit BallSource(std::function<Eigen::Vector3f(const Eigen::Vector3f&)> colour, float density = 400)
+      : m_colour(std::move(colour)), m_density(density) {}
+  Eigen::AlignedBox3d box() const override {
+    return Eigen::AlignedBox3d(Eigen::Vector3d(-1, -1, -1), Eigen::Vector3d(1, 1, 1));
+  }
+  float default_threshold() const override { return 10; }
+  Mesh surface(int resolution, float threshold) const override {
+    const Eigen::AlignedBox3d b = box();
+    const GridSpec g = grid_for_box(b.min().data(), b.max().data(), resolution);
+    MarchingCubesOptions o;
+    o.iso = threshold;
+    return marching_cubes([&](const float* p, int64_t n, float* v) { density(p, n, v); }, g, o);
+  }
+  void density(const float* pos, int64_t n, float* sigma) const override {
+    for (int64_t i = 0; i < n; ++i) {
+      const float r = Eigen::Map<const Eigen::Vector3f>(pos + i * 3).norm();
+      sigma[i] = m_density / (1 + std::exp((r - 0.5f) / 0.005f));
+    }
+  }
+  void radiance(const float* pos, const float* dir, int64_t n, float* rgb) const override {
+    for (int64_t i = 0; i < n; ++i) {
+      const Eigen::Vector3f c = m_colour(Eigen::Map<const Eigen::Vector3f>(dir + i * 3));
+      for (int a = 0; a < 3; ++a) rgb[i * 3 + a] = c[a];
+    }
+  }
+
+ private:
+  std::function<Eigen::Vector3f(const Eigen::Vector3f&)> m_colour;
+  float m_density;
+};
+
+BakeOptions small_options(int degree) {
+  BakeOptions o;
+  o.resolution = 48;
+  o.triangles = 3000;
+  o.texture_size = 256;
+  o.degree = degree;
+  o.directions = degree == 2 ? 24 : 12;
+  return o;
+}
+
+// Largest colour error of the baked scene against `truth` over random surface points (inside
+// their triangles) and view directions that see the front of the surface at least at 30 degrees
+// from grazing (the bake samples directions down to ~81 degrees from the normal).
+double max_error(const BakedScene& s, const std::function<Eigen::Vector3f(const Eigen::Vector3f&)>& truth) {
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<float> u(0, 1);
+  double worst = 0;
+  const int64_t nt = s.triangle_count();
+  for (int k = 0; k < 4000; ++k) {
+    const int64_t t = int64_t(u(rng) * float(nt - 1));
+    float b1 = u(rng), b2 = u(rng);
+    if (b1 + b2 > 1) {
+      b1 = 1 - b1;
+      b2 = 1 - b2;
+    }
+    const float b[3] = {1 - b1 - b2, b1, b2};
+    Eigen::Vector2f uv(0, 0);
+    Eigen::Vector3f n(0, 0, 0);
+    for (int c = 0; c < 3; ++c) {
+      const uint32_t v = s.mesh.indices[size_t(t * 3 + c)];
+      uv += b[c] * Eigen::Map<const Eigen::Vector2f>(&s.uvs[size_t(v) * 2]);
+      n += b[c] * Eigen::Map<const Eigen::Vector3f>(&s.mesh.normals[size_t(v) * 3]);
+    }
+    n.normalize();
+    Eigen::Vector3f d;
+    do {
+      d = Eigen::Vector3f(u(rng) * 2 - 1, u(rng) * 2 - 1, u(rng) * 2 - 1);
+    } while (d.norm() > 1 || d.norm() < 0.1f || -d.normalized().dot(n) < 0.5f);
+    d.normalize();
+    const Eigen::Vector3f got = baked_colour(s, uv, n, d), want = truth(d);
+    worst = std::max(worst, double((got - want).cwiseAbs().maxCoeff()));
+  }
+  return worst;
+}
+
+TEST(BakeSimplify, SphereStaysClosedAndOnTheSurface) {
+  // A distance-like field, so marching cubes itself lies on the sphere of radius r0.
+  const double r0 = 0.5;
+  const double lo[3] = {-1, -1, -1}, hi[3] = {1, 1, 1};
+  const Mesh m = marching_cubes(
+      [](const float* p, int64_t n, float* v) {
+        for (int64_t i = 0; i < n; ++i) v[i] = 0.5f - Eigen::Map<const Eigen::Vector3f>(p + i * 3).norm();
+      },
+      grid_for_box(lo, hi, 64));
+  ASSERT_GT(m.triangle_count(), 8000);
+  SimplifyOptions o;
+  o.target_triangles = 2000;
+  SimplifyStats st;
+  const Mesh s = simplify_mesh(m, o, &st);
+  EXPECT_LE(s.triangle_count(), 2000);
+  EXPECT_GT(s.triangle_count(), 1500);
+  const MeshTopology topo = mesh_topology(s);
+  EXPECT_TRUE(topo.closed()) << topo.boundary_edges << " boundary, " << topo.non_manifold_edges << " non-manifold";
+  EXPECT_EQ(topo.euler_characteristic, 2);
+  double worst_in = 0, worst = 0;
+  for (int64_t i = 0; i < m.vertex_count(); ++i)
+    worst_in = std::max(worst_in, std::abs(double(Eigen::Map<const Eigen::Vector3f>(&m.positions[size_t(i) * 3]).norm()) - r0));
+  for (int64_t i = 0; i < s.vertex_count(); ++i)
+    worst = std::max(worst, std::abs(double(Eigen::Map<const Eigen::Vector3f>(&s.positions[size_t(i) * 3]).norm()) - r0));
+  std::printf("distance to the sphere: marching cubes %.5f, simplified %.5f\n", worst_in, worst);
+  EXPECT_LT(worst, 0.005);  // 1% of the radius
+  EXPECT_NEAR(mesh_signed_volume(s), 4.0 / 3.0 * M_PI * r0 * r0 * r0, 0.01);
+}
+
+TEST(Bake, ConstantColourSphereBakesToThatColour) {
+  const Eigen::Vector3f colour(51 / 255.0f, 153 / 255.0f, 204 / 255.0f);
+  BallSource src([&](const Eigen::Vector3f&) { return colour; });
+  BakeStats st;
+  const BakedScene s = bake(src, small_options(1), &st);
+  EXPECT_LE(st.triangles, 3000);
+  EXPECT_GT(st.texels, 0);
+  EXPECT_LT(st.fit_rmse, 1e-4);
+  EXPECT_LE(max_error(s, [&](const Eigen::Vector3f&) { return colour; }), 0.5 / 255 + 1e-5);
+}
+
+TEST(Bake, LinearDirectionalColourNeedsDegreeOne) {
+  auto colour = [](const Eigen::Vector3f& d) {
+    return Eigen::Vector3f(0.5f + 0.3f * d.x(), 0.5f - 0.2f * d.z(), 0.5f + 0.15f * d.y() - 0.1f * d.x());
+  };
+  BallSource src(colour);
+  const double e1 = max_error(bake(src, small_options(1)), colour);
+  const double e0 = max_error(bake(src, small_options(0)), colour);
+  // Degree 1 holds this colour exactly: what is left is 8-bit quantisation (diffuse and three
+  // view terms) and the texel interpolation of the normal.
+  EXPECT_LE(e1, 4.0 / 255) << "degree 1";
+  EXPECT_GT(e0, 0.1) << "degree 0 cannot follow the direction";
+}
+
+TEST(Bake, QuadraticDirectionalColourNeedsDegreeTwo) {
+  auto colour = [](const Eigen::Vector3f& d) {
+    return Eigen::Vector3f(0.5f + 0.4f * d.x() * d.y(), 0.5f + 0.2f * (d.x() * d.x() - d.y() * d.y()), 0.5f);
+  };
+  BallSource src(colour);
+  const double e2 = max_error(bake(src, small_options(2)), colour);
+  const double e1 = max_error(bake(src, small_options(1)), colour);
+  EXPECT_LE(e2, 6.0 / 255) << "degree 2";
+  EXPECT_GT(e1, 2 * e2) << "degree 1 has no quadratic terms";
+}
+
+TEST(Bake, EmptySpaceIsAClearError) {
+  BallSource src([](const Eigen::Vector3f&) { return Eigen::Vector3f(1, 1, 1); }, 0.0f);
+  try {
+    bake(src, small_options(1));
+    FAIL() << "expected an error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("nothing to bake"), std::string::npos) << e.what();
+  }
+}
+
+TEST(BakeGlb, ReloadsWithTinygltfAndReadBack) {
+  TempDir dir("bake_glb");
+  BallSource src([](const Eigen::Vector3f& d) { return Eigen::Vector3f(0.5f + 0.3f * d.x(), 0.4f, 0.6f); });
+  BakedScene s = bake(src, small_options(1));
+  s.background = Eigen::Vector3f(0, 0, 0);
+  const std::string path = dir.str() + "/ball.glb";
+  write_baked_glb(path, s);
+
+  tinygltf::Model model;
+  tinygltf::TinyGLTF io;
+  io.SetImageLoader([](tinygltf::Image*, const int, std::string*, std::string*, int, int, const unsigned char*, int,
+                       void*) { return true; },
+                    nullptr);
+  std::string err, warn;
+  ASSERT_TRUE(io.LoadBinaryFromFile(&model, &err, &warn, path)) << err;
+  ASSERT_EQ(model.images.size(), 4u);  // diffuse + 3 linear view terms
+  for (const auto& img : model.images) {
+    EXPECT_EQ(img.mimeType, "image/png");
+    EXPECT_GE(img.bufferView, 0);
+  }
+  ASSERT_EQ(model.materials.size(), 1u);
+  const tinygltf::Material& mat = model.materials[0];
+  ASSERT_GE(mat.pbrMetallicRoughness.baseColorTexture.index, 0);
+  EXPECT_EQ(model.textures.at(size_t(mat.pbrMetallicRoughness.baseColorTexture.index)).source, 0);
+  EXPECT_TRUE(mat.extensions.count("KHR_materials_unlit"));
+  ASSERT_TRUE(mat.extensions.count(kBakedExtension));
+  EXPECT_EQ(mat.extensions.at(kBakedExtension).Get("degree").GetNumberAsInt(), 1);
+  EXPECT_EQ(mat.extensions.at(kBakedExtension).Get("view_images").ArrayLen(), 3u);
+  const auto& used = model.extensionsUsed;
+  EXPECT_NE(std::find(used.begin(), used.end(), kBakedExtension), used.end());
+  EXPECT_TRUE(model.extensionsRequired.empty());  // plain viewers open it
+  EXPECT_TRUE(model.meshes.at(0).primitives.at(0).attributes.count("TEXCOORD_0"));
+
+  const BakedScene r = read_baked_glb(path);
+  EXPECT_TRUE(r.pleno_extension);
+  EXPECT_EQ(r.degree, 1);
+  EXPECT_EQ(r.triangle_count(), s.triangle_count());
+  EXPECT_EQ(r.diffuse.data, s.diffuse.data);
+  ASSERT_EQ(r.view_terms.size(), 3u);
+  for (int k = 0; k < 3; ++k) {
+    EXPECT_EQ(r.view_terms[size_t(k)].data, s.view_terms[size_t(k)].data);
+    EXPECT_FLOAT_EQ(r.view_scales[size_t(k)], s.view_scales[size_t(k)]);
+  }
+  EXPECT_EQ(r.uvs, s.uvs);
+  EXPECT_EQ(r.background, Eigen::Vector3f(0, 0, 0));
+  EXPECT_TRUE(r.box.isApprox(s.box));
+}
+
+TEST(BakeGlb, PlainGltfOpensAsATexturedMeshWithoutViewTerms) {
+  TempDir dir("bake_plain");
+  BallSource src([](const Eigen::Vector3f&) { return Eigen::Vector3f(0.2f, 0.4f, 0.6f); });
+  const BakedScene s = bake(src, small_options(0));
+  // The same mesh and texture, written as any glTF exporter would: no Pleno extension.
+  GlbOptions o;
+  o.material.uvs = s.uvs;
+  o.material.images.push_back({"diffuse", "image/png", encode_png_bytes(s.diffuse, "diffuse")});
+  o.material.base_colour = 0;
+  const std::string path = dir.str() + "/plain.glb";
+  write_glb(path, s.mesh, o);
+  const BakedScene r = read_baked_glb(path);
+  EXPECT_FALSE(r.pleno_extension);
+  EXPECT_EQ(r.degree, 0);
+  EXPECT_EQ(r.diffuse.data, s.diffuse.data);
+  EXPECT_LE(max_error(r, [](const Eigen::Vector3f&) { return Eigen::Vector3f(0.2f, 0.4f, 0.6f); }), 1.0 / 255);
+
+  // No texture at all: vertex colours (or white) and no texture coordinates.
+  Mesh m = s.mesh;
+  m.colours.assign(m.positions.size(), 0.5f);
+  write_glb(dir.str() + "/coloured.glb", m);
+  const BakedScene c = read_baked_glb(dir.str() + "/coloured.glb");
+  EXPECT_TRUE(c.diffuse.empty());
+  EXPECT_EQ(c.mesh.colours.size(), m.positions.size());
+}
+
+TEST(BakeGlb, TruncatedFileIsRefusedWithItsName) {
+  TempDir dir("bake_truncated");
+  BallSource src([](const Eigen::Vector3f&) { return Eigen::Vector3f(0.2f, 0.4f, 0.6f); });
+  const std::string path = dir.str() + "/whole.glb", cut = dir.str() + "/cut.glb";
+  write_baked_glb(path, bake(src, small_options(1)));
+  const auto size = std::filesystem::file_size(path);
+  std::vector<char> bytes(size);
+  std::ifstream(path, std::ios::binary).read(bytes.data(), std::streamsize(size));
+  for (size_t keep : {size_t(10), size_t(size / 2), size_t(size - 7)}) {
+    std::ofstream(cut, std::ios::binary | std::ios::trunc).write(bytes.data(), std::streamsize(keep));
+    try {
+      read_baked_glb(cut);
+      FAIL() << "a file cut to " << keep << " of " << size << " bytes was accepted";
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find(cut), std::string::npos) << e.what();
+    }
+  }
+}
+
+}  // namespace
