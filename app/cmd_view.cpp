@@ -6,6 +6,7 @@
 
 #include "app/commands.h"
 #include "app/train_run.h"
+#include "core/export/baked_scene.h"
 #ifdef PLENO_HAVE_UI
 #include "ui/script_verbs.h"
 #include "ui/viewer.h"
@@ -43,7 +44,13 @@ struct ViewArgs {
   std::string screenshot_dir = "screenshots";
   bool no_train = false;
   bool script_help = false;
+  double bench_seconds = 0;
+  bool json = false;
 };
+
+bool is_glb(const std::string& path) {
+  return path.size() >= 4 && (path.compare(path.size() - 4, 4, ".glb") == 0 || path.compare(path.size() - 4, 4, ".GLB") == 0);
+}
 
 int run_view(const ViewArgs& a) {
 #ifdef PLENO_HAVE_UI
@@ -51,7 +58,15 @@ int run_view(const ViewArgs& a) {
     std::fputs(ui::script_help_text().c_str(), stdout);
     return 0;
   }
+  const bool baked = is_glb(a.data);
+  if (a.bench_seconds > 0 && !baked) throw UsageError("view --bench measures a baked scene: pass a .glb (pleno bake)");
+  std::shared_ptr<const BakedScene> scene;
+  if (baked) scene = std::make_shared<const BakedScene>(read_baked_glb(a.data));  // errors name the file
   if (!have_display()) {
+    if (baked) {
+      std::fprintf(stderr, "pleno view: a baked scene needs a display (run it under xvfb-run)\n");
+      return 1;
+    }
     if (!a.script.empty()) {
       std::fprintf(stderr, "pleno view: --script needs a display (run it under xvfb-run)\n");
       return 1;
@@ -65,14 +80,17 @@ int run_view(const ViewArgs& a) {
   o.height = a.height;
   o.screenshot_dir = a.screenshot_dir;
   o.train = !a.no_train;
+  o.baked = scene;
+  o.bench_seconds = a.bench_seconds;
+  if (baked) o.data = "";
   try {
     return ui::run_viewer(o);
   } catch (const ui::ViewerUnavailable& e) {
-    if (!a.script.empty()) throw;
+    if (!a.script.empty() || baked) throw;
     return run_headless(a.data, std::string("the viewer cannot open a window (") + e.what() + ")");
   }
 #else
-  if (!a.script.empty() || a.script_help) {
+  if (!a.script.empty() || a.script_help || is_glb(a.data)) {
     std::fprintf(stderr, "pleno view: this build has no viewer (PLENO_BUILD_UI=OFF)\n");
     return 1;
   }
@@ -87,7 +105,9 @@ int run_default_job() { return run_view(ViewArgs{}); }
 Action add_view_command(CLI::App& root) {
   CLI::App* sub = root.add_subcommand("view", "Open the viewer: watch training live, fly through the scene, look inside it");
   auto args = std::make_shared<ViewArgs>();
-  sub->add_option("data", args->data, "Dataset (folder, transforms.json, builtin:default) or a .pleno snapshot")
+  sub->add_option("data", args->data,
+                  "Dataset (folder, transforms.json, builtin:default), a .pleno snapshot, or a baked scene (.glb from "
+                  "pleno bake, or any glTF binary)")
       ->capture_default_str();
   sub->add_option("--script", args->script, "Replay a GUI script (verbs: --script-help) and exit when it ends");
   sub->add_flag("--script-help", args->script_help, "List the script verbs with their arguments, and exit");
@@ -96,6 +116,11 @@ Action add_view_command(CLI::App& root) {
   sub->add_option("--screenshot-dir", args->screenshot_dir, "Where screenshots (and script file names) go")
       ->capture_default_str();
   sub->add_flag("--no-train", args->no_train, "Load the dataset but do not start training");
+  sub->add_option("--bench", args->bench_seconds,
+                  "Baked scenes: orbit for SECONDS with the view filling the window and print {\"fps\", "
+                  "\"frame_ms_median\", \"frame_ms_p99\", \"width\", \"height\", \"triangles\"}")
+      ->check(CLI::Range(0.5, 3600.0));
+  sub->add_flag("--json", args->json, "With --bench: the JSON line is the output (it always is; accepted for symmetry)");
   return [args] { return run_view(*args); };
 }
 

@@ -60,6 +60,8 @@ void CameraController::set_home(const Eigen::Vector3d& centre, double distance, 
   const double elev = 0.5;
   m_home_target = centre;
   m_home_eye = centre + distance * (std::cos(elev) * (-e2) + std::sin(elev) * m_state.world_up);
+  // Flying speed in proportion to the scene: the home distance in 4 seconds.
+  m_state.fly_speed = std::clamp(0.25 * distance, 0.01, 100.0);
   reset();
 }
 

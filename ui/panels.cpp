@@ -41,6 +41,7 @@ const char* render_mode_label(RenderMode m) {
     case RenderMode::kSamples: return "Samples per pixel";
     case RenderMode::kError: return "Error vs ground truth";
     case RenderMode::kOccupancy: return "Occupancy grid";
+    case RenderMode::kBaked: return "Baked (GL mesh)";
   }
   return "?";
 }
@@ -54,6 +55,7 @@ const char* render_mode_key(RenderMode m) {
     case RenderMode::kSamples: return "samples";
     case RenderMode::kError: return "error";
     case RenderMode::kOccupancy: return "occupancy";
+    case RenderMode::kBaked: return "baked";
   }
   return "?";
 }

@@ -81,11 +81,53 @@ std::span<const ScriptVerb<Viewer>> Viewer::script_verbs() {
          v.m_quit = true;
          return {};
        }},
-      {"mode", "MODE", "the render mode (rgb, depth, opacity, normals, samples, error, occupancy)",
+      {"mode", "MODE", "the render mode (rgb, depth, opacity, normals, samples, error, occupancy, baked)",
        [](Viewer& v, const ScriptAction& a, int) -> Result {
          const auto m = render_mode_from_key(a.arg(0));
          if (!m) return {true, "unknown render mode '" + a.arg(0) + "'"};
          v.m_view.mode = *m;
+         return {};
+       }},
+      {"bake", "[TRIANGLES TEXTURE DEGREE FILE]",
+       "bakes the current model for fly-through as the Bake panel does (200000 2048 1 runs/baked.glb)",
+       [](Viewer& v, const ScriptAction& a, int) -> Result {
+         if (!v.m_model) return {true, "no model to bake"};
+         v.m_bake_panel.triangles = int(a.num(0, v.m_bake_panel.triangles));
+         v.m_bake_panel.texture_size = int(a.num(1, v.m_bake_panel.texture_size));
+         v.m_bake_panel.degree = int(a.num(2, v.m_bake_panel.degree));
+         if (!a.arg(3).empty()) v.m_bake_panel.out_path = v.resolve(a.arg(3));
+         v.start_bake();
+         return {};
+       }},
+      {"bake_cancel", "", "cancels the running bake",
+       [](Viewer& v, const ScriptAction&, int) -> Result {
+         v.m_bake.cancel();
+         return {};
+       }},
+      {"wait_bake", "[T]", "until the bake has ended (fails after T seconds, default 300)",
+       [](Viewer& v, const ScriptAction& a, int frame) -> Result {
+         if (frame == 0) v.m_bake_wait_start = v.now_seconds();
+         if (!v.m_bake.running() && frame > 0) return {};
+         if (v.now_seconds() - v.m_bake_wait_start > a.num(0, 300)) return {true, "the bake is still running"};
+         return {false, ""};
+       }},
+      {"expect_bake", "ok|cancelled|error [TEXT]", "how the last bake ended (an error mentioning TEXT)",
+       [](Viewer& v, const ScriptAction& a, int) -> Result {
+         const auto st = v.m_bake.status();
+         std::printf("pleno view: script: bake %s: %s, %lld triangles, %.1f s\n", st->out_path.c_str(), st->stage.c_str(),
+                     (long long)st->stats.triangles, st->elapsed);
+         if (st->serial == 0 || st->running) return {true, "no finished bake"};
+         const std::string want = a.arg(0);
+         if (want == "error") {
+           if (st->error.empty()) return {true, "the bake did not fail"};
+           const std::string m = mention_error(st->error, a.arg(1));
+           if (!m.empty()) return {true, m};
+           return {};
+         }
+         if (!st->error.empty()) return {true, "the bake failed: " + st->error};
+         if (want == "cancelled" && !st->cancelled) return {true, "the bake was not cancelled"};
+         if (want == "ok" && (st->cancelled || !st->scene)) return {true, "the bake did not finish"};
+         if (want == "ok" && !(v.m_baked && v.m_baked->ready())) return {true, "the baked scene is not drawable"};
          return {};
        }},
       {"set", "KEY VALUE", "a setting (the keys below)",

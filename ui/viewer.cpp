@@ -110,12 +110,16 @@ void Viewer::init() {
   ImGui_ImplOpenGL3_Init("#version 330 core");
   m_imgui_ready = true;
   m_gl = std::make_unique<GlResources>();
+  m_baked = std::make_unique<BakedRenderer>();
 
   m_session.set_publish_interval(0.5);
   m_session.set_eval(m_train_panel.eval_seconds, m_train_panel.eval_views);
   // The fields hold what they load; inside the working folder, relative to it (the same file).
   m_train_panel.dataset_path = relative_to_working_dir(opts.data);
-  if (has_extension(opts.data, ".pleno")) {
+  if (opts.baked) {
+    // A baked scene on its own: nothing for the session to load.
+    set_baked(opts.baked, true);
+  } else if (has_extension(opts.data, ".pleno")) {
     m_train_panel.snapshot_path = relative_to_working_dir(opts.data);
     m_session.load_snapshot(opts.data, "");
   } else {
@@ -130,6 +134,7 @@ void Viewer::init() {
 
 Viewer::~Viewer() {
   m_fit.reset();
+  m_baked.reset();
   m_gl.reset();
   if (m_imgui_ready) {
     ImGui_ImplOpenGL3_Shutdown();
@@ -152,7 +157,25 @@ std::string Viewer::resolve(const std::string& path) const {
 
 int Viewer::run() {
   m_last_time = now_seconds();
+  const bool bench = m_opts.bench_seconds > 0;
+  if (bench) {
+    if (!m_baked || !m_baked->ready()) throw Error("pleno view --bench: needs a baked scene (a .glb from pleno bake)");
+    glfwSwapInterval(0);
+    m_bench_start = now_seconds();
+  }
   while (!glfwWindowShouldClose(m_window) && !m_quit) {
+    if (bench) {
+      // Whole frames back to back: UI, draw, swap and the GL work finished (llvmpipe rasterises
+      // in the swap and glFinish).
+      const double start = now_seconds();
+      if (start - m_bench_start >= m_opts.bench_seconds) break;
+      bench_orbit(start - m_bench_start);
+      frame();
+      glfwSwapBuffers(m_window);
+      glFinish();
+      m_bench_frames.push_back(now_seconds() - start);
+      continue;
+    }
     const double start = now_seconds();
     if (start - m_last_priority_check > 2.0) {
       lower_worker_priorities();
@@ -171,6 +194,7 @@ int Viewer::run() {
     if (left > 0) std::this_thread::sleep_for(std::chrono::duration<double>(left));
   }
   int code = 0;
+  if (bench) finish_bench();
   if (m_script) {
     if (!m_script->finished()) std::fprintf(stderr, "pleno view: script ended early (window closed)\n");
     code = m_script->failures().empty() ? 0 : 1;
@@ -201,6 +225,7 @@ void Viewer::frame() {
   // step could be missing).
   m_state = m_session.state();
   on_state_change();
+  poll_bake();
   if (m_script) {
     m_script->tick(*this, t);
     if (t - m_script_start > m_script_watchdog) {
@@ -229,7 +254,8 @@ void Viewer::frame() {
 
   int win_w = 0, win_h = 0;
   glfwGetWindowSize(m_window, &win_w, &win_h);
-  const float left_w = std::clamp(win_w * 0.26f, 300.0f, 400.0f);
+  const bool bench = m_opts.bench_seconds > 0;  // the viewport fills the window, no panels
+  const float left_w = bench ? 0.0f : std::clamp(win_w * 0.26f, 300.0f, 400.0f);
   const bool right_on = m_inspect.has_ray || m_inspect.slice_on;
   const float right_w = right_on ? std::clamp(win_w * 0.22f, 260.0f, 360.0f) : 0.0f;
   const Rect left{0, 0, left_w, float(win_h)};
@@ -237,7 +263,7 @@ void Viewer::frame() {
   const Rect viewport{left_w, 0, std::max(1.0f, float(win_w) - left_w - right_w), float(win_h)};
 
   UiActions act;
-  draw_panels(left, right, act);
+  if (!bench) draw_panels(left, right, act);
   viewport_interaction(viewport, act);
   handle_shortcuts(act);
 
@@ -320,9 +346,16 @@ void Viewer::on_new_dataset(const Dataset& data) {
   up = up.norm() > 1e-6 ? Eigen::Vector3d(up.normalized()) : Eigen::Vector3d(0, 0, 1);
   for (int a = 0; a < 3; ++a)
     if (std::abs(up[a]) > 0.8) up = Eigen::Vector3d::Unit(a) * (up[a] > 0 ? 1.0 : -1.0);
-  m_camera.set_home(centre, d, up);
+  double fov = m_camera.state().fov_y;
   if (!data.train.empty() && data.train[0].intrinsics.fy > 0)
-    m_camera.set_fov(2 * std::atan(0.5 * data.train[0].intrinsics.height / data.train[0].intrinsics.fy));
+    fov = 2 * std::atan(0.5 * data.train[0].intrinsics.height / data.train[0].intrinsics.fy);
+  // Far enough that the content's sphere (half the box's side, the inner region for
+  // aabb_scale > 1) fits the vertical field of view: the dataset cameras' median distance alone
+  // put lego's model partly outside the window.
+  const double content = 0.5 * data.aabb.sizes().maxCoeff() / std::max(1.0, data.aabb_scale);
+  d = std::max(d, 1.15 * content / std::sin(0.5 * fov));
+  m_camera.set_home(centre, d, up);
+  if (!data.train.empty() && data.train[0].intrinsics.fy > 0) m_camera.set_fov(fov);
   m_snap = SnapState{};
   m_gl->image.set_truth(nullptr);
   m_inspect.has_ray = false;
@@ -375,6 +408,19 @@ void Viewer::draw_panels(const Rect& left, const Rect& right, UiActions& act) {
     ImGui::Checkbox("large curves window [C]", &m_show_curves_window);
     ImGui::Checkbox("image fitting (2D exercise)", &m_fit_panel.open);
     ImGui::Checkbox("camera path and video [K]", &m_path_window);
+  }
+  if (ImGui::CollapsingHeader("Bake for fly-through")) {
+    const auto st = m_bake.status();
+    BakePanelInfo info;
+    info.status = st.get();
+    info.has_model = m_model != nullptr;
+    info.has_baked = m_baked && m_baked->ready();
+    info.baked_triangles = info.has_baked ? (long long)m_baked->triangles() : 0;
+    info.baked_degree = info.has_baked ? m_baked->degree() : 0;
+    BakePanelActions ba;
+    draw_bake_panel(m_bake_panel, info, ba);
+    if (ba.start) start_bake();
+    if (ba.cancel) m_bake.cancel();
   }
   ImGui::PopItemWidth();
   ImGui::End();
@@ -578,7 +624,7 @@ void Viewer::apply_actions(const UiActions& act) {
 }
 
 void Viewer::update_render_request(const Rect& vp) {
-  if (!m_model) return;
+  if (!m_model || baked_mode()) return;  // the Baked mode draws with GL alone
   // Full-resolution size: the snapped view's own size, or the viewport's aspect; long side
   // capped by the resolution setting (and by the viewport in pixels).
   float scale_x = 1, scale_y = 1;
@@ -801,6 +847,27 @@ void Viewer::build_overlay(GeometryBatch& b, bool) {
 }
 
 void Viewer::draw_scene(const Rect& vp) {
+  if (baked_mode()) {
+    // The whole viewport at the framebuffer's resolution, every frame.
+    int win_w = 0, win_h = 0, fb_w = 0, fb_h = 0;
+    glfwGetWindowSize(m_window, &win_w, &win_h);
+    glfwGetFramebufferSize(m_window, &fb_w, &fb_h);
+    const float sx = float(fb_w) / std::max(1, win_w), sy = float(fb_h) / std::max(1, win_h);
+    m_image_rect = vp;
+    m_side_by_side = false;
+    if (!m_baked || !m_baked->ready()) return;
+    const int w = std::max(1, int(std::lround(vp.w * sx))), h = std::max(1, int(std::lround(vp.h * sy)));
+    glViewport(GLint(std::lround(vp.x * sx)), GLint(std::lround((win_h - vp.y - vp.h) * sy)), w, h);
+    glEnable(GL_SCISSOR_TEST);
+    glScissor(GLint(std::lround(vp.x * sx)), GLint(std::lround((win_h - vp.y - vp.h) * sy)), w, h);
+    const Eigen::Vector3f bg = m_baked_scene ? m_baked_scene->background : Eigen::Vector3f(1, 1, 1);
+    glClearColor(bg.x(), bg.y(), bg.z(), 1.0f);
+    glClear(GL_COLOR_BUFFER_BIT | GL_DEPTH_BUFFER_BIT);
+    glDisable(GL_SCISSOR_TEST);
+    m_baked->set_max_degree(m_bake_panel.draw_degree);
+    m_baked->draw(m_camera.pose(), m_camera.intrinsics(w, h));
+    return;
+  }
   if (!m_frame || m_frame->width <= 0) return;
   const RenderFrame& f = *m_frame;
   int win_w = 0, win_h = 0, fb_w = 0, fb_h = 0;
@@ -854,10 +921,20 @@ void Viewer::draw_viewport_hud(const Rect& vp) {
   ImDrawList* dl = ImGui::GetForegroundDrawList();
   char buf[256];
   const RenderFrame* f = m_frame.get();
-  std::snprintf(buf, sizeof(buf), "%s  %s%s  |  UI frame %.1f ms (p99 %.1f)", render_mode_label(m_view.mode),
-                f ? (std::to_string(f->width) + "x" + std::to_string(f->height)).c_str() : "-",
-                f ? (f->refined ? " refined" : f->complete ? " refining" : " rendering") : "",
-                m_frame_work.median() * 1e3, m_frame_work.p99() * 1e3);
+  if (baked_mode()) {
+    const bool have = m_baked && m_baked->ready();
+    std::snprintf(buf, sizeof(buf), "%s  %s  |  UI frame %.1f ms (p99 %.1f)", render_mode_label(m_view.mode),
+                  have ? (std::to_string(m_baked->triangles()) + " triangles, " + std::to_string(int(vp.w)) + "x" +
+                          std::to_string(int(vp.h)))
+                             .c_str()
+                       : (m_baked_error.empty() ? "no baked scene yet: Bake for fly-through" : m_baked_error.c_str()),
+                  m_frame_work.median() * 1e3, m_frame_work.p99() * 1e3);
+  } else {
+    std::snprintf(buf, sizeof(buf), "%s  %s%s  |  UI frame %.1f ms (p99 %.1f)", render_mode_label(m_view.mode),
+                  f ? (std::to_string(f->width) + "x" + std::to_string(f->height)).c_str() : "-",
+                  f ? (f->refined ? " refined" : f->complete ? " refining" : " rendering") : "",
+                  m_frame_work.median() * 1e3, m_frame_work.p99() * 1e3);
+  }
   dl->AddRectFilled(ImVec2(vp.x + 8, vp.y + 8), ImVec2(vp.x + 16 + ImGui::CalcTextSize(buf).x, vp.y + 30),
                     IM_COL32(0, 0, 0, 150), 3);
   dl->AddText(ImVec2(vp.x + 12, vp.y + 11), IM_COL32(230, 230, 235, 255), buf);
@@ -984,6 +1061,78 @@ int run_viewer(const ViewerOptions& options) {
   Viewer viewer(options);
   viewer.init();
   return viewer.run();
+}
+
+void Viewer::set_baked(std::shared_ptr<const BakedScene> scene, bool frame_camera) {
+  if (!scene || !m_baked) return;
+  try {
+    m_baked->upload(*scene);
+  } catch (const std::exception& e) {
+    m_baked_error = e.what();
+    return;
+  }
+  m_baked_scene = std::move(scene);
+  m_baked_error.clear();
+  m_view.mode = RenderMode::kBaked;
+  if (frame_camera) {
+    // Frame the mesh: its bounding sphere fills ~85% of the smaller field of view.
+    Eigen::AlignedBox3d b;
+    const Mesh& m = m_baked_scene->mesh;
+    for (int64_t i = 0; i < m.vertex_count(); ++i)
+      b.extend(Eigen::Vector3d(m.positions[size_t(i) * 3], m.positions[size_t(i) * 3 + 1], m.positions[size_t(i) * 3 + 2]));
+    const double r = std::max(1e-6, 0.5 * b.sizes().norm());
+    const double fov = m_camera.state().fov_y;
+    m_camera.set_home(b.center(), 1.15 * r / std::sin(0.5 * fov),
+                      m_baked_scene->z_up ? Eigen::Vector3d(0, 0, 1) : Eigen::Vector3d(0, 1, 0));
+    m_camera_moved = true;
+  }
+}
+
+void Viewer::start_bake() {
+  if (!m_model) return;
+  BakeOptions o;
+  o.triangles = m_bake_panel.triangles;
+  o.texture_size = m_bake_panel.texture_size;
+  o.degree = m_bake_panel.degree;
+  m_bake.start(m_model, o, m_bake_panel.out_path, m_dataset ? m_dataset->background : Eigen::Vector3f(1, 1, 1));
+}
+
+void Viewer::poll_bake() {
+  const auto st = m_bake.status();
+  if (st->running || st->serial == m_bake_seen) return;
+  m_bake_seen = st->serial;
+  if (st->scene) set_baked(st->scene, m_baked_scene == nullptr && !m_model);
+  if (!st->error.empty()) log_info("bake failed: " + st->error);
+}
+
+void Viewer::bench_orbit(double t) {
+  // One turn every 8 seconds around the home target at the home distance and elevation.
+  const CameraState& cs = m_camera.state();
+  m_camera.reset();
+  const Eigen::Vector3d target = m_camera.state().target, off = m_camera.state().eye - target;
+  const Eigen::Vector3d up = cs.world_up;
+  const double a = 2 * M_PI * t / 8.0;
+  const Eigen::Vector3d rotated = Eigen::AngleAxisd(a, up) * off;
+  m_camera.set_pose(target + rotated, target);
+  m_camera_moved = true;
+}
+
+void Viewer::finish_bench() {
+  std::vector<double> f = m_bench_frames;
+  // The first frames upload textures and compile shaders: not part of the steady state.
+  if (f.size() > 10) f.erase(f.begin(), f.begin() + 5);
+  std::sort(f.begin(), f.end());
+  double total = 0;
+  for (double x : f) total += x;
+  const double median = f.empty() ? 0 : f[f.size() / 2];
+  const double p99 = f.empty() ? 0 : f[std::min(f.size() - 1, size_t(double(f.size()) * 0.99))];
+  int fb_w = 0, fb_h = 0;
+  glfwGetFramebufferSize(m_window, &fb_w, &fb_h);
+  std::printf("{\"fps\": %.2f, \"frame_ms_median\": %.3f, \"frame_ms_p99\": %.3f, \"width\": %d, \"height\": %d, "
+              "\"triangles\": %lld}\n",
+              total > 0 ? double(f.size()) / total : 0.0, median * 1e3, p99 * 1e3, fb_w, fb_h,
+              (long long)(m_baked ? m_baked->triangles() : 0));
+  std::fflush(stdout);
 }
 
 }  // namespace pleno::ui

@@ -14,8 +14,12 @@
 #include <utility>
 #include <vector>
 
+#include "core/export/baked_scene.h"
 #include "core/nerf/probes.h"
 #include "core/nerf/session.h"
+#include "ui/baked_panel.h"
+#include "ui/baked_renderer.h"
+#include "ui/baked_runner.h"
 #include "ui/camera_controller.h"
 #include "ui/frame_stats.h"
 #include "ui/gl.h"
@@ -138,6 +142,14 @@ class Viewer : public ScriptHost, public PathEditorHost {
   void build_overlay(GeometryBatch& batch, bool for_render_half);
   void draw_panels(const Rect& left, const Rect& right, UiActions& act);
   void draw_viewport_hud(const Rect& viewport);
+  // The baked scene (ui/baked_renderer.h): uploads `scene` and frames it when nothing else is
+  // loaded; polls the bake job; the bench orbit (ViewerOptions::bench_seconds).
+  void set_baked(std::shared_ptr<const BakedScene> scene, bool frame_camera);
+  void poll_bake();
+  void start_bake();
+  bool baked_mode() const { return m_view.mode == RenderMode::kBaked; }
+  void bench_orbit(double t);
+  void finish_bench();
   // The frame shown is the current camera's at full resolution.
   bool view_refined() const;
   void draw_image_fit();
@@ -200,6 +212,16 @@ class Viewer : public ScriptHost, public PathEditorHost {
   double m_last_time = 0;
   ImVec2 m_press_pos{0, 0};
   bool m_pressing = false;
+
+  std::unique_ptr<BakedRenderer> m_baked;
+  std::shared_ptr<const BakedScene> m_baked_scene;
+  BakeRunner m_bake;
+  BakePanelState m_bake_panel;
+  uint64_t m_bake_seen = 0;  // serial of the bake job whose end was handled
+  std::string m_baked_error;
+  double m_bake_wait_start = 0;  // wait_bake's start
+  double m_bench_start = 0;
+  std::vector<double> m_bench_frames;  // seconds per frame, swap and glFinish included
 
   std::optional<ScriptRunner> m_script;
   double m_script_start = 0;

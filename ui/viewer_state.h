@@ -13,8 +13,9 @@
 
 namespace pleno::ui {
 
-enum class RenderMode { kRgb, kDepth, kOpacity, kNormals, kSamples, kError, kOccupancy };
-inline constexpr int kRenderModeCount = 7;
+// kBaked: the baked scene (pleno bake, the Bake panel) drawn with GL at the window's resolution.
+enum class RenderMode { kRgb, kDepth, kOpacity, kNormals, kSamples, kError, kOccupancy, kBaked };
+inline constexpr int kRenderModeCount = 8;
 const char* render_mode_label(RenderMode m);
 const char* render_mode_key(RenderMode m);  // script / CLI name: rgb, depth, opacity, ...
 std::optional<RenderMode> render_mode_from_key(const std::string& key);

@@ -74,3 +74,22 @@ add_custom_target(gui_bench
           --script ${CMAKE_CURRENT_SOURCE_DIR}/bench.script --width 1280 --height 800
           --screenshot-dir ${CMAKE_CURRENT_BINARY_DIR}/gui_bench
   DEPENDS pleno VERBATIM USES_TERMINAL)
+
+# The baked renderer's GL checks (tests/ui/test_baked_gl.cpp: a constant-colour ball shows its
+# colour at every covered pixel; the frame follows the CPU formula) with a display.
+add_test(NAME gui_baked_gl
+  COMMAND ${PLENO_XVFB_RUN} ${PLENO_XVFB_ARGS} $<TARGET_FILE:pleno_ui_tests> --gtest_filter=BakedGl.*)
+set_tests_properties(gui_baked_gl PROPERTIES TIMEOUT 120 ENVIRONMENT "${PLENO_GUI_ENV}" LABELS gui RUN_SERIAL TRUE)
+# Bake for fly-through in the viewer: a briefly trained built-in scene is baked on the bake
+# thread, the Baked mode draws it and the frame is read back; a second bake is cancelled.
+add_test(NAME gui_bake_snapshot
+  COMMAND $<TARGET_FILE:pleno> train builtin:default --steps 150 --final-views 1
+          --out ${CMAKE_CURRENT_BINARY_DIR}/gui_bake_snapshot)
+set_tests_properties(gui_bake_snapshot PROPERTIES TIMEOUT 300 FIXTURES_SETUP gui_bake_snapshot LABELS gui)
+add_test(NAME gui_bake
+  COMMAND ${PLENO_XVFB_RUN} ${PLENO_XVFB_ARGS} $<TARGET_FILE:pleno> view
+          ${CMAKE_CURRENT_BINARY_DIR}/gui_bake_snapshot/snapshot.pleno
+          --script ${CMAKE_CURRENT_SOURCE_DIR}/bake.script --width 1280 --height 800
+          --screenshot-dir ${CMAKE_CURRENT_BINARY_DIR}/gui_bake)
+set_tests_properties(gui_bake PROPERTIES TIMEOUT 300 ENVIRONMENT "${PLENO_GUI_ENV}" LABELS gui RUN_SERIAL TRUE
+  FIXTURES_REQUIRED gui_bake_snapshot)

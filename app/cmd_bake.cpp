@@ -1,0 +1,100 @@
+// pleno bake SNAPSHOT --out SCENE.glb: the field baked into a textured mesh with view-dependent
+// texture terms (core/export/bake.h), for real-time viewing (`pleno view SCENE.glb`) and any
+// glTF viewer (the diffuse texture).
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <memory>
+#include <nlohmann/json.hpp>
+
+#include "app/commands.h"
+#include "app/progress.h"
+#include "core/export/bake.h"
+#include "core/nerf/snapshot.h"
+#include "core/nerf/trainer.h"
+#include "core/util/error.h"
+
+namespace pleno::app {
+
+namespace {
+
+struct BakeArgs {
+  std::string snapshot, out;
+  BakeOptions o;
+  bool json = false;
+};
+
+double now_seconds() {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
+}
+
+int run_bake(BakeArgs a) {
+  const double t0 = now_seconds();
+  Snapshot snap = load_snapshot(a.snapshot);
+  std::unique_ptr<NerfModel> model = model_from_snapshot(snap);
+  ModelBakeSource source(*model);
+  std::string last_stage;
+  a.o.progress = [&](const std::string& stage, double f) {
+    const double el = now_seconds() - t0;
+    if (stage != last_stage || f >= 1.0) {
+      std::fprintf(stderr, "bake: %-8s %3.0f%%  elapsed %s\n", stage.c_str(), 100 * f, format_duration(el).c_str());
+      last_stage = stage;
+    }
+  };
+  BakeStats st;
+  BakedScene scene;
+  try {
+    scene = bake(source, a.o, &st);
+  } catch (const BakeCancelled&) {
+    throw;
+  } catch (const Error& e) {
+    throw Error(error_text(a.snapshot, "density", e.what()));
+  }
+  const double t_write = now_seconds();
+  write_baked_glb(a.out, scene);
+  const double seconds = now_seconds() - t0;
+  const auto bytes = std::filesystem::file_size(a.out);
+  std::printf("baked %s: %lld triangles (%lld from marching cubes at density %.3g), %dx%d textures (%d texels per "
+              "triangle cell), degree %d, fit RMSE %.4f\n",
+              a.out.c_str(), (long long)st.triangles, (long long)st.triangles_marched, st.threshold,
+              a.o.texture_size, a.o.texture_size, st.cell, a.o.degree, st.fit_rmse);
+  std::printf("times: surface %.1f s, simplify %.1f s, texels %.1f s, write %.1f s, total %.1f s; file %.1f MB\n",
+              st.seconds_surface, st.seconds_simplify, st.seconds_texels, now_seconds() - t_write, seconds,
+              double(bytes) / 1e6);
+  if (a.json) {
+    nlohmann::json j = {{"triangles", st.triangles}, {"seconds", seconds},    {"bytes", bytes},
+                        {"degree", a.o.degree},       {"texture_size", a.o.texture_size}, {"fit_rmse", st.fit_rmse}};
+    std::printf("%s\n", j.dump().c_str());
+  }
+  return 0;
+}
+
+}  // namespace
+
+Action add_bake_command(CLI::App& root) {
+  auto a = std::make_shared<BakeArgs>();
+  CLI::App* sub = root.add_subcommand(
+      "bake", "Bake a snapshot into a textured mesh (.glb) for real-time viewing: pleno view SCENE.glb");
+  sub->add_option("SNAPSHOT", a->snapshot, "Snapshot file (.pleno)")->required();
+  sub->add_option("--out", a->out, "Output glTF binary (.glb)")->required();
+  sub->add_option("--triangles", a->o.triangles, "Triangle budget after simplification")
+      ->capture_default_str()
+      ->check(CLI::Range(int64_t(1), int64_t(20000000)));
+  sub->add_option("--texture-size", a->o.texture_size, "Texture side in texels")
+      ->capture_default_str()
+      ->check(CLI::Range(16, 8192));
+  sub->add_option("--degree", a->o.degree, "View-dependent term: 0 diffuse only, 1 linear, 2 quadratic")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 2));
+  sub->add_option("--resolution", a->o.resolution, "Marching-cubes samples along the box's longest side")
+      ->capture_default_str()
+      ->check(CLI::Range(8, 2048));
+  sub->add_option("--directions", a->o.directions, "View directions evaluated per texel")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 256));
+  sub->add_option("--threshold", a->o.threshold, "Iso-density (0: the mesh export default)")->check(CLI::NonNegativeNumber);
+  sub->add_flag("--json", a->json, "Last stdout line: {\"triangles\", \"seconds\", \"bytes\", ...}");
+  return [a] { return run_bake(*a); };
+}
+
+}  // namespace pleno::app

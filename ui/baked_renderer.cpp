@@ -1,0 +1,209 @@
+#include "ui/baked_renderer.h"
+
+#include <algorithm>
+#include <cstring>
+#include <vector>
+
+#include "core/util/error.h"
+#include "pleno_shaders.h"
+#include "ui/camera_controller.h"
+
+namespace pleno::ui {
+
+BakedRenderer::BakedRenderer() : m_program(k_shader_baked_vert, k_shader_baked_frag, "baked") {}
+
+BakedRenderer::~BakedRenderer() {
+  if (m_vao) glDeleteVertexArrays(1, &m_vao);
+  if (m_vbo) glDeleteBuffers(1, &m_vbo);
+  if (m_ibo) glDeleteBuffers(1, &m_ibo);
+  if (m_diffuse) glDeleteTextures(1, &m_diffuse);
+  if (m_view) glDeleteTextures(1, &m_view);
+}
+
+void BakedRenderer::upload(const BakedScene& s) {
+  const int64_t nv = s.mesh.vertex_count();
+  if (s.mesh.indices.size() > size_t(INT32_MAX)) throw Error("baked scene: too many triangles for one draw");
+  // Interleaved: position 3, normal 3, uv 2, colour 3.
+  constexpr int kStride = 11;
+  std::vector<float> v(size_t(nv) * kStride, 0.0f);
+  const bool textured = !s.diffuse.empty() && s.uvs.size() == size_t(nv) * 2;
+  for (int64_t i = 0; i < nv; ++i) {
+    float* o = &v[size_t(i) * kStride];
+    for (int a = 0; a < 3; ++a) {
+      o[a] = s.mesh.positions[size_t(i) * 3 + size_t(a)];
+      o[3 + a] = s.mesh.normals.empty() ? 0.0f : s.mesh.normals[size_t(i) * 3 + size_t(a)];
+      o[8 + a] = s.mesh.colours.empty() ? 1.0f : s.mesh.colours[size_t(i) * 3 + size_t(a)];
+    }
+    if (textured) {
+      o[6] = s.uvs[size_t(i) * 2];
+      o[7] = s.uvs[size_t(i) * 2 + 1];
+    }
+  }
+  if (!m_vao) glGenVertexArrays(1, &m_vao);
+  if (!m_vbo) glGenBuffers(1, &m_vbo);
+  if (!m_ibo) glGenBuffers(1, &m_ibo);
+  glBindVertexArray(m_vao);
+  glBindBuffer(GL_ARRAY_BUFFER, m_vbo);
+  glBufferData(GL_ARRAY_BUFFER, GLsizeiptr(v.size() * sizeof(float)), v.data(), GL_STATIC_DRAW);
+  glBindBuffer(GL_ELEMENT_ARRAY_BUFFER, m_ibo);
+  glBufferData(GL_ELEMENT_ARRAY_BUFFER, GLsizeiptr(s.mesh.indices.size() * 4), s.mesh.indices.data(), GL_STATIC_DRAW);
+  const int offsets[4] = {0, 3, 6, 8}, sizes[4] = {3, 3, 2, 3};
+  for (int a = 0; a < 4; ++a) {
+    glEnableVertexAttribArray(GLuint(a));
+    glVertexAttribPointer(GLuint(a), sizes[a], GL_FLOAT, GL_FALSE, kStride * sizeof(float),
+                          reinterpret_cast<const void*>(size_t(offsets[a]) * sizeof(float)));
+  }
+  glBindVertexArray(0);
+
+  glPixelStorei(GL_UNPACK_ALIGNMENT, 1);
+  m_textured = textured;
+  if (textured) {
+    if (!m_diffuse) glGenTextures(1, &m_diffuse);
+    glBindTexture(GL_TEXTURE_2D, m_diffuse);
+    glTexImage2D(GL_TEXTURE_2D, 0, GL_RGB8, s.diffuse.width, s.diffuse.height, 0, GL_RGB, GL_UNSIGNED_BYTE,
+                 s.diffuse.data.data());
+    glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MIN_FILTER, GL_LINEAR);
+    glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MAG_FILTER, GL_LINEAR);
+    glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_S, GL_CLAMP_TO_EDGE);
+    glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_T, GL_CLAMP_TO_EDGE);
+  }
+  m_degree = textured ? s.degree : 0;
+  const int nb = view_basis_count(m_degree);
+  if (nb > 0) {
+    if (!m_view) glGenTextures(1, &m_view);
+    glBindTexture(GL_TEXTURE_2D_ARRAY, m_view);
+    glTexImage3D(GL_TEXTURE_2D_ARRAY, 0, GL_RGB8, s.diffuse.width, s.diffuse.height, nb, 0, GL_RGB, GL_UNSIGNED_BYTE,
+                 nullptr);
+    for (int k = 0; k < nb; ++k) {
+      glTexSubImage3D(GL_TEXTURE_2D_ARRAY, 0, 0, 0, k, s.diffuse.width, s.diffuse.height, 1, GL_RGB, GL_UNSIGNED_BYTE,
+                      s.view_terms[size_t(k)].data.data());
+      m_scales[k] = s.view_scales[size_t(k)];
+    }
+    glTexParameteri(GL_TEXTURE_2D_ARRAY, GL_TEXTURE_MIN_FILTER, GL_LINEAR);
+    glTexParameteri(GL_TEXTURE_2D_ARRAY, GL_TEXTURE_MAG_FILTER, GL_LINEAR);
+    glTexParameteri(GL_TEXTURE_2D_ARRAY, GL_TEXTURE_WRAP_S, GL_CLAMP_TO_EDGE);
+    glTexParameteri(GL_TEXTURE_2D_ARRAY, GL_TEXTURE_WRAP_T, GL_CLAMP_TO_EDGE);
+  }
+  if (glGetError() == GL_OUT_OF_MEMORY) throw Error("baked scene: the GL driver is out of memory for its textures");
+  m_count = int(s.mesh.indices.size());
+  m_bounds = s.bounds();
+}
+
+void BakedRenderer::clip_planes(const Eigen::Vector3d& eye, float* z_near, float* z_far) const {
+  const double diag = std::max(1e-6, m_bounds.isEmpty() ? 1.0 : m_bounds.sizes().norm());
+  const double dist = m_bounds.isEmpty() ? 0.0 : (eye - m_bounds.center()).norm();
+  *z_far = float(dist + diag);
+  *z_near = float(std::max(diag * 1e-4, (dist - diag) * 0.5));
+  if (*z_near >= *z_far) *z_near = *z_far * 1e-3f;
+}
+
+void BakedRenderer::draw(const Pose& c2w, const Intrinsics& intr) const {
+  if (!ready()) return;
+  float zn = 0, zf = 0;
+  clip_planes(c2w.col(3), &zn, &zf);
+  const Eigen::Matrix4f mvp = projection_from_intrinsics(intr, zn, zf) * view_from_pose(c2w);
+  glEnable(GL_DEPTH_TEST);
+  glDepthFunc(GL_LESS);
+  glEnable(GL_CULL_FACE);
+  glCullFace(GL_BACK);
+  glFrontFace(GL_CCW);
+  glDisable(GL_BLEND);
+  m_program.use();
+  glUniformMatrix4fv(m_program.uniform("u_mvp"), 1, GL_FALSE, mvp.data());
+  const Eigen::Vector3f eye = c2w.col(3).cast<float>();
+  glUniform3f(m_program.uniform("u_eye"), eye.x(), eye.y(), eye.z());
+  glUniform1i(m_program.uniform("u_textured"), m_textured ? 1 : 0);
+  glUniform1i(m_program.uniform("u_degree"), std::min(m_degree, m_max_degree));
+  glUniform1fv(m_program.uniform("u_scale"), 8, m_scales);
+  glUniform1i(m_program.uniform("u_diffuse"), 0);
+  glUniform1i(m_program.uniform("u_view"), 1);
+  glActiveTexture(GL_TEXTURE0);
+  glBindTexture(GL_TEXTURE_2D, m_diffuse);
+  glActiveTexture(GL_TEXTURE1);
+  glBindTexture(GL_TEXTURE_2D_ARRAY, m_view);
+  glActiveTexture(GL_TEXTURE0);
+  glBindVertexArray(m_vao);
+  glDrawElements(GL_TRIANGLES, m_count, GL_UNSIGNED_INT, nullptr);
+  glBindVertexArray(0);
+  glDisable(GL_CULL_FACE);
+  glDisable(GL_DEPTH_TEST);
+}
+
+OffscreenTarget::~OffscreenTarget() {
+  if (m_fbo) glDeleteFramebuffers(1, &m_fbo);
+  if (m_colour) glDeleteRenderbuffers(1, &m_colour);
+  if (m_depth) glDeleteRenderbuffers(1, &m_depth);
+}
+
+void OffscreenTarget::bind(int width, int height) {
+  if (!m_fbo) {
+    glGenFramebuffers(1, &m_fbo);
+    glGenRenderbuffers(1, &m_colour);
+    glGenRenderbuffers(1, &m_depth);
+  }
+  glBindFramebuffer(GL_FRAMEBUFFER, m_fbo);
+  if (width != m_width || height != m_height) {
+    glBindRenderbuffer(GL_RENDERBUFFER, m_colour);
+    glRenderbufferStorage(GL_RENDERBUFFER, GL_RGBA8, width, height);
+    glBindRenderbuffer(GL_RENDERBUFFER, m_depth);
+    glRenderbufferStorage(GL_RENDERBUFFER, GL_DEPTH_COMPONENT24, width, height);
+    glFramebufferRenderbuffer(GL_FRAMEBUFFER, GL_COLOR_ATTACHMENT0, GL_RENDERBUFFER, m_colour);
+    glFramebufferRenderbuffer(GL_FRAMEBUFFER, GL_DEPTH_ATTACHMENT, GL_RENDERBUFFER, m_depth);
+    if (glCheckFramebufferStatus(GL_FRAMEBUFFER) != GL_FRAMEBUFFER_COMPLETE)
+      throw Error("offscreen render: the GL framebuffer of " + std::to_string(width) + "x" + std::to_string(height) +
+                  " is incomplete");
+    m_width = width;
+    m_height = height;
+  }
+  glViewport(0, 0, width, height);
+}
+
+ImageF OffscreenTarget::read_rgb() const {
+  std::vector<uint8_t> px(size_t(m_width) * size_t(m_height) * 3);
+  glPixelStorei(GL_PACK_ALIGNMENT, 1);
+  glReadBuffer(GL_COLOR_ATTACHMENT0);
+  glReadPixels(0, 0, m_width, m_height, GL_RGB, GL_UNSIGNED_BYTE, px.data());
+  ImageF img(m_width, m_height, 3);
+  for (int y = 0; y < m_height; ++y)
+    for (int x = 0; x < m_width * 3; ++x)
+      img.data[size_t(y) * size_t(m_width) * 3 + size_t(x)] =
+          float(px[size_t(m_height - 1 - y) * size_t(m_width) * 3 + size_t(x)]) / 255.0f;
+  return img;
+}
+
+void OffscreenTarget::unbind() { glBindFramebuffer(GL_FRAMEBUFFER, 0); }
+
+HiddenGlContext::HiddenGlContext() {
+  if (!glfwInit()) throw Error("cannot initialise GLFW for an offscreen GL context (no display? run under xvfb-run)");
+  glfwWindowHint(GLFW_CONTEXT_VERSION_MAJOR, 3);
+  glfwWindowHint(GLFW_CONTEXT_VERSION_MINOR, 3);
+  glfwWindowHint(GLFW_OPENGL_PROFILE, GLFW_OPENGL_CORE_PROFILE);
+  glfwWindowHint(GLFW_OPENGL_FORWARD_COMPAT, GLFW_TRUE);
+  glfwWindowHint(GLFW_VISIBLE, GLFW_FALSE);
+  m_window = glfwCreateWindow(64, 64, "pleno offscreen", nullptr, nullptr);
+  glfwDefaultWindowHints();
+  if (!m_window) {
+    glfwTerminate();
+    throw Error("cannot create an OpenGL 3.3 core context for the offscreen render (run under xvfb-run)");
+  }
+  glfwMakeContextCurrent(m_window);
+}
+
+HiddenGlContext::~HiddenGlContext() {
+  if (m_window) glfwDestroyWindow(m_window);
+  glfwTerminate();
+}
+
+ImageF render_baked(const BakedRenderer& renderer, OffscreenTarget& target, const Pose& c2w,
+                    const Intrinsics& intrinsics, const Eigen::Vector3f& background) {
+  target.bind(intrinsics.width, intrinsics.height);
+  glClearColor(background.x(), background.y(), background.z(), 1.0f);
+  glClearDepth(1.0);
+  glClear(GL_COLOR_BUFFER_BIT | GL_DEPTH_BUFFER_BIT);
+  renderer.draw(c2w, intrinsics);
+  ImageF img = target.read_rgb();
+  OffscreenTarget::unbind();
+  return img;
+}
+
+}  // namespace pleno::ui

@@ -1,0 +1,82 @@
+#pragma once
+// The baked scene (core/export/baked_scene.h) drawn with GL: one indexed mesh, the diffuse
+// texture and the view terms as layers of one texture array, evaluated per fragment by
+// shaders/baked_frag.glsl. UI thread only (it owns GL objects). BakedOffscreen renders it into
+// a framebuffer object and reads the pixels back: `pleno eval SCENE.glb`, the tests.
+#include <cstdint>
+#include <memory>
+#include <string>
+
+#include "core/camera/camera.h"
+#include "core/export/baked_scene.h"
+#include "core/image/image.h"
+#include "ui/gl.h"
+#include "ui/gl_util.h"
+
+namespace pleno::ui {
+
+class BakedRenderer {
+ public:
+  BakedRenderer();
+  ~BakedRenderer();
+  BakedRenderer(const BakedRenderer&) = delete;
+  BakedRenderer& operator=(const BakedRenderer&) = delete;
+
+  // Uploads the scene (replacing any previous one). Throws pleno::Error when GL cannot hold it.
+  void upload(const BakedScene& scene);
+  bool ready() const { return m_count > 0; }
+  int64_t triangles() const { return m_count / 3; }
+  const Eigen::AlignedBox3d& bounds() const { return m_bounds; }
+  int degree() const { return m_degree; }
+  // Degree used when drawing (<= the scene's): 0 draws the diffuse texture only.
+  void set_max_degree(int degree) { m_max_degree = degree; }
+
+  // Draws into the current framebuffer and viewport (depth test on, back faces culled), the
+  // camera given as its pose and pinhole intrinsics (the same projection as the CPU renderer).
+  void draw(const Pose& c2w, const Intrinsics& intrinsics) const;
+  // Near and far planes for the scene seen from `eye`.
+  void clip_planes(const Eigen::Vector3d& eye, float* z_near, float* z_far) const;
+
+ private:
+  ShaderProgram m_program;
+  GLuint m_vao = 0, m_vbo = 0, m_ibo = 0, m_diffuse = 0, m_view = 0;
+  int m_count = 0;  // indices
+  int m_degree = 0, m_max_degree = 2;
+  bool m_textured = false;
+  float m_scales[8] = {};
+  Eigen::AlignedBox3d m_bounds;
+};
+
+// A framebuffer object (RGBA8 colour + 24-bit depth) for offscreen renders.
+class OffscreenTarget {
+ public:
+  ~OffscreenTarget();
+  // Binds a width x height target (reallocated when the size changes) and sets the viewport.
+  void bind(int width, int height);
+  // The bound target's pixels as RGB floats in [0, 1], row 0 at the top.
+  ImageF read_rgb() const;
+  static void unbind();
+
+ private:
+  GLuint m_fbo = 0, m_colour = 0, m_depth = 0;
+  int m_width = 0, m_height = 0;
+};
+
+// A hidden window whose only purpose is a GL 3.3 core context (Xvfb + Mesa where there is no
+// screen). Throws pleno::Error when none can be created.
+class HiddenGlContext {
+ public:
+  HiddenGlContext();
+  ~HiddenGlContext();
+  HiddenGlContext(const HiddenGlContext&) = delete;
+  HiddenGlContext& operator=(const HiddenGlContext&) = delete;
+
+ private:
+  GLFWwindow* m_window = nullptr;
+};
+
+// Renders the scene at a camera on a background colour: RGB floats, row 0 at the top.
+ImageF render_baked(const BakedRenderer& renderer, OffscreenTarget& target, const Pose& c2w,
+                    const Intrinsics& intrinsics, const Eigen::Vector3f& background);
+
+}  // namespace pleno::ui
