@@ -10,7 +10,7 @@ namespace pleno::ui {
 
 struct BakePanelState {
   std::string out_path = "runs/baked.glb";
-  int triangles = 200000;
+  int triangles = 50000;
   int texture_size = 2048;
   int degree = 1;
   int draw_degree = 2;  // view-dependent terms drawn (<= the scene's)

@@ -89,7 +89,7 @@ std::span<const ScriptVerb<Viewer>> Viewer::script_verbs() {
          return {};
        }},
       {"bake", "[TRIANGLES TEXTURE DEGREE FILE]",
-       "bakes the current model for fly-through as the Bake panel does (200000 2048 1 runs/baked.glb)",
+       "bakes the current model for fly-through as the Bake panel does (50000 2048 1 runs/baked.glb)",
        [](Viewer& v, const ScriptAction& a, int) -> Result {
          if (!v.m_model) return {true, "no model to bake"};
          v.m_bake_panel.triangles = int(a.num(0, v.m_bake_panel.triangles));

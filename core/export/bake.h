@@ -53,7 +53,9 @@ class ModelBakeSource : public BakeSource {
 struct BakeOptions {
   int resolution = 256;          // marching-cubes samples along the box's longest side
   float threshold = 0;           // iso-density; <= 0: the source's default
-  int64_t triangles = 200000;    // budget after simplification
+  // Budget after simplification. 50k measured as good as 200k and 570k (unsimplified) on lego_half at
+  // 400x400 (20.99, 20.93, 20.78 dB, bench/RESULTS.md) and draws in half the time.
+  int64_t triangles = 50000;
   int texture_size = 2048;       // S: the textures are S x S
   int degree = 1;                // view-dependent term: 0 (diffuse only), 1 or 2
   int directions = 12;           // view directions evaluated per texel (>= 1; >= 2x the unknowns for degree > 0)

@@ -150,7 +150,7 @@ BakedScene read_baked_glb(const std::string& path) {
     s.mesh.normals.assign(s.mesh.positions.size(), 0.0f);
   }
   if (!m.extension_json.empty()) {
-    const nlohmann::json e = nlohmann::json::parse(m.extension_json, nullptr, false);
+    nlohmann::json e = nlohmann::json::parse(m.extension_json, nullptr, false);
     auto bad = [&](const std::string& field, const std::string& expected) {
       throw_error(path, std::string(kBakedExtension) + "." + field, expected);
     };
@@ -162,6 +162,9 @@ BakedScene read_baked_glb(const std::string& path) {
       bad("degree", "expected 0, 1 or 2");
     s.degree = e["degree"].get<int>();
     const int nb = view_basis_count(s.degree);
+    // Empty arrays may not survive a glTF writer (tinygltf drops them): absent means none.
+    for (const char* key : {"view_images", "view_scales"})
+      if (nb == 0 && (!e.contains(key) || e[key].is_null())) e[key] = nlohmann::json::array();
     if (!e.contains("view_images") || !e["view_images"].is_array() || int(e["view_images"].size()) != nb)
       bad("view_images", "expected " + std::to_string(nb) + " image indices");
     if (!e.contains("view_scales") || !e["view_scales"].is_array() || int(e["view_scales"].size()) != nb)

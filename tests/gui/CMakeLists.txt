@@ -83,7 +83,7 @@ set_tests_properties(gui_baked_gl PROPERTIES TIMEOUT 120 ENVIRONMENT "${PLENO_GU
 # Bake for fly-through in the viewer: a briefly trained built-in scene is baked on the bake
 # thread, the Baked mode draws it and the frame is read back; a second bake is cancelled.
 add_test(NAME gui_bake_snapshot
-  COMMAND $<TARGET_FILE:pleno> train builtin:default --steps 150 --final-views 1
+  COMMAND $<TARGET_FILE:pleno> train builtin:default --steps 120 --final-views 1
           --out ${CMAKE_CURRENT_BINARY_DIR}/gui_bake_snapshot)
 set_tests_properties(gui_bake_snapshot PROPERTIES TIMEOUT 300 FIXTURES_SETUP gui_bake_snapshot LABELS gui)
 add_test(NAME gui_bake

@@ -231,6 +231,13 @@ TEST(BakeGlb, ReloadsWithTinygltfAndReadBack) {
   EXPECT_EQ(r.uvs, s.uvs);
   EXPECT_EQ(r.background, Eigen::Vector3f(0, 0, 0));
   EXPECT_TRUE(r.box.isApprox(s.box));
+
+  // Degree 0: Pleno's extension with no view images.
+  write_baked_glb(dir.str() + "/ball0.glb", bake(src, small_options(0)));
+  const BakedScene r0 = read_baked_glb(dir.str() + "/ball0.glb");
+  EXPECT_TRUE(r0.pleno_extension);
+  EXPECT_EQ(r0.degree, 0);
+  EXPECT_TRUE(r0.view_terms.empty());
 }
 
 TEST(BakeGlb, PlainGltfOpensAsATexturedMeshWithoutViewTerms) {
