@@ -86,6 +86,8 @@ void BakedRenderer::upload(const BakedScene& s) {
   }
   if (glGetError() == GL_OUT_OF_MEMORY) throw Error("baked scene: the GL driver is out of memory for its textures");
   m_count = int(s.mesh.indices.size());
+  m_sequential = int64_t(s.mesh.indices.size()) == nv;
+  for (size_t i = 0; i < s.mesh.indices.size() && m_sequential; ++i) m_sequential = s.mesh.indices[i] == uint32_t(i);
   m_bounds = s.bounds();
 }
 
@@ -123,7 +125,10 @@ void BakedRenderer::draw(const Pose& c2w, const Intrinsics& intr) const {
   glBindTexture(GL_TEXTURE_2D_ARRAY, m_view);
   glActiveTexture(GL_TEXTURE0);
   glBindVertexArray(m_vao);
-  glDrawElements(GL_TRIANGLES, m_count, GL_UNSIGNED_INT, nullptr);
+  // Baked meshes are unwelded (each corner its own texture coordinate), their indices 0, 1, 2,
+  // ...: drawn as arrays, llvmpipe skips the index fetch and its vertex cache.
+  if (m_sequential) glDrawArrays(GL_TRIANGLES, 0, m_count);
+  else glDrawElements(GL_TRIANGLES, m_count, GL_UNSIGNED_INT, nullptr);
   glBindVertexArray(0);
   glDisable(GL_CULL_FACE);
   glDisable(GL_DEPTH_TEST);

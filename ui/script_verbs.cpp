@@ -90,8 +90,13 @@ std::span<const ScriptVerb<Viewer>> Viewer::script_verbs() {
        }},
       {"bake", "[TRIANGLES TEXTURE DEGREE FILE]",
        "bakes the current model for fly-through as the Bake panel does (50000 2048 1 runs/baked.glb)",
-       [](Viewer& v, const ScriptAction& a, int) -> Result {
-         if (!v.m_model) return {true, "no model to bake"};
+       [](Viewer& v, const ScriptAction& a, int frame) -> Result {
+         // A snapshot being loaded publishes its model a few frames later: wait up to 60 s.
+         if (frame == 0) v.m_bake_wait_start = v.now_seconds();
+         if (!v.m_model) {
+           if (v.now_seconds() - v.m_bake_wait_start > 60) return {true, "no model to bake"};
+           return {false, ""};
+         }
          v.m_bake_panel.triangles = int(a.num(0, v.m_bake_panel.triangles));
          v.m_bake_panel.texture_size = int(a.num(1, v.m_bake_panel.texture_size));
          v.m_bake_panel.degree = int(a.num(2, v.m_bake_panel.degree));
