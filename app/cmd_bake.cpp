@@ -9,6 +9,7 @@
 
 #include "app/commands.h"
 #include "app/progress.h"
+#include "core/data/dataset_io.h"
 #include "core/export/bake.h"
 #include "core/nerf/snapshot.h"
 #include "core/nerf/trainer.h"
@@ -19,7 +20,7 @@ namespace pleno::app {
 namespace {
 
 struct BakeArgs {
-  std::string snapshot, out;
+  std::string snapshot, out, data;
   BakeOptions o;
   bool json = false;
 };
@@ -33,6 +34,14 @@ int run_bake(BakeArgs a) {
   Snapshot snap = load_snapshot(a.snapshot);
   std::unique_ptr<NerfModel> model = model_from_snapshot(snap);
   ModelBakeSource source(*model);
+  if (!a.data.empty()) {
+    // The training cameras' centres: the view terms are fitted to the directions they saw.
+    DatasetOptions dopts;
+    dopts.skip_missing_images = true;
+    const Dataset data = load_dataset(a.data, dopts);
+    for (const View& v : data.train) a.o.cameras.push_back(v.c2w.col(3).cast<float>());
+    if (a.o.cameras.empty()) throw Error(error_text(a.data, "train", "the dataset has no training cameras"));
+  }
   std::string last_stage;
   a.o.progress = [&](const std::string& stage, double f) {
     const double el = now_seconds() - t0;
@@ -92,6 +101,9 @@ Action add_bake_command(CLI::App& root) {
   sub->add_option("--directions", a->o.directions, "View directions evaluated per texel")
       ->capture_default_str()
       ->check(CLI::Range(1, 256));
+  sub->add_option("--data", a->data,
+                  "The snapshot's dataset: view terms fitted to the directions its training cameras saw "
+                  "(default: the whole visible hemisphere)");
   sub->add_option("--threshold", a->o.threshold, "Iso-density (0: the mesh export default)")->check(CLI::NonNegativeNumber);
   sub->add_flag("--json", a->json, "Last stdout line: {\"triangles\", \"seconds\", \"bytes\", ...}");
   return [a] { return run_bake(*a); };

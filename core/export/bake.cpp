@@ -239,10 +239,26 @@ BakedScene bake(const BakeSource& src, const BakeOptions& o, BakeStats* stats) {
     pos.resize(size_t(n * K) * 3);
     dir.resize(size_t(n * K) * 3);
     rgb.resize(size_t(n * K) * 3);
+    std::vector<Eigen::Vector3f> seen;
     for (int64_t i = 0; i < n; ++i) {
       const Eigen::Matrix3f f = frame_of(nrm[size_t(i)]);
+      // With cameras: the directions from those that face the surface (K of them, spread over the
+      // list, repeated when fewer), so the fit follows what training saw.
+      seen.clear();
+      for (const Eigen::Vector3f& c : o.cameras) {
+        const Eigen::Vector3f d = (surf[size_t(i)] - c).normalized();
+        if (-d.dot(nrm[size_t(i)]) >= kMinCos) seen.push_back(d);
+      }
+      const uint64_t offset = uint64_t(b0 + i) * 0x9E3779B97F4A7C15ull >> 40;
       for (int k = 0; k < K; ++k) {
-        const Eigen::Vector3f d = -(f * local_dirs[size_t(k)]);
+        Eigen::Vector3f d;
+        if (seen.empty()) {
+          d = -(f * local_dirs[size_t(k)]);
+        } else {
+          const uint64_t m = seen.size();
+          const uint64_t step = m >= uint64_t(K) ? uint64_t(k) * m / uint64_t(K) : uint64_t(k);
+          d = seen[size_t((offset + step) % m)];
+        }
         for (int a = 0; a < 3; ++a) {
           pos[size_t(i * K + k) * 3 + size_t(a)] = surf[size_t(i)][a];
           dir[size_t(i * K + k) * 3 + size_t(a)] = d[a];

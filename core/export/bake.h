@@ -8,8 +8,9 @@
 //     bilinear filtering never reads another triangle's texels;
 //  4. texels: the surface point of each texel (barycentric, clamped to its triangle) is found
 //     again in the field by a short ray along the inward normal (the density-weighted mean
-//     point); there the field's colour is evaluated from `directions` view directions spread
-//     over the hemisphere that sees the surface, and the view model of the degree fitted to them
+//     point); there the field's colour is evaluated from `directions` view directions (from the
+//     training cameras that face it when given, else spread over the hemisphere that sees the
+//     surface), and the view model of the degree fitted to them
 //     by least squares (ridge-regularised so that directions no sample covers stay tame).
 #include <atomic>
 #include <functional>
@@ -61,6 +62,10 @@ struct BakeOptions {
   int directions = 12;           // view directions evaluated per texel (>= 1; >= 2x the unknowns for degree > 0)
   int normal_samples = 8;        // density samples of the short ray along the normal
   int64_t min_component_triangles = 64;
+  // World positions of the training cameras, when known: each texel's view directions are taken
+  // from those that face it (the view model is fitted where training constrained the field);
+  // texels no camera faces, or all texels without cameras, use the fixed hemisphere set.
+  std::vector<Eigen::Vector3f> cameras;
   // Called from the baking thread with (stage name, fraction of the whole bake done in [0, 1]).
   std::function<void(const std::string&, double)> progress;
   const std::atomic<bool>* cancel = nullptr;  // when set and true, bake() throws BakeCancelled

@@ -164,6 +164,23 @@ TEST(Bake, LinearDirectionalColourNeedsDegreeOne) {
   EXPECT_GT(e0, 0.1) << "degree 0 cannot follow the direction";
 }
 
+TEST(Bake, ViewDirectionsFromCamerasFitTheSameColour) {
+  auto colour = [](const Eigen::Vector3f& d) {
+    return Eigen::Vector3f(0.5f + 0.3f * d.x(), 0.5f - 0.2f * d.z(), 0.5f + 0.15f * d.y() - 0.1f * d.x());
+  };
+  BallSource src(colour);
+  BakeOptions o = small_options(1);
+  // 40 cameras on a sphere of radius 3 around the ball (a golden-angle spiral).
+  for (int i = 0; i < 40; ++i) {
+    const float z = 1 - 2 * (i + 0.5f) / 40, r = std::sqrt(1 - z * z), a = 2.39996f * float(i);
+    o.cameras.push_back(3 * Eigen::Vector3f(r * std::cos(a), r * std::sin(a), z));
+  }
+  BakeStats st;
+  const BakedScene s = bake(src, o, &st);
+  EXPECT_LT(st.fit_rmse, 2e-3);
+  EXPECT_LE(max_error(s, colour), 4.0 / 255);
+}
+
 TEST(Bake, QuadraticDirectionalColourNeedsDegreeTwo) {
   auto colour = [](const Eigen::Vector3f& d) {
     return Eigen::Vector3f(0.5f + 0.4f * d.x() * d.y(), 0.5f + 0.2f * (d.x() * d.x() - d.y() * d.y()), 0.5f);
