@@ -19,6 +19,7 @@ Action add_export_mesh_command(CLI::App& root);
 Action add_fit_image_command(CLI::App& root);
 Action add_study_command(CLI::App& root);
 Action add_make_scene_command(CLI::App& root);
+Action add_import_command(CLI::App& root);
 
 // The job a bare `pleno` runs: the viewer training the built-in scene, or its headless
 // equivalent when there is no display or no viewer.

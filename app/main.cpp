@@ -37,6 +37,7 @@ int main(int argc, char** argv) {
   add(add_fit_image_command);
   add(add_study_command);
   add(add_make_scene_command);
+  add(add_import_command);
 
   try {
     root.parse(argc, argv);
