@@ -10,6 +10,7 @@
 #include "core/data/builtin_scene.h"
 #include "core/data/dataset_blender.h"
 #include "core/data/dataset_colmap.h"
+#include "core/data/dataset_llff.h"
 #include "core/data/dataset_transforms.h"
 #include "core/util/error.h"
 #include "core/util/log.h"
@@ -23,7 +24,7 @@ constexpr const char* kAcceptedForms =
     "expected \"builtin:default[?size=S&views=N&test_views=M&supersample=K]\", a Blender / NeRF-synthetic "
     "folder containing transforms_train.json, an instant-ngp or nerfstudio transforms.json (or its folder), "
     "or a COLMAP folder (DIR/sparse/0 or DIR/sparse with cameras and images .bin or .txt, plus DIR/images; or "
-    "the sparse model folder itself)";
+    "the sparse model folder itself), or an LLFF folder (DIR/poses_bounds.npy plus DIR/images)";
 
 int parse_int(const std::string& spec, const std::string& key, const std::string& value) {
   int v = 0;
@@ -99,6 +100,7 @@ const Loader kLoaders[] = {
     {[](const std::string& s) { return is_blender_dataset(s); }, load_blender_dataset},
     {[](const std::string& s) { return is_transforms_dataset(s); }, load_transforms_dataset},
     {[](const std::string& s) { return is_colmap_dataset(s); }, load_colmap_dataset},
+    {[](const std::string& s) { return is_llff_dataset(s); }, load_llff_dataset},
 };
 
 template <class T>

@@ -12,6 +12,8 @@
 //       (core/data/dataset_transforms.h; the flavour is told apart by its keys).
 //   DIR with DIR/sparse/0 (or DIR/sparse) + DIR/images, or the sparse model folder itself
 //       a COLMAP text or binary model (core/data/dataset_colmap.h).
+//   DIR with DIR/poses_bounds.npy + DIR/images (images_4, images_8)
+//       an LLFF forward-facing capture (core/data/dataset_llff.h).
 // Tried in this order; anything else is an error that lists these forms.
 #include <cstdint>
 #include <string>
