@@ -498,13 +498,11 @@ TEST(ImportEndToEnd, DozenFoxPhotos) {
   }
   TempDir tmp(test_name());
   fs::create_directories(tmp.path / "photos");
-  // 12 consecutive photos (0010..0021): enough overlap for sequential matching.
-  std::vector<std::string> names;
-  for (int i = 10; i < 22; ++i) {
-    const std::string n = strprintf("%04d.jpg", i);
-    fs::copy_file(fox / "images" / n, tmp.path / "photos" / n);
-    names.push_back(n);
-  }
+  // The first 12 photos in name order (0001 .. 0021, neighbours along the capture): enough overlap
+  // for sequential matching.
+  const std::vector<std::string> names = list_photos((fox / "images").string());
+  ASSERT_GE(names.size(), 12u);
+  for (size_t i = 0; i < 12; ++i) fs::copy_file(fox / "images" / names[i], tmp.path / "photos" / names[i]);
   ImportOptions o;
   o.input = (tmp.path / "photos").string();
   o.out_dir = (tmp.path / "ds").string();
