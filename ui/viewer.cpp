@@ -211,7 +211,13 @@ void Viewer::frame() {
     if (m_script->finished()) m_quit = true;
   }
   for (const std::string& p : m_dropped) {
-    if (has_extension(p, ".pleno")) {
+    if (should_import(p)) {  // photos or a video: import them, then train (ui/import_runner.h)
+      m_import_panel.open = true;
+      m_import_panel.input = p;
+      m_import_panel.out_dir.clear();
+      if (!m_import.start(import_options_from_panel(m_import_panel)))
+        log_warn("an import is already running; dropped " + p + " ignored");
+    } else if (has_extension(p, ".pleno")) {
       m_train_panel.snapshot_path = relative_to_working_dir(p);
       m_session.load_snapshot(p, "");
     } else {
@@ -221,6 +227,15 @@ void Viewer::frame() {
     }
   }
   m_dropped.clear();
+  if (const auto imp = m_import.status(); imp->finished && imp->serial != m_import_seen) {
+    m_import_seen = imp->serial;
+    if (imp->error.empty() && !imp->cancelled) {
+      m_train_panel.dataset_path = relative_to_working_dir(imp->out_dir);
+      m_train_panel.options_loaded = false;
+      m_session.load_dataset(imp->out_dir);
+      m_session.set_training(true);
+    }
+  }
 
   ImGui_ImplOpenGL3_NewFrame();
   ImGui_ImplGlfw_NewFrame();
@@ -375,6 +390,7 @@ void Viewer::draw_panels(const Rect& left, const Rect& right, UiActions& act) {
     ImGui::Checkbox("large curves window [C]", &m_show_curves_window);
     ImGui::Checkbox("image fitting (2D exercise)", &m_fit_panel.open);
     ImGui::Checkbox("camera path and video [K]", &m_path_window);
+    ImGui::Checkbox("import photos or video", &m_import_panel.open);
   }
   ImGui::PopItemWidth();
   ImGui::End();
@@ -403,6 +419,18 @@ void Viewer::draw_panels(const Rect& left, const Rect& right, UiActions& act) {
       draw_path_editor_panel(m_path, info, pa);
       ImGui::PopItemWidth();
       apply_path_actions(*this, pa);
+    }
+    ImGui::End();
+  }
+  if (m_import_panel.open) {
+    ImGui::SetNextWindowPos(ImVec2(left.w + 20, 40), ImGuiCond_Appearing);
+    ImGui::SetNextWindowSize(ImVec2(460, 360), ImGuiCond_Appearing);
+    ImGui::SetNextWindowBgAlpha(0.92f);
+    if (ImGui::Begin("Import photos or video", &m_import_panel.open, ImGuiWindowFlags_NoSavedSettings)) {
+      ImportPanelActions ia;
+      draw_import_panel(m_import_panel, *m_import.status(), ia);
+      if (ia.start) m_import.start(import_options_from_panel(m_import_panel));
+      if (ia.cancel) m_import.cancel();
     }
     ImGui::End();
   }

@@ -23,6 +23,8 @@
 #include "ui/image_fit_panel.h"
 #include "ui/image_fit_runner.h"
 #include "ui/image_pass.h"
+#include "ui/import_panel.h"
+#include "ui/import_runner.h"
 #include "ui/overlay.h"
 #include "ui/panels.h"
 #include "ui/path_editor.h"
@@ -181,6 +183,9 @@ class Viewer : public ScriptHost, public PathEditorHost {
   PathEditorState m_path;
   bool m_path_window = false;
   RenderJobRunner m_render_job;
+  ImportRunner m_import;  // pleno import of a dropped folder or video
+  ImportPanelState m_import_panel;
+  uint64_t m_import_seen = 0;
   bool m_resume_training_after_render = false;
   uint64_t m_render_job_seen = 0;          // serial of the job whose end was handled
   std::unique_ptr<ImageFitRunner> m_fit;  // created when the window is first opened
