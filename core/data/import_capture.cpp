@@ -82,7 +82,7 @@ void check_registration(const std::string& model_dir, size_t registered, const s
   if (registered >= 3 && 2 * registered >= all.size()) return;
   std::string hint = "more overlap between neighbouring photos (every part of the scene in 3+ photos), less motion blur";
   if (used != ImportMatcher::kExhaustive) hint = "--matcher exhaustive, " + hint;
-  hint += ", or more images (--frames for a video)";
+  hint += ", more features (--sift-max-size 1600 --sift-max-features 4096), or more images (--frames for a video)";
   throw_error(model_dir, "",
               strprintf("COLMAP registered only %zu of %zu images (needs at least 3 and at least half); not registered: "
                         "%s. Try: %s",
@@ -396,7 +396,8 @@ ImportResult run_import(const ImportOptions& o) {
                    std::smatch m;
                    if (std::regex_search(l, m, reg)) {
                      const double k = std::stod(m[2]);
-                     sr.report(std::min(1.0, k / total), strprintf("%d/%d images registered", int(k), int(total)));
+                     // The last 10% is the final global bundle adjustment after the last registration.
+                     sr.report(std::min(0.9, 0.9 * k / total), strprintf("%d/%d images registered", int(k), int(total)));
                    }
                  });
       mapped = largest_model(mapper_dir, &n_reg);

@@ -57,9 +57,13 @@ struct ImportOptions {
   ImportMatcher matcher = ImportMatcher::kAuto;
   int downscale = 1;  // image copies shrunk by this integer factor
   // SIFT: the longer image side features are extracted at (COLMAP default 3200) and the feature
-  // cap (COLMAP default 8192). The defaults here come from the fox measurements in bench/RESULTS.md.
-  int sift_max_image_size = 1600;
-  int sift_max_features = 4096;
+  // cap (COLMAP default 8192; COLMAP keeps up to ~1.5x this with the extra orientations). The
+  // defaults come from the fox measurements in bench/RESULTS.md ("Import"): 800 px / 1024
+  // features registered all 50 photos at 0.095 degrees median rotation error for half the CPU time
+  // of 1024 px / 2048 features (0.033 degrees). Harder captures (little texture, wide baselines)
+  // may need more: the registration error says so.
+  int sift_max_image_size = 800;
+  int sift_max_features = 1024;
   int sequential_overlap = 10;  // sequential matcher: neighbours matched per image
   int threads = -1;             // COLMAP threads (-1: all cores)
   std::string colmap;           // program; "" = PLENO_COLMAP or `colmap` on PATH

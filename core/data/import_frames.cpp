@@ -275,8 +275,9 @@ std::vector<ImportedImage> import_video(const std::string& video, const std::str
   auto write_frame = [&](int64_t idx, const std::vector<uint8_t>& rgb, double score) {
     ImageU8 img(w, h, 3);
     std::copy(rgb.begin(), rgb.end(), img.data.begin());
-    const std::string name = strprintf("frame_%05lld.png", (long long)idx);
-    write_image_atomic((fs::path(out_images) / name).string(), box_downscale(img, downscale), false);
+    // JPEG (quality 95), not PNG: a 1080x1920 frame encodes several times faster and is a tenth the size.
+    const std::string name = strprintf("frame_%05lld.jpg", (long long)idx);
+    write_image_atomic((fs::path(out_images) / name).string(), box_downscale(img, downscale), true);
     out.push_back({name, strprintf("video frame %lld", (long long)idx), score});
   };
   auto window_end = [&](int64_t win) { return (win + 1) * count / windows; };

@@ -10,7 +10,7 @@
 // Video: ffprobe gives the frame count (nb_frames, or duration x frame rate); ffmpeg decodes the
 // frames once, as rgb24 through a pipe, and the frames are split into N windows of equal length
 // (N = min(frames, count)); in each window the frame with the highest sharpness is kept and written
-// as images/frame_NNNNN.png (its index in the video). Sharpness is the variance of the Laplacian
+// as images/frame_NNNNN.jpg (its index in the video; JPEG quality 95). Sharpness is the variance of the Laplacian
 // (4-neighbour kernel [0 1 0; 1 -4 1; 0 1 0]) over the interior of the luma image (BT.601
 // weights, 0..255), the usual blur measure: blur removes high frequencies, so the variance drops.
 #include <atomic>

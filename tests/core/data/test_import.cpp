@@ -477,11 +477,11 @@ TEST(ImportFrames, PhotosDownscaledAndVideoSharpestFrames) {
   }
   const auto frames = import_video(video, (tmp.path / "vid").string(), 3, 1, (tmp.path / "v.log").string());
   ASSERT_EQ(frames.size(), 3u);
-  EXPECT_EQ(frames[0].name, "frame_00001.png");
-  EXPECT_EQ(frames[1].name, "frame_00006.png");
-  EXPECT_EQ(frames[2].name, "frame_00010.png");
+  EXPECT_EQ(frames[0].name, "frame_00001.jpg");
+  EXPECT_EQ(frames[1].name, "frame_00006.jpg");
+  EXPECT_EQ(frames[2].name, "frame_00010.jpg");
   EXPECT_GT(frames[0].sharpness, 0);
-  EXPECT_TRUE(fs::exists(tmp.path / "vid" / "frame_00006.png"));
+  EXPECT_TRUE(fs::exists(tmp.path / "vid" / "frame_00006.jpg"));
 }
 
 // ---- end to end (COLMAP on a dozen fox photos) ----
