@@ -38,6 +38,7 @@ int main(int argc, char** argv) {
   add(add_study_command);
   add(add_make_scene_command);
   add(add_bake_command);
+  add(add_import_command);
 
   try {
     root.parse(argc, argv);
