@@ -7,6 +7,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <map>
+#include <functional>
 #include <set>
 
 #include "core/data/process_runner.h"
@@ -285,56 +286,58 @@ std::vector<ImportedImage> import_video(const std::string& video, const std::str
   ProcessOptions vo;
   vo.log_path = log_path;
   vo.cancel = progress.cancel;
-  const ProcessResult r = run_process_reading_stdout(
-      {ffmpeg, "-hide_banner", "-nostdin", "-loglevel", "error", "-i", video, "-map", "0:v:0", "-vsync", "0", "-f",
-       "rawvideo", "-pix_fmt", "rgb24", "pipe:1"},
-      [&](const uint8_t* data, size_t n) {
-        while (n > 0) {
-          const size_t take = std::min(n, frame_bytes - filled);
-          std::copy(data, data + take, cur.begin() + long(filled));
-          filled += take;
-          data += take;
-          n -= take;
-          if (filled < frame_bytes) break;
-          filled = 0;
-          const double score = laplacian_variance_rgb24(cur.data(), w, h);
-          scores.push_back(score);
-          if (count > 0) {
-            if (index >= count) {  // more frames than announced: they join the last window
-              if (score > best_score) {
-                best_score = score;
-                best_index = index;
-                best = cur;
-              }
-            } else {
-              if (score > best_score) {
-                best_score = score;
-                best_index = index;
-                best = cur;
-              }
-              if (index + 1 == window_end(window) && window + 1 < windows) {
-                try {
-                  write_frame(best_index, best, best_score);
-                } catch (const std::exception& e) {
-                  error = e.what();
-                  return false;
-                }
-                ++window;
-                best_score = -1;
-                best_index = -1;
-              }
-            }
-            report(progress, std::min(1.0, double(index + 1) / double(count)),
-                   strprintf("frame %lld/%lld decoded, %zu kept", (long long)index + 1, (long long)count,
-                             out.size()));
-          } else {
-            report(progress, -1.0, strprintf("frame %lld decoded", (long long)index + 1));
+  // Decodes the video as raw RGB frames into `cur`, calling on_frame() for each whole frame
+  // (false stops the decode); `index` counts the frames.
+  auto decode = [&](const std::function<bool()>& on_frame) {
+    filled = 0;
+    index = 0;
+    return run_process_reading_stdout(
+        {ffmpeg, "-hide_banner", "-nostdin", "-loglevel", "error", "-i", video, "-map", "0:v:0", "-vsync", "0", "-f",
+         "rawvideo", "-pix_fmt", "rgb24", "pipe:1"},
+        [&](const uint8_t* data, size_t n) {
+          while (n > 0) {
+            const size_t take = std::min(n, frame_bytes - filled);
+            std::copy(data, data + take, cur.begin() + long(filled));
+            filled += take;
+            data += take;
+            n -= take;
+            if (filled < frame_bytes) break;
+            filled = 0;
+            if (!on_frame()) return false;
+            ++index;
           }
-          ++index;
+          return true;
+        },
+        vo);
+  };
+  const ProcessResult r = decode([&] {
+    const double score = laplacian_variance_rgb24(cur.data(), w, h);
+    scores.push_back(score);
+    if (count > 0) {
+      // Frames past the announced count join the last window.
+      if (score > best_score) {
+        best_score = score;
+        best_index = index;
+        best = cur;
+      }
+      if (index < count && index + 1 == window_end(window) && window + 1 < windows) {
+        try {
+          write_frame(best_index, best, best_score);
+        } catch (const std::exception& e) {
+          error = e.what();
+          return false;
         }
-        return true;
-      },
-      vo);
+        ++window;
+        best_score = -1;
+        best_index = -1;
+      }
+      report(progress, std::min(1.0, double(index + 1) / double(count)),
+             strprintf("frame %lld/%lld decoded, %zu kept", (long long)index + 1, (long long)count, out.size()));
+    } else {
+      report(progress, -1.0, strprintf("frame %lld decoded", (long long)index + 1));
+    }
+    return true;
+  });
   if (!error.empty()) throw Error(error);
   if (r.cancelled) throw_error(video, "", "import cancelled");
   if (!r.ok()) throw_error(video, "", "ffmpeg cannot decode it (" + r.how + "): " + r.tail.substr(0, 600));
@@ -346,33 +349,17 @@ std::vector<ImportedImage> import_video(const std::string& video, const std::str
   // Unknown count: now known; pick per window and decode again, keeping only the picks.
   const std::vector<int64_t> picks = sharpest_per_window(scores, frames);
   std::set<int64_t> want(picks.begin(), picks.end());
-  index = 0;
-  filled = 0;
-  const ProcessResult r2 = run_process_reading_stdout(
-      {ffmpeg, "-hide_banner", "-nostdin", "-loglevel", "error", "-i", video, "-map", "0:v:0", "-vsync", "0", "-f",
-       "rawvideo", "-pix_fmt", "rgb24", "pipe:1"},
-      [&](const uint8_t* data, size_t n) {
-        while (n > 0) {
-          const size_t take = std::min(n, frame_bytes - filled);
-          std::copy(data, data + take, cur.begin() + long(filled));
-          filled += take;
-          data += take;
-          n -= take;
-          if (filled < frame_bytes) break;
-          filled = 0;
-          if (want.count(index)) {
-            try {
-              write_frame(index, cur, scores[size_t(index)]);
-            } catch (const std::exception& e) {
-              error = e.what();
-              return false;
-            }
-          }
-          ++index;
-        }
-        return true;
-      },
-      vo);
+  const ProcessResult r2 = decode([&] {
+    if (want.count(index)) {
+      try {
+        write_frame(index, cur, scores[size_t(index)]);
+      } catch (const std::exception& e) {
+        error = e.what();
+        return false;
+      }
+    }
+    return true;
+  });
   if (!error.empty()) throw Error(error);
   if (!r2.ok()) throw_error(video, "", "ffmpeg cannot decode it (" + r2.how + "): " + r2.tail.substr(0, 600));
   return out;

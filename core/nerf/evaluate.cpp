@@ -6,6 +6,7 @@
 
 #include "core/image/image_io.h"
 #include "core/image/metrics.h"
+#include "core/util/file_util.h"
 
 namespace pleno {
 
@@ -22,29 +23,42 @@ ImageF ground_truth_rgb(const View& view, const Eigen::Vector3f& bg) {
 
 EvalResult evaluate(const NerfModel& model, const Dataset& data, const std::vector<View>& views,
                     const EvalOptions& opts) {
-  EvalResult result;
   RenderOptions ro;
   ro.background = data.background;
+  return evaluate_views(data, views, opts, [&](const View& v) {
+    RenderedImage r = model.render(v.intrinsics, v.c2w, ro);
+    EvalRender out;
+    for (float k : r.samples) out.samples += k;
+    out.rays = double(r.samples.size());
+    out.rgb = std::move(r.rgb);
+    return out;
+  });
+}
+
+EvalResult evaluate_views(const Dataset& data, const std::vector<View>& views, const EvalOptions& opts,
+                          const std::function<EvalRender(const View&)>& render) {
+  EvalResult result;
   const size_t n = opts.max_views > 0 ? std::min(views.size(), size_t(opts.max_views)) : views.size();
   double samples = 0, rays = 0;
   const auto t_start = std::chrono::steady_clock::now();
   for (size_t i = 0; i < n; ++i) {
     const View& v = views[i];
     const auto t0 = std::chrono::steady_clock::now();
-    RenderedImage r = model.render(v.intrinsics, v.c2w, ro);
+    const EvalRender r = render(v);
     const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    ImageF gt = ground_truth_rgb(v, data.background);
+    const ImageF gt = ground_truth_rgb(v, data.background);
     ViewScore s;
     s.name = v.name;
     s.psnr = std::min(100.0, image_psnr(r.rgb, gt));
     s.ssim = image_ssim(r.rgb, gt);
     s.render_seconds = secs;
-    for (float k : r.samples) samples += k;
-    rays += double(r.samples.size());
+    samples += r.samples;
+    rays += r.rays;
     result.views.push_back(s);
     if (!opts.image_dir.empty()) {
       std::string stem = v.name;
       std::replace(stem.begin(), stem.end(), '/', '_');
+      ensure_parent_dir(opts.image_dir + "/" + stem + ".png");
       write_image(opts.image_dir + "/" + stem + ".png", r.rgb);
       ImageF err(gt.width, gt.height, 3);
       for (size_t k = 0; k < err.data.size(); ++k) err.data[k] = std::min(1.0f, 4.0f * std::abs(r.rgb.data[k] - gt.data[k]));

@@ -36,4 +36,16 @@ struct EvalOptions {
 EvalResult evaluate(const NerfModel& model, const Dataset& data, const std::vector<View>& views,
                     const EvalOptions& opts = {});
 
+// What a renderer gives evaluate_views for one view: the image on the dataset's background and,
+// when it knows them, the field evaluations it spent and the rays they were spent on.
+struct EvalRender {
+  ImageF rgb;
+  double samples = 0, rays = 0;
+};
+// evaluate()'s loop over any renderer (the field's, or the baked scene's GL path in ui/): times
+// each render, scores it against the ground truth, writes the images and reports progress as
+// EvalOptions says, and averages. render(view) may throw pleno::Error.
+EvalResult evaluate_views(const Dataset& data, const std::vector<View>& views, const EvalOptions& opts,
+                          const std::function<EvalRender(const View&)>& render);
+
 }  // namespace pleno
