@@ -188,31 +188,36 @@ TrainingRays sample_training_rays(const Dataset& data, const TrainerOptions& opt
       n,
       [&](int64_t b, int64_t e, int) {
         for (int64_t r = b; r < e; ++r) {
-          std::mt19937_64 rng(mix_seeds(step_seed, uint64_t(r)));
-          std::uniform_real_distribution<float> u(0.0f, 1.0f);
-          int vi = int(rng() % data.train.size());
+          // splitmix64 rather than a per-ray std::mt19937_64: seeding a Mersenne twister fills
+          // 312 words, which cost 4% of a training run for the dozen numbers a ray draws.
+          SplitMix64 rng{mix_seeds(step_seed, uint64_t(r))};
+          auto u = [&rng] { return float(rng.next() >> 40) * 0x1.0p-24f; };  // [0, 1)
+          int vi = int(rng.next() % data.train.size());
           const View* view = &data.train[size_t(vi)];
-          int x = int(rng() % uint64_t(view->width())), y = int(rng() % uint64_t(view->height()));
-          if (by_error && u(rng) >= options.error_map_uniform) {
-            const int64_t c = error_map.pick(double(rng() >> 11) * (1.0 / 9007199254740992.0));
+          int x = int(rng.next() % uint64_t(view->width())), y = int(rng.next() % uint64_t(view->height()));
+          if (by_error && u() >= options.error_map_uniform) {
+            const int64_t c = error_map.pick(double(rng.next() >> 11) * (1.0 / 9007199254740992.0));
             vi = error_map.view_of(c);
             view = &data.train[size_t(vi)];
             int x0, x1, y0, y1;
             error_map.pixels(c, view->width(), view->height(), &x0, &x1, &y0, &y1);
-            x = x0 + int(rng() % uint64_t(x1 - x0));
-            y = y0 + int(rng() % uint64_t(y1 - y0));
+            x = x0 + int(rng.next() % uint64_t(x1 - x0));
+            y = y0 + int(rng.next() % uint64_t(y1 - y0));
           }
           const View& v = *view;
           if (by_error) t.cell[size_t(r)] = error_map.cell_of(vi, x, y, v.width(), v.height());
-          const Ray ray = pixel_ray(v.intrinsics, v.c2w, x + u(rng), y + u(rng));
+          // (Draws in statement order: the order of a call's arguments is unspecified.)
+          const float jx = u(), jy = u();
+          const Ray ray = pixel_ray(v.intrinsics, v.c2w, x + jx, y + jy);
           t.origins[r] = ray.origin;
           t.dirs[r] = ray.direction;
           Eigen::Vector3f bg = data.background;
-          if (options.random_background && v.channels() == 4) bg = Eigen::Vector3f(u(rng), u(rng), u(rng));
+          if (options.random_background && v.channels() == 4)
+            for (int c = 0; c < 3; ++c) bg[c] = u();
           const float alpha = v.channels() == 4 ? v.value(x, y, 3) : 1.0f;
           for (int c = 0; c < 3; ++c) t.target[r][c] = v.value(x, y, c) * alpha + bg[c] * (1.0f - alpha);
           t.background[r] = bg;
-          t.jitter[r] = u(rng);
+          t.jitter[r] = u();
         }
       },
       64);

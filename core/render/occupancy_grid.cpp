@@ -30,15 +30,47 @@ void OccupancyGrid::fill(bool occupied) {
 void OccupancyGrid::rebuild_blocks() {
   if (!blocks_align()) return;
   const int r = m_res / kBlock;
-  m_blocks.assign(size_t(cell_count() / (kBlock * kBlock * kBlock)), 0);
+  const size_t per = size_t(r) * r * r;
+  // Seeds: blocks with an occupied cell, and the blocks of a cascade hidden under the next one
+  // (never jumped into from outside: the finer cascade's cells are looked up there).
+  std::vector<uint8_t> seed(per * size_t(m_cascades), 0);
   for (int c = 0; c < m_cascades; ++c)
     for (int z = 0; z < m_res; ++z)
       for (int y = 0; y < m_res; ++y)
         for (int x = 0; x < m_res; ++x)
-          if (occupied_cell(x, y, z, c))
-            m_blocks[size_t(((int64_t(c) * r + z / kBlock) * r + y / kBlock) * r + x / kBlock)] = 1;
+          if (occupied_cell(x, y, z, c) || hidden(x, y, z, c))
+            seed[size_t(((int64_t(c) * r + z / kBlock) * r + y / kBlock) * r + x / kBlock)] = 1;
+  // Chessboard distance (in blocks) of each empty block to the nearest occupied one, by the
+  // two-pass chamfer transform with unit weights over the 26 neighbours (exact for the L-inf
+  // metric); 255 caps it, and a grid without occupied blocks keeps 255 everywhere.
+  m_block_dist.assign(seed.size(), 0);
+  for (int c = 0; c < m_cascades; ++c) {
+    uint8_t* dist = m_block_dist.data() + size_t(c) * per;
+    const uint8_t* occ = seed.data() + size_t(c) * per;
+    for (size_t i = 0; i < per; ++i) dist[i] = occ[i] ? 0 : 255;
+    auto at = [&](int x, int y, int z) -> uint8_t& { return dist[(size_t(z) * r + y) * r + x]; };
+    for (int pass = 0; pass < 2; ++pass) {
+      const int s = pass == 0 ? 1 : -1;  // forward raster order, then backward
+      for (int zi = 0; zi < r; ++zi)
+        for (int yi = 0; yi < r; ++yi)
+          for (int xi = 0; xi < r; ++xi) {
+            const int x = pass == 0 ? xi : r - 1 - xi, y = pass == 0 ? yi : r - 1 - yi, z = pass == 0 ? zi : r - 1 - zi;
+            uint8_t& v = at(x, y, z);
+            if (v == 0) continue;
+            // The 13 neighbours that precede (x, y, z) in this pass's raster order.
+            for (int dz = -1; dz <= 0; ++dz)
+              for (int dy = -1; dy <= 1; ++dy)
+                for (int dx = -1; dx <= 1; ++dx) {
+                  if (dz == 0 && (dy > 0 || (dy == 0 && dx >= 0))) continue;
+                  const int nx = x + s * dx, ny = y + s * dy, nz = z + s * dz;
+                  if (nx < 0 || ny < 0 || nz < 0 || nx >= r || ny >= r || nz >= r) continue;
+                  const uint8_t n = at(nx, ny, nz);
+                  if (n != 255 && n + 1 < v) v = uint8_t(n + 1);
+                }
+          }
+    }
+  }
 }
-
 void OccupancyGrid::set_state(std::vector<float> values, int updates) {
   if (int64_t(values.size()) != cell_count())
     throw Error(error_text("", "occupancy", "holds " + std::to_string(values.size()) + " values; expected " +
@@ -220,6 +252,7 @@ int OccupancyGrid::march(const float o[3], const float d[3], float t0, float t1,
                          int max_samples, float* t_out, float cone) const {
   int count = 0;
   if (!(t1 > t0) || !(dt > 0)) return 0;
+  if (m_cascades == 1 && cone <= 0.0f) return march_single(o, d, t0, t1, dt, jitter, max_samples, t_out);
   // Step at t: fixed, or cone stepping outside the innermost cascade.
   auto step_at = [&](float t) {
     if (cone <= 0.0f) return dt;
@@ -249,15 +282,18 @@ int OccupancyGrid::march(const float o[3], const float d[3], float t0, float t1,
       t += h;
       continue;
     }
-    // Where the ray leaves this cell, or its whole block when the block is empty (faces of
-    // cascade k's cells in box units; blocks are either hidden or not as a whole).
-    const int span = occupied_block(c[0], c[1], c[2], k) ? 1 : kBlock;
+    // Where the ray leaves this cell, or when its block is empty the cube of blocks around it
+    // that block_distance() says is empty (faces of cascade k's cells in box units; the cube
+    // never reaches into the part of cascade k hidden under cascade k + 1).
+    const int dist = block_distance(c[0], c[1], c[2], k);
     const float cells = float(m_res) * float(1 << k), lo = 0.5f - 0.5f / float(1 << k);
     float t_exit = std::numeric_limits<float>::infinity();
     for (int a = 0; a < 3; ++a) {
-      const int first = c[a] / span * span;  // the lowest cell of the span along this axis
+      // The lowest cell of the span along this axis, and the one past it.
+      const int first = dist > 0 ? std::max(0, (c[a] / kBlock - (dist - 1)) * kBlock) : c[a];
+      const int past = dist > 0 ? std::min(m_res, (c[a] / kBlock + dist) * kBlock) : c[a] + 1;
       if (d[a] > 0)
-        t_exit = std::min(t_exit, tm + (lo + float(first + span) / cells - p[a]) / d[a]);
+        t_exit = std::min(t_exit, tm + (lo + float(past) / cells - p[a]) / d[a]);
       else if (d[a] < 0)
         t_exit = std::min(t_exit, tm + (lo + float(first) / cells - p[a]) / d[a]);
     }
@@ -268,6 +304,101 @@ int OccupancyGrid::march(const float o[3], const float d[3], float t0, float t1,
       t += std::max(1.0f, steps) * dt;
     } else {
       t = std::max(t_exit, t + 1e-3f * h);
+    }
+  }
+  return count;
+}
+
+// One cascade, a fixed step: a 3D-DDA walk over the cells the ray crosses (Amanatides and Woo
+// 1987), so an empty cell costs a bit test and a comparison, where march()'s general loop pays
+// three divisions and a rounding per empty cell (measured: most of a training step's march time,
+// bench/bench_march). Sample k of the lattice, [base + k dt, base + (k + 1) dt] with base = t0 +
+// jitter dt, is emitted when its midpoint lies in an occupied cell, as in march(); the cube of
+// empty blocks block_distance() finds around the ray is left in one jump, re-entering the walk
+// at the next midpoint past it.
+int OccupancyGrid::march_single(const float o[3], const float d[3], float t0, float t1, float dt, float jitter,
+                                int max_samples, float* t_out) const {
+  const float res = float(m_res), inv_res = 1.0f / res, inv_dt = 1.0f / dt;
+  const float base = t0 + jitter * dt;
+  float inv_d[3];
+  int step[3];
+  for (int a = 0; a < 3; ++a) {
+    step[a] = d[a] > 0 ? 1 : (d[a] < 0 ? -1 : 0);
+    inv_d[a] = step[a] != 0 ? 1.0f / d[a] : 0.0f;
+  }
+  // Where the ray leaves the cube of blocks within `reach` blocks of cell c's block.
+  auto exit_cube = [&](const int c[3], int reach) {
+    float t = std::numeric_limits<float>::infinity();
+    for (int a = 0; a < 3; ++a) {
+      if (step[a] == 0) continue;
+      const int b = c[a] / kBlock + (step[a] > 0 ? reach + 1 : -reach);
+      const float face = float(std::clamp(b * kBlock, 0, m_res)) * inv_res;
+      t = std::min(t, (face - o[a]) * inv_d[a]);
+    }
+    return t;
+  };
+  // Sample k from the anchor is [anchor + k dt, anchor + (k + 1) dt]. The anchor moves to the
+  // end of each emitted sample and the walk re-enters from there, so a march resumed at that end
+  // (the training march's next round: t0 = the end, jitter 0) repeats this one exactly.
+  float anchor = t0 + jitter * dt;
+  int64_t k = 0;           // the next lattice sample after the anchor
+  int64_t last_jump = -1;  // the sample the last block jump resumed at
+  bool entering = false;   // k is the first sample of an occupied cell the walk reached
+  int count = 0;
+  while (count < max_samples) {
+    // (Re-)enter the walk at sample k's midpoint.
+    const float tk = anchor + float(k) * dt;
+    if (!(tk < t1)) break;
+    const float tm = tk + 0.5f * dt;
+    int c[3];
+    float t_next[3];  // where the walk crosses the next face along each axis
+    for (int a = 0; a < 3; ++a) {
+      c[a] = std::clamp(int((o[a] + tm * d[a]) * res), 0, m_res - 1);
+      t_next[a] = step[a] == 0 ? std::numeric_limits<float>::infinity()
+                               : (float(step[a] > 0 ? c[a] + 1 : c[a]) * inv_res - o[a]) * inv_d[a];
+    }
+    // (A sample the walk placed in an occupied cell belongs to it even when rounding puts its
+    // midpoint a hair before the cell's face.)
+    if (entering || occupied_cell(c[0], c[1], c[2])) {
+      entering = false;
+      t_out[2 * count] = tk;
+      t_out[2 * count + 1] = std::min(tk + dt, t1);
+      ++count;
+      anchor = tk + dt;
+      k = 0;
+      last_jump = -1;
+      continue;
+    }
+    for (;;) {
+      const int axis = t_next[0] < t_next[1] ? (t_next[0] < t_next[2] ? 0 : 2) : (t_next[1] < t_next[2] ? 1 : 2);
+      const float t_exit = t_next[axis];
+      if (const int dist = block_distance(c[0], c[1], c[2], 0); dist > 0) {
+        // Every block less than `dist` blocks away (chessboard) is empty: leave that cube of
+        // blocks whole and resume at the first midpoint past its exit.
+        const float tb = exit_cube(c, dist - 1);
+        if (!(tb < t1)) return count;
+        // Each jump moves strictly forward, even when rounding re-enters the same block.
+        last_jump = std::max(last_jump + 1, int64_t(std::ceil((tb - anchor) * inv_dt - 0.5f)));
+        k = std::max(k, last_jump);
+        break;
+      }
+      // The next cell along the ray; an occupied one is entered at the first sample whose
+      // midpoint lies in it (at or after its entry t_exit), never one already passed.
+      c[axis] += step[axis];
+      if (c[axis] < 0 || c[axis] >= m_res || !(t_exit < t1)) return count;
+      t_next[axis] = (float(step[axis] > 0 ? c[axis] + 1 : c[axis]) * inv_res - o[axis]) * inv_d[axis];
+      if (occupied_cell(c[0], c[1], c[2])) {
+        int64_t first = int64_t(std::ceil((t_exit - anchor) * inv_dt - 0.5f));
+        while (first > k && anchor + (float(first) - 0.5f) * dt >= t_exit) --first;
+        while (anchor + (float(first) + 0.5f) * dt < t_exit) ++first;
+        first = std::max(k, first);
+        // A cell the ray only grazes may hold no midpoint: then walk on.
+        if (anchor + (float(first) + 0.5f) * dt < std::min({t_next[0], t_next[1], t_next[2]})) {
+          k = first;
+          entering = true;
+          break;
+        }
+      }
     }
   }
   return count;

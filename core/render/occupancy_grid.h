@@ -91,6 +91,9 @@ class OccupancyGrid {
   }
   // Whether a cell of cascade c lies under cascade c + 1 (never looked up).
   bool hidden(int x, int y, int z, int c) const;
+  // march() for one cascade and a fixed step.
+  int march_single(const float o[3], const float d[3], float t0, float t1, float dt, float jitter, int max_samples,
+                   float* t_out) const;
   bool hidden(int64_t i) const {
     int c, x, y, z;
     coords(i, &c, &x, &y, &z);
@@ -99,14 +102,16 @@ class OccupancyGrid {
   void cell_of(float x, float y, float z, int c, int* cell) const;
   void rebuild_bits();
   void rebuild_blocks();
-  // Whether any cell of the kBlock^3 block holding cell (x, y, z) of cascade c is occupied (true
-  // when blocks do not tile the grid): marching jumps over empty blocks whole.
-  bool occupied_block(int x, int y, int z, int c) const {
-    if (m_blocks.empty()) return true;
+  // Chessboard distance in blocks of kBlock^3 cells from the block holding cell (x, y, z) of
+  // cascade c to the nearest block that has an occupied cell or lies under cascade c + 1 (0:
+  // this block is one; at most 255): every block nearer than that is empty, so a ray may leave
+  // their cube in one jump. 0 when blocks do not tile the grid (no jumps).
+  int block_distance(int x, int y, int z, int c) const {
+    if (m_block_dist.empty()) return 0;
     const int r = m_res / kBlock;
-    return m_blocks[size_t(((int64_t(c) * r + z / kBlock) * r + y / kBlock) * r + x / kBlock)] != 0;
+    return m_block_dist[size_t(((int64_t(c) * r + z / kBlock) * r + y / kBlock) * r + x / kBlock)];
   }
-  static constexpr int kBlock = 8;
+  static constexpr int kBlock = 4;
   // Blocks tile each cascade and never straddle the part hidden under the next cascade.
   bool blocks_align() const { return m_res % kBlock == 0 && (m_cascades == 1 || (m_res / 4) % kBlock == 0); }
 
@@ -115,7 +120,7 @@ class OccupancyGrid {
   std::vector<float> m_values;  // kUnknown or >= 0
   std::vector<float> m_seen;    // accumulate()d candidates since the last update, or empty
   std::vector<uint64_t> m_bits;
-  std::vector<uint8_t> m_blocks;  // [cascades][(res / kBlock)^3]: any cell of the block occupied
+  std::vector<uint8_t> m_block_dist;  // [cascades][(res / kBlock)^3]: block_distance()
   float m_threshold = kMaxThreshold;
   int m_updates = 0;
 };
