@@ -164,14 +164,30 @@ void balls(const float* p, int64_t n, float* sigma) {
   }
 }
 
-// The fixed-step march (empty cells and empty 8^3 blocks jumped over) emits exactly the lattice
+// Three specks about a cell wide, far apart: the march crosses long stretches of empty blocks
+// in a few jumps (OccupancyGrid::block_distance), and a jump too far would miss a speck.
+void specks(const float* p, int64_t n, float* sigma) {
+  const float c[3][3] = {{0.21f, 0.33f, 0.4f}, {0.7f, 0.52f, 0.61f}, {0.45f, 0.8f, 0.18f}};
+  for (int64_t i = 0; i < n; ++i) {
+    sigma[i] = 0;
+    for (const auto& b : c) {
+      const float dx = p[3 * i] - b[0], dy = p[3 * i + 1] - b[1], dz = p[3 * i + 2] - b[2];
+      if (dx * dx + dy * dy + dz * dz < 0.0003f) sigma[i] = 100.0f;
+    }
+  }
+}
+
+// The fixed-step march (empty cells and cubes of empty blocks jumped over) emits exactly the lattice
 // points t0 + (jitter + k) dt whose segment midpoint lies in an occupied cell, as walking the
 // lattice one step at a time finds them.
 TEST(OccupancyGrid, MarchEqualsAStepByStepWalkOfTheLattice) {
-  for (int cascades : {1, 2}) {
+  const float speck_centres[3][3] = {{0.21f, 0.33f, 0.4f}, {0.7f, 0.52f, 0.61f}, {0.45f, 0.8f, 0.18f}};
+  for (int cascades : {1, 2})
+    for (const bool sparse : {false, true}) {
     SCOPED_TRACE(cascades);
+    SCOPED_TRACE(sparse ? "specks" : "balls");
     OccupancyGrid g(cascades == 1 ? 64 : 32, cascades);
-    g.update(balls, 0.01f, 3);
+    g.update(sparse ? DensityFn(specks) : DensityFn(balls), 0.01f, 3);
     ASSERT_LT(g.occupied_fraction(), 0.05);
     std::mt19937 rng(11);
     std::uniform_real_distribution<float> u(0.0f, 1.0f);
@@ -184,6 +200,11 @@ TEST(OccupancyGrid, MarchEqualsAStepByStepWalkOfTheLattice) {
       const bool axis = ray % 3 == 0;
       const float o[3] = {axis ? 0.0f : u(rng), u(rng), u(rng)};
       float d[3] = {axis ? 1.0f : u(rng) - 0.5f, axis ? 0.0f : u(rng) - 0.5f, axis ? 0.0f : u(rng) - 0.5f};
+      if (sparse && !axis) {
+        // Aimed at a speck (within about its radius), so the rays find something.
+        const float* c = speck_centres[ray % 3];
+        for (int a = 0; a < 3; ++a) d[a] = c[a] + 0.03f * (u(rng) - 0.5f) - o[a];
+      }
       const float len = std::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
       for (float& v : d) v /= len;
       float t1 = 1e9f;
@@ -205,7 +226,7 @@ TEST(OccupancyGrid, MarchEqualsAStepByStepWalkOfTheLattice) {
       for (int i = 0; same && i < n; ++i) same = std::fabs(t[2 * i] - ref[size_t(i)]) < 1e-4f;
       mismatched_rays += !same;
     }
-    EXPECT_GT(total, 3000) << "the rays should cross the balls";
+    EXPECT_GT(total, sparse ? 1000 : 3000) << "the rays should cross the balls";
     // Rounding can move a midpoint within ~1e-6 of a cell face to the other cell (the march
     // adds whole steps, the walk multiplies): allow that for a ray in a thousand.
     EXPECT_LE(mismatched_rays, 3);
