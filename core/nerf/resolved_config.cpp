@@ -169,15 +169,16 @@ ResolvedConfig resolve_training_config(const Trainer& trainer) {
   const bool budget = o.budget_steps > 0 || o.budget_seconds > 0;
   j["schedule"] = {{"budget_steps", o.budget_steps}, {"budget_seconds", o.budget_seconds},
                    {"warmup_steps", o.lr_warmup_steps}, {"decay_start", tidy(o.lr_decay_start)},
-                   {"final_factor", tidy(o.lr_final_factor)}};
+                   {"final_factor", tidy(o.lr_final_factor)}, {"decay_min_step", o.lr_decay_min_step}};
   std::string budget_text = o.budget_steps > 0 ? strprintf("%lld steps", static_cast<long long>(o.budget_steps)) : "";
   if (o.budget_seconds > 0)
     budget_text += (budget_text.empty() ? "" : " or ") + strprintf("%g s of training", o.budget_seconds);
   const std::string warm = o.lr_warmup_steps > 0 ? strprintf("linear warm-up from 1%% over %d steps, ", o.lr_warmup_steps)
                                                   : std::string("no warm-up, ");
-  line(budget && o.lr_final_factor != 1.0f ? strprintf("learning rate: %sconstant until %.0f%% of the budget (%s), then exponential decay to "
-                          "x%g at its end",
-                          warm.c_str(), 100.0 * o.lr_decay_start, budget_text.c_str(), o.lr_final_factor)
+  line(budget && o.lr_final_factor != 1.0f ? strprintf("learning rate: %sconstant until %.0f%% of the budget (%s) and step %lld "
+                          "(shorter runs never decay), then exponential decay to x%g at its end",
+                          warm.c_str(), 100.0 * o.lr_decay_start, budget_text.c_str(),
+                          static_cast<long long>(o.lr_decay_min_step), o.lr_final_factor)
               : strprintf("learning rate: %sthen constant (%s)", warm.c_str(),
                           budget ? "lr_final_factor 1: no decay" : "no budget, so no decay"));
   return r;

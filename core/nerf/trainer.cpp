@@ -44,6 +44,7 @@ nlohmann::json TrainerOptions::to_json() const {
           {"lr_warmup_steps", lr_warmup_steps},
           {"lr_decay_start", lr_decay_start},
           {"lr_final_factor", lr_final_factor},
+          {"lr_decay_min_step", lr_decay_min_step},
           {"random_background", random_background},
           {"error_map_resolution", error_map_resolution},
           {"error_map_uniform", error_map_uniform},
@@ -89,6 +90,7 @@ TrainerOptions TrainerOptions::from_json(const nlohmann::json& j) {
   o.lr_warmup_steps = j.value("lr_warmup_steps", o.lr_warmup_steps);
   o.lr_decay_start = j.value("lr_decay_start", o.lr_decay_start);
   o.lr_final_factor = j.value("lr_final_factor", o.lr_final_factor);
+  o.lr_decay_min_step = j.value("lr_decay_min_step", o.lr_decay_min_step);
   o.random_background = j.value("random_background", o.random_background);
   o.error_map_resolution = j.value("error_map_resolution", o.error_map_resolution);
   o.error_map_uniform = j.value("error_map_uniform", o.error_map_uniform);
@@ -102,7 +104,7 @@ double TrainerOptions::lr_factor(int64_t step, double progress) const {
   double f = 1.0;
   if (lr_warmup_steps > 0 && step < lr_warmup_steps) f = 0.01 + 0.99 * double(step) / double(lr_warmup_steps);
   const double start = std::clamp(double(lr_decay_start), 0.0, 1.0);
-  if (progress > start && start < 1.0) {
+  if (progress > start && start < 1.0 && step >= lr_decay_min_step) {
     const double x = std::min(1.0, (progress - start) / (1.0 - start));
     f *= std::pow(double(lr_final_factor), x);
   }

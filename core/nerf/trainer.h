@@ -73,12 +73,15 @@ struct TrainerOptions {
   // rate warms up and then stays constant.
   int64_t budget_steps = 0;
   double budget_seconds = 0;
-  // Measured on lego_half, a decay to x0.03 over the second half of the budget costs 0.7 dB at
-  // 60 s and gains nothing at 500 steps (the field is far from converged in minutes on a CPU),
-  // so the default keeps the rate constant; the mechanism stays for long runs.
+  // The decay pays only once the field is near what the constant rate can reach: on lego_half
+  // (bench/RESULTS.md) x0.1 over the second half of a 2,000-step budget gains +0.54 and +0.70 dB
+  // (two seeds), over the second half of 1,000 steps it loses 0.47 dB and of 500 steps 0.06. So
+  // the rate decays over the second half of the budget, but never before step
+  // lr_decay_min_step: short runs (a 60-s budget is ~500 steps) keep the constant rate.
   int lr_warmup_steps = 0;         // linear from 1% of lr over these steps
   float lr_decay_start = 0.5f;     // fraction of the budget where the decay starts
-  float lr_final_factor = 1.0f;    // lr multiplier at the end of the budget (exponential from lr_decay_start)
+  float lr_final_factor = 0.1f;    // lr multiplier at the end of the budget (exponential from lr_decay_start)
+  int64_t lr_decay_min_step = 1000;  // no decay before this step (the rate then joins the curve)
   bool random_background = true;
   // Pixel selection by error (torch-ngp's error map; grid models): each training image is cut
   // into error_map_resolution^2 cells holding a running mean of the squared error of the rays

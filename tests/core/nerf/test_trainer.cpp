@@ -273,6 +273,7 @@ TEST(Trainer, LearningRateScheduleFollowsTheBudget) {
   o.lr_warmup_steps = 10;
   o.lr_decay_start = 0.5f;
   o.lr_final_factor = 0.01f;
+  o.lr_decay_min_step = 0;
   EXPECT_NEAR(o.lr_factor(0, 0.0), 0.01, 1e-12);   // warm-up starts at 1%
   EXPECT_NEAR(o.lr_factor(5, 0.0), 0.505, 1e-12);  // linear
   EXPECT_NEAR(o.lr_factor(10, 0.2), 1.0, 1e-12);
@@ -280,11 +281,23 @@ TEST(Trainer, LearningRateScheduleFollowsTheBudget) {
   EXPECT_NEAR(o.lr_factor(100, 0.75), 0.1, 1e-7);  // exponential: halfway = sqrt(final)
   EXPECT_NEAR(o.lr_factor(100, 1.0), 0.01, 1e-7);
   EXPECT_NEAR(o.lr_factor(100, 3.0), 0.01, 1e-7);  // past the budget: stays at the end value
+  // No decay before lr_decay_min_step, then the curve of the budget's progress.
+  o.lr_decay_min_step = 1000;
+  EXPECT_NEAR(o.lr_factor(999, 0.75), 1.0, 1e-12);
+  EXPECT_NEAR(o.lr_factor(1000, 0.75), 0.1, 1e-7);
+  EXPECT_NEAR(o.lr_factor(5000, 1.0), 0.01, 1e-7);
+  // The defaults: a 2,000-step budget decays from step 1,000 to x0.1; 500 steps never decay.
+  const TrainerOptions d;
+  EXPECT_NEAR(d.lr_factor(999, 999.0 / 2000), 1.0, 1e-12);
+  EXPECT_NEAR(d.lr_factor(1500, 0.75), std::sqrt(0.1), 1e-7);
+  EXPECT_NEAR(d.lr_factor(1999, 1999.0 / 2000), 0.1, 1e-3);
+  EXPECT_NEAR(d.lr_factor(499, 499.0 / 500), 1.0, 1e-12);
 
   // The trainer's progress follows its step budget.
   TrainerOptions s = small_options();
   s.budget_steps = 20;
   s.lr_final_factor = 0.1f;
+  s.lr_decay_min_step = 0;
   Trainer t(small_scene(), s);
   EXPECT_NEAR(t.learning_rate(), 1e-2, 1e-9);
   for (int i = 0; i < 15; ++i) t.step();
