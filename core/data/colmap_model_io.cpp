@@ -1,5 +1,6 @@
 #include "core/data/colmap_model_io.h"
 
+#include <algorithm>
 #include <array>
 #include <cerrno>
 #include <cmath>
@@ -226,6 +227,133 @@ void write_point_cloud_ply(const std::string& path, const std::vector<Eigen::Vec
   }
   ensure_parent_dir(path);
   write_file_atomic(path, w.out);
+}
+
+namespace {
+// Bytes of a PLY scalar type (0 when unknown).
+int ply_type_size(const std::string& t) {
+  if (t == "char" || t == "uchar" || t == "int8" || t == "uint8") return 1;
+  if (t == "short" || t == "ushort" || t == "int16" || t == "uint16") return 2;
+  if (t == "int" || t == "uint" || t == "float" || t == "int32" || t == "uint32" || t == "float32") return 4;
+  if (t == "double" || t == "float64") return 8;
+  return 0;
+}
+}  // namespace
+
+void read_point_cloud_ply(const std::string& path, std::vector<Eigen::Vector3d>* xyz,
+                          std::vector<std::array<uint8_t, 3>>* rgb) {
+  xyz->clear();
+  rgb->clear();
+  std::error_code ec;
+  if (!std::filesystem::is_regular_file(path, ec)) throw_error(path, "", "no such point cloud file");
+  const std::string data = read_file_text(path);
+  if (data.compare(0, 3, "ply") != 0) throw_error(path, "", "not a PLY file (expected \"ply\" first)");
+  const size_t end = data.find("end_header");
+  if (end == std::string::npos) throw_error(path, "", "PLY header without end_header");
+  size_t body = data.find('\n', end);
+  if (body == std::string::npos) throw_error(path, "", "PLY header without end_header");
+  ++body;
+  std::istringstream header(data.substr(0, end));
+  std::string line, format;
+  long long count = -1;
+  bool in_vertex = false, first_element = true;
+  struct Prop {
+    std::string name, type;
+    int size;
+  };
+  std::vector<Prop> props;
+  while (std::getline(header, line)) {
+    std::istringstream ls(line);
+    std::string word;
+    ls >> word;
+    if (word == "format") {
+      ls >> format;
+    } else if (word == "element") {
+      std::string name;
+      ls >> name;
+      if (first_element) {
+        if (name != "vertex") throw_error(path, "header", "expected the vertex element first, got " + name);
+        if (!(ls >> count) || count < 0) throw_error(path, "header", "bad vertex count");
+        in_vertex = true;
+      } else {
+        in_vertex = false;
+      }
+      first_element = false;
+    } else if (word == "property" && in_vertex) {
+      std::string type, name;
+      ls >> type >> name;
+      if (type == "list") throw_error(path, "header", "list properties on vertices are not supported");
+      const int size = ply_type_size(type);
+      if (size == 0) throw_error(path, "header", "unknown property type " + type);
+      props.push_back({name, type, size});
+    }
+  }
+  if (count < 0) throw_error(path, "header", "no vertex element");
+  if (format != "binary_little_endian" && format != "ascii")
+    throw_error(path, "header", "unsupported PLY format \"" + format + "\" (binary_little_endian or ascii)");
+  int ix[3] = {-1, -1, -1}, ic[3] = {-1, -1, -1};
+  const char* xyz_names[3] = {"x", "y", "z"};
+  const char* rgb_names[3] = {"red", "green", "blue"};
+  size_t stride = 0;
+  std::vector<size_t> offset;
+  for (size_t i = 0; i < props.size(); ++i) {
+    offset.push_back(stride);
+    stride += size_t(props[i].size);
+    for (int k = 0; k < 3; ++k) {
+      if (props[i].name == xyz_names[k]) ix[k] = int(i);
+      if (props[i].name == rgb_names[k]) ic[k] = int(i);
+    }
+  }
+  for (int k = 0; k < 3; ++k)
+    if (ix[k] < 0) throw_error(path, "header", std::string("vertices without the ") + xyz_names[k] + " property");
+  const bool colours = ic[0] >= 0 && ic[1] >= 0 && ic[2] >= 0;
+  for (int k = 0; k < 3 && colours; ++k)
+    if (props[size_t(ic[k])].type != "uchar" && props[size_t(ic[k])].type != "uint8")
+      throw_error(path, "header", "expected uchar colours");
+  for (int k = 0; k < 3; ++k)
+    if (props[size_t(ix[k])].size < 4 || props[size_t(ix[k])].type.find("int") != std::string::npos)
+      throw_error(path, "header", "expected float or double coordinates");
+  const size_t n = size_t(count);
+  if (format == "binary_little_endian") {
+    if (stride == 0 || (data.size() - body) / stride < n)
+      throw_error(path, "", strprintf("truncated: the header promises %zu vertices", n));
+    xyz->reserve(n);
+    rgb->reserve(n);
+    for (size_t v = 0; v < n; ++v) {
+      const char* rec = data.data() + body + v * stride;
+      Eigen::Vector3d p;
+      for (int k = 0; k < 3; ++k) {
+        const Prop& pr = props[size_t(ix[k])];
+        if (pr.size == 4) {
+          float f;
+          std::memcpy(&f, rec + offset[size_t(ix[k])], 4);
+          p[k] = f;
+        } else {
+          std::memcpy(&p[k], rec + offset[size_t(ix[k])], 8);
+        }
+      }
+      if (!p.allFinite()) throw_error(path, strprintf("vertex %zu", v), "non-finite coordinates");
+      std::array<uint8_t, 3> c = {255, 255, 255};
+      if (colours)
+        for (int k = 0; k < 3; ++k) c[size_t(k)] = uint8_t(rec[offset[size_t(ic[k])]]);
+      xyz->push_back(p);
+      rgb->push_back(c);
+    }
+  } else {
+    std::istringstream in(data.substr(body));
+    for (size_t v = 0; v < n; ++v) {
+      std::vector<double> vals(props.size());
+      for (double& x : vals)
+        if (!(in >> x)) throw_error(path, strprintf("vertex %zu", v), strprintf("truncated: the header promises %zu vertices", n));
+      const Eigen::Vector3d p(vals[size_t(ix[0])], vals[size_t(ix[1])], vals[size_t(ix[2])]);
+      if (!p.allFinite()) throw_error(path, strprintf("vertex %zu", v), "non-finite coordinates");
+      std::array<uint8_t, 3> c = {255, 255, 255};
+      if (colours)
+        for (int k = 0; k < 3; ++k) c[size_t(k)] = uint8_t(std::clamp(vals[size_t(ic[k])], 0.0, 255.0));
+      xyz->push_back(p);
+      rgb->push_back(c);
+    }
+  }
 }
 
 }  // namespace pleno

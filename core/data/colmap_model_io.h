@@ -41,4 +41,12 @@ void write_colmap_model_binary(const std::string& dir, const ColmapSparseModel& 
 void write_point_cloud_ply(const std::string& path, const std::vector<Eigen::Vector3d>& xyz,
                            const std::vector<std::array<uint8_t, 3>>& rgb);
 
+// Reads a point cloud PLY: the vertex element (the first element) with x y z (float or double)
+// and, when present, red green blue (uchar; white without them); other vertex properties of
+// fixed size are skipped, elements after the vertices ignored. Formats: binary_little_endian and
+// ascii. Errors name the file: missing, not a PLY, a header without x y z, list properties on
+// vertices, a body shorter than the header says, non-finite coordinates.
+void read_point_cloud_ply(const std::string& path, std::vector<Eigen::Vector3d>* xyz,
+                          std::vector<std::array<uint8_t, 3>>* rgb);
+
 }  // namespace pleno

@@ -91,6 +91,40 @@ void check_registration(const std::string& model_dir, size_t registered, const s
 
 }  // namespace
 
+int mapper_snapshot_interval(size_t images) { return std::max(2, int(images / 15)); }
+
+bool MapperSnapshots::poll(const std::vector<std::string>& all_images, ImportedScene* out) {
+  std::error_code ec;
+  if (!fs::is_directory(m_dir, ec)) return false;
+  std::vector<std::string> names;
+  for (const auto& e : fs::directory_iterator(m_dir, ec)) {
+    if (!e.is_directory(ec)) continue;
+    const std::string n = e.path().filename().string();
+    // Names are zero-padded and grow with time: compare by length, then text.
+    auto newer = [](const std::string& a, const std::string& b) {
+      return a.size() != b.size() ? a.size() > b.size() : a > b;
+    };
+    if (m_newest.empty() || newer(n, m_newest)) names.push_back(n);
+  }
+  std::sort(names.begin(), names.end(), [](const std::string& a, const std::string& b) {
+    return a.size() != b.size() ? a.size() > b.size() : a > b;
+  });
+  for (const std::string& n : names) {
+    const std::string dir = (fs::path(m_dir) / n).string();
+    try {
+      const ColmapSparseModel m = read_colmap_model(dir);
+      const std::vector<ColmapPoint> pts = read_colmap_points(dir);
+      *out = build_imported_scene(m, pts, all_images, "images", dir);
+      m_newest = n;
+      ++m_read;
+      return true;
+    } catch (const std::exception&) {
+      // Still being written (or empty): a later poll tries again.
+    }
+  }
+  return false;
+}
+
 bool parse_import_matcher(const std::string& s, ImportMatcher* m) {
   if (s == "auto") *m = ImportMatcher::kAuto;
   else if (s == "exhaustive") *m = ImportMatcher::kExhaustive;
@@ -387,12 +421,30 @@ ImportResult run_import(const ImportOptions& o) {
       fs::remove(res.transforms_path, ec);
       fs::remove_all(mapper_dir, ec);
       fs::create_directories(mapper_dir);
+      // The growing model every few registered images, for on_model (the viewer draws it).
+      const fs::path snapshot_dir = out / "colmap" / "snapshots";
+      fs::remove_all(snapshot_dir, ec);
+      fs::create_directories(snapshot_dir);
+      MapperSnapshots snapshots(snapshot_dir.string());
+      Clock::time_point last_poll = Clock::now();
       static const std::regex reg(R"(Registering image #(\d+) \((\d+)\))");
       const double total = double(all_images.size());
-      run_colmap(sr,
-                 {"mapper", "--database_path", db, "--image_path", images_dir, "--output_path", mapper_dir.string(),
-                  "--Mapper.num_threads", std::to_string(o.threads)},
+      std::vector<std::string> args = {"mapper", "--database_path", db, "--image_path", images_dir,
+                                       "--output_path", mapper_dir.string(), "--Mapper.num_threads",
+                                       std::to_string(o.threads)};
+      if (o.on_model) {
+        args.insert(args.end(), {"--Mapper.snapshot_path", snapshot_dir.string(), "--Mapper.snapshot_images_freq",
+                                 std::to_string(mapper_snapshot_interval(all_images.size()))});
+      }
+      run_colmap(sr, args,
                  [&](const std::string& l) {
+                   // A snapshot is complete some lines after COLMAP announces it; look at most
+                   // every 0.3 s (the mapper prints thousands of lines).
+                   if (o.on_model && Clock::now() - last_poll > std::chrono::milliseconds(300)) {
+                     last_poll = Clock::now();
+                     ImportedScene snap;
+                     if (snapshots.poll(all_images, &snap)) o.on_model(snap);
+                   }
                    std::smatch m;
                    if (std::regex_search(l, m, reg)) {
                      const double k = std::stod(m[2]);
@@ -401,6 +453,7 @@ ImportResult run_import(const ImportOptions& o) {
                    }
                  });
       mapped = largest_model(mapper_dir, &n_reg);
+      fs::remove_all(snapshot_dir, ec);  // only the viewer's preview needed them
       if (mapped.empty())
         throw_error(log_path, "mapping",
                     strprintf("COLMAP reconstructed nothing from the %zu images (no initial image pair with enough "

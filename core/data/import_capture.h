@@ -69,8 +69,11 @@ struct ImportOptions {
   std::string colmap;           // program; "" = PLENO_COLMAP or `colmap` on PATH
   const std::atomic<bool>* cancel = nullptr;
   std::function<void(const ImportProgress&)> progress;
-  // Called when the sparse model exists (after mapping and after refinement), for a viewer to show
-  // cameras and points as they appear. Arguments: the scene as it would be exported.
+  // Called when a sparse model exists, for a viewer to show cameras and points as they appear:
+  // during mapping for each mapper snapshot (every few registered images, MapperSnapshots), then
+  // after mapping and after refinement. Arguments: the scene as it would be exported, normalised
+  // like transforms.json from the cameras registered so far (so the frame settles as the
+  // reconstruction grows; the last call's frame is transforms.json's).
   std::function<void(const ImportedScene&)> on_model;
 };
 
@@ -87,6 +90,27 @@ struct ImportResult {
   bool from_video = false;
   size_t input_images = 0;
 };
+
+// `colmap mapper --Mapper.snapshot_path DIR --Mapper.snapshot_images_freq N` writes the growing
+// model (binary) into a new subfolder of DIR every N registered images. poll() reads the newest
+// subfolder not read before; a snapshot COLMAP is still writing fails to read and is tried again
+// on a later poll, and older unread ones are skipped once a newer one reads. Never throws.
+class MapperSnapshots {
+ public:
+  explicit MapperSnapshots(std::string dir) : m_dir(std::move(dir)) {}
+  // all_images: every image given to COLMAP. True with *out set when a new snapshot was read.
+  bool poll(const std::vector<std::string>& all_images, ImportedScene* out);
+  size_t read_count() const { return m_read; }
+
+ private:
+  std::string m_dir;
+  std::string m_newest;  // the newest folder read so far (names are zero-padded timestamps)
+  size_t m_read = 0;
+};
+
+// The snapshot interval the importer gives the mapper for `images` input images: about 15
+// snapshots over the reconstruction, at least every 2 images.
+int mapper_snapshot_interval(size_t images);
 
 // The COLMAP program to run, or throws the "colmap not found: install it" error.
 std::string find_colmap(const std::string& override_path = "");

@@ -2,10 +2,12 @@
 
 #include <algorithm>
 #include <cmath>
+#include <filesystem>
 #include <map>
 #include <set>
 
 #include "core/util/error.h"
+#include "core/util/json.h"
 #include "core/util/log.h"
 
 namespace pleno {
@@ -41,6 +43,8 @@ ImportedScene build_imported_scene(const ColmapSparseModel& model, const std::ve
       throw_error(model_file, "image " + std::to_string(im->id), "refers to a missing camera");
     c2w.push_back(colmap_camera_to_world(*im, model_file, "image " + std::to_string(im->id)));
     s.registered.push_back(im->name);
+    s.intrinsics.push_back(colmap_intrinsics(model.cameras.at(im->camera_id), model_file,
+                                             "camera " + std::to_string(im->camera_id)));
     reg.insert(im->name);
   }
   for (const std::string& n : all_images)
@@ -50,6 +54,7 @@ ImportedScene build_imported_scene(const ColmapSparseModel& model, const std::ve
 
   s.normalisation = compute_capture_normalisation(c2w);
   for (Pose& p : c2w) p = s.normalisation.apply(p);
+  s.cameras = c2w;
   for (const ColmapPoint& p : points) {
     s.points.push_back(s.normalisation.scale * (s.normalisation.rotation * (p.xyz - s.normalisation.centre)));
     s.colours.push_back({p.rgb[0], p.rgb[1], p.rgb[2]});
@@ -110,6 +115,24 @@ ImportedScene build_imported_scene(const ColmapSparseModel& model, const std::ve
   }
   t["frames"] = frames;
   return s;
+}
+
+std::string dataset_point_cloud_path(const std::string& source) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  fs::path file(source);
+  if (fs::is_directory(file, ec)) file /= "transforms.json";
+  if (file.extension() != ".json" || !fs::is_regular_file(file, ec)) return "";
+  try {
+    const JsonFile f = read_json(file.string());
+    const auto it = f.doc.find("ply_file_path");
+    if (it == f.doc.end() || !it->is_string() || it->get<std::string>().empty()) return "";
+    if (f.doc.contains("camera_model")) return "";
+    const fs::path ply(it->get<std::string>());
+    return (ply.is_absolute() ? ply : file.parent_path() / ply).lexically_normal().string();
+  } catch (const std::exception&) {
+    return "";
+  }
 }
 
 }  // namespace pleno

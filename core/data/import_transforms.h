@@ -38,6 +38,10 @@ struct ImportedScene {
   std::vector<Eigen::Vector3d> points;  // normalised
   std::vector<std::array<uint8_t, 3>> colours;
   std::vector<std::string> registered;  // image names, sorted
+  // Per registered image (registered order): camera-to-world in the normalised world (OpenGL
+  // axes, as in transforms.json) and its camera.
+  std::vector<Pose> cameras;
+  std::vector<Intrinsics> intrinsics;
   std::vector<std::string> dropped;     // input images COLMAP did not register, sorted
 };
 
@@ -47,5 +51,11 @@ struct ImportedScene {
 ImportedScene build_imported_scene(const ColmapSparseModel& model, const std::vector<ColmapPoint>& points,
                                    const std::vector<std::string>& all_images, const std::string& images_subdir,
                                    const std::string& model_file, const std::string& ply_name = "sparse_points.ply");
+
+// The sparse point cloud that belongs to a dataset, for a viewer to draw: the "ply_file_path" of
+// a transforms.json (source: the file or its folder), resolved beside it. "" when the dataset has
+// none, or when its poses are not used as written (a nerfstudio "camera_model" file, whose loader
+// re-normalises the cameras, so the points would be in another frame). Never throws.
+std::string dataset_point_cloud_path(const std::string& source);
 
 }  // namespace pleno

@@ -343,6 +343,118 @@ TEST(ImportColmapModel, PlyHeaderAndSize) {
   EXPECT_EQ(text.size() - header, 2u * 15u);  // 3 floats + 3 bytes per point
 }
 
+TEST(ImportColmapModel, PlyReadsBackAndBadPlysAreErrors) {
+  TempDir tmp(test_name());
+  const std::string p = (tmp.path / "pts.ply").string();
+  write_point_cloud_ply(p, {{1, 2, 3}, {-4, 5.5, 6}}, {{{1, 2, 3}}, {{250, 5, 6}}});
+  std::vector<Eigen::Vector3d> xyz;
+  std::vector<std::array<uint8_t, 3>> rgb;
+  read_point_cloud_ply(p, &xyz, &rgb);
+  ASSERT_EQ(xyz.size(), 2u);
+  EXPECT_EQ(xyz[1], Eigen::Vector3d(-4, 5.5, 6));
+  EXPECT_EQ(rgb[1][0], 250);
+  // ASCII with doubles, an extra property and no colours: white.
+  const std::string a = (tmp.path / "ascii.ply").string();
+  write_file_atomic(a, std::string("ply\nformat ascii 1.0\nelement vertex 2\nproperty double x\nproperty double y\n"
+                                   "property double z\nproperty float nx\nend_header\n0 1 2 9\n3 4 5 9\n"));
+  read_point_cloud_ply(a, &xyz, &rgb);
+  ASSERT_EQ(xyz.size(), 2u);
+  EXPECT_EQ(xyz[1], Eigen::Vector3d(3, 4, 5));
+  EXPECT_EQ(rgb[0][1], 255);
+  // Missing, not a PLY, truncated, no coordinates: errors naming the file.
+  auto expect_error = [&](const std::string& file, const std::string& text) {
+    const std::string e = error_of([&] { read_point_cloud_ply(file, &xyz, &rgb); });
+    EXPECT_NE(e.find(fs::path(file).filename().string()), std::string::npos) << e;
+    EXPECT_NE(e.find(text), std::string::npos) << e;
+  };
+  expect_error((tmp.path / "missing.ply").string(), "no such");
+  const std::string junk = (tmp.path / "junk.ply").string();
+  write_file_atomic(junk, std::string("\x89PNG garbage"));
+  expect_error(junk, "not a PLY");
+  std::string bytes = read_file_text(p);
+  bytes.resize(bytes.size() - 4);
+  const std::string cut = (tmp.path / "cut.ply").string();
+  write_file_atomic(cut, bytes);
+  expect_error(cut, "truncated");
+  const std::string noxyz = (tmp.path / "noxyz.ply").string();
+  write_file_atomic(noxyz, std::string("ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nend_header\n1\n"));
+  expect_error(noxyz, "property");
+}
+
+// The mapper's snapshots: each new complete one is reported once, in the normalised frame of the
+// cameras it has, with its points and colours; a half-written one is skipped until it reads.
+TEST(ImportSnapshots, NewSnapshotsAreReportedWithCamerasAndPoints) {
+  TempDir tmp(test_name());
+  const std::string dir = (tmp.path / "snapshots").string();
+  MapperSnapshots snaps(dir);
+  ImportedScene s;
+  EXPECT_FALSE(snaps.poll({}, &s));  // no folder yet
+  fs::create_directories(dir);
+  EXPECT_FALSE(snaps.poll({}, &s));
+  const ColmapSparseModel full = ring_model({1, 2, 3}, {0, 0, 1}, 8);
+  std::vector<std::string> all;
+  for (const ColmapImage& im : full.images) all.push_back(im.name);
+  std::vector<ColmapPoint> pts(2);
+  pts[0].id = 1;
+  pts[0].xyz = {1, 2, 3};  // the target: the normalised centre
+  pts[0].rgb[0] = 200;
+  pts[1].id = 2;
+  pts[1].xyz = {1, 2, 4};
+  ColmapSparseModel part = full;
+  part.images.resize(4);
+  write_colmap_model_binary(dir + "/0000001000", part, {pts[0]});
+  ASSERT_TRUE(snaps.poll(all, &s));
+  EXPECT_EQ(s.registered.size(), 4u);
+  EXPECT_EQ(s.dropped.size(), 4u);
+  ASSERT_EQ(s.cameras.size(), 4u);
+  ASSERT_EQ(s.intrinsics.size(), 4u);
+  EXPECT_EQ(s.intrinsics[0].width, 40);
+  ASSERT_EQ(s.points.size(), 1u);
+  EXPECT_EQ(s.colours[0][0], 200);
+  EXPECT_FALSE(snaps.poll(all, &s));  // nothing new
+  // A half-written newer snapshot (cameras only) is not reported; once complete, it is.
+  const std::string next = dir + "/0000002000";
+  write_colmap_model_binary(next, full, pts);
+  const std::string images_bin = next + "/images.bin";
+  const std::vector<uint8_t> images = read_file_bytes(images_bin);
+  fs::remove(images_bin);
+  EXPECT_FALSE(snaps.poll(all, &s));
+  write_file_atomic(images_bin, images.data(), images.size());
+  ASSERT_TRUE(snaps.poll(all, &s));
+  EXPECT_EQ(snaps.read_count(), 2u);
+  EXPECT_EQ(s.registered.size(), 8u);
+  ASSERT_EQ(s.points.size(), 2u);
+  // The same frame as the exported scene of that model: cameras at mean distance 4 around the
+  // target, and the poses match build_imported_scene's transforms.json.
+  const ImportedScene e = build_imported_scene(full, pts, all, "images", "model");
+  for (size_t i = 0; i < 8; ++i) {
+    EXPECT_NEAR((s.cameras[i].col(3) - e.cameras[i].col(3)).norm(), 0, 1e-9);
+    EXPECT_NEAR(s.cameras[i].col(3).norm(), kCaptureCameraRadius, 1e-6);
+    for (int r = 0; r < 3; ++r)
+      EXPECT_NEAR(e.transforms["frames"][i]["transform_matrix"][r][3].get<double>(), e.cameras[i].col(3)[r], 1e-12);
+  }
+  EXPECT_NEAR(s.points[0].norm(), 0, 1e-6);
+  // An older snapshot appearing late is ignored.
+  write_colmap_model_binary(dir + "/0000001500", part, pts);
+  EXPECT_FALSE(snaps.poll(all, &s));
+  EXPECT_GE(mapper_snapshot_interval(10), 2);
+  EXPECT_EQ(mapper_snapshot_interval(300), 20);
+}
+
+TEST(ImportSnapshots, DatasetPointCloudPath) {
+  TempDir tmp(test_name());
+  EXPECT_EQ(dataset_point_cloud_path(tmp.str()), "");  // no transforms.json
+  EXPECT_EQ(dataset_point_cloud_path("builtin:default"), "");
+  write_file_atomic((tmp.path / "transforms.json").string(), std::string("{\"ply_file_path\": \"sparse_points.ply\", \"frames\": []}"));
+  EXPECT_EQ(dataset_point_cloud_path(tmp.str()), (tmp.path / "sparse_points.ply").string());
+  EXPECT_EQ(dataset_point_cloud_path((tmp.path / "transforms.json").string()), (tmp.path / "sparse_points.ply").string());
+  write_file_atomic((tmp.path / "transforms.json").string(),
+                    std::string("{\"ply_file_path\": \"p.ply\", \"camera_model\": \"OPENCV\", \"frames\": []}"));
+  EXPECT_EQ(dataset_point_cloud_path(tmp.str()), "");  // re-normalised poses: another frame
+  write_file_atomic((tmp.path / "transforms.json").string(), std::string("{not json"));
+  EXPECT_EQ(dataset_point_cloud_path(tmp.str()), "");
+}
+
 // ---- pose comparison ----
 
 TEST(ImportPoseComparison, RotationErrorAfterSimilarity) {
