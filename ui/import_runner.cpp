@@ -86,6 +86,7 @@ bool ImportRunner::start(ImportOptions options) {
       st.registered = scene.registered.size();
       st.images = scene.registered.size() + scene.dropped.size();
       st.points = scene.points.size();
+      st.scene = std::make_shared<const ImportedScene>(scene);
       publish(st);
     };
     try {

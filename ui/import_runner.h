@@ -24,6 +24,9 @@ struct ImportStatus {
   ImportProgress progress;          // the running stage
   std::vector<std::string> done;    // one line per finished stage ("features: 0:42")
   size_t registered = 0, images = 0, points = 0;  // once the model exists
+  // The latest model (a mapper snapshot while mapping, then the mapped and refined ones): the
+  // cameras and points the 3D view draws while importing. Null until the first snapshot.
+  std::shared_ptr<const ImportedScene> scene;
   uint64_t serial = 0;              // increments with every started import
 };
 

@@ -245,6 +245,17 @@ void draw_view_panel(ViewSettings& v, const ViewPanelInfo& info, UiActions& out)
   ImGui::Checkbox("cameras", &v.show_cameras);
   ImGui::SameLine();
   ImGui::Checkbox("box", &v.show_box);
+  ImGui::SameLine();
+  ImGui::Checkbox("Point cloud", &v.show_points);
+  if (info.points > 0 && v.show_points) {
+    ImGui::SameLine();
+    ImGui::TextColored(kDimText, "%zu", info.points);
+  }
+  if (!info.points_error.empty()) {
+    ImGui::PushStyleColor(ImGuiCol_Text, ImVec4(1.0f, 0.45f, 0.4f, 1.0f));
+    ImGui::TextWrapped("point cloud: %s", info.points_error.c_str());
+    ImGui::PopStyleColor();
+  }
   ImGui::TextColored(kDimText, info.fly ? "WASD move, Q/E down/up, drag to look, shift fast"
                                         : "drag rotate, right-drag pan, wheel zoom, click inspect");
 

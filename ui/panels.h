@@ -27,6 +27,8 @@ struct ViewPanelInfo {
   const FrameStats* frame_times = nullptr;  // UI frame intervals
   const FrameStats* frame_work = nullptr;   // UI busy time per frame
   std::string last_screenshot;
+  size_t points = 0;         // the dataset's sparse point cloud (0: none)
+  std::string points_error;  // why its PLY did not load
 };
 // Render mode, ground-truth comparison, camera controls, snapping and timings.
 void draw_view_panel(ViewSettings& v, const ViewPanelInfo& info, UiActions& out);

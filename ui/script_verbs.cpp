@@ -11,6 +11,7 @@
 #include "core/image/video_writer.h"
 #include "core/nerf/evaluate.h"
 #include "core/util/file_util.h"
+#include "core/util/log.h"
 #include "ui/viewer_impl.h"
 
 namespace pleno::ui {
@@ -229,6 +230,14 @@ std::span<const ScriptVerb<Viewer>> Viewer::script_verbs() {
          if (d < need) return {true, "images differ by " + std::to_string(d) + " < " + std::to_string(need)};
          return {};
        }},
+      {"expect_images_similar", "A B [D]", "images A and B differ by a mean absolute difference below D (0.002)",
+       [](Viewer& v, const ScriptAction& a, int) -> Result {
+         const ImageF x = read_image(v.resolve(a.arg(0))), y = read_image(v.resolve(a.arg(1)));
+         const double d = image_difference(x, y), limit = a.num(2, 0.002);
+         std::printf("pleno view: script: %s vs %s: mean abs difference %.4f\n", a.arg(0).c_str(), a.arg(1).c_str(), d);
+         if (!(d < limit)) return {true, "images differ by " + std::to_string(d) + " >= " + std::to_string(limit)};
+         return {};
+       }},
       {"expect_nonempty", "FILE [S]", "the image is not nearly constant (spread at least S, 0.01)",
        [](Viewer& v, const ScriptAction& a, int) -> Result {
          const ImageF x = read_image(v.resolve(a.arg(0)));
@@ -253,6 +262,20 @@ std::span<const ScriptVerb<Viewer>> Viewer::script_verbs() {
        [](Viewer& v, const ScriptAction&, int) -> Result {
          if (!v.m_inspect.slice.valid) return {true, "no density slice"};
          if (!(v.m_inspect.slice.max_sigma > 0)) return {true, "the density slice is empty"};
+         return {};
+       }},
+      {"expect_point_cloud", "N | error [TEXT]",
+       "the dataset's point cloud has N points, or did not load with an error (mentioning TEXT)",
+       [](Viewer& v, const ScriptAction& a, int) -> Result {
+         if (a.arg(0) == "error") {
+           if (v.m_points_error.empty()) return {true, "no point cloud error"};
+           const std::string m = mention_error(v.m_points_error, a.arg(1));
+           return {true, m};
+         }
+         const size_t want = size_t(a.num(0, -1));
+         if (!v.m_points_error.empty()) return {true, "point cloud error: " + v.m_points_error};
+         if (v.m_dataset_points.size() != want)
+           return {true, strprintf("%zu points, expected %zu", v.m_dataset_points.size(), want)};
          return {};
        }},
       {"expect_file", "FILE", "the file exists",
@@ -404,6 +427,11 @@ std::span<const ScriptVerb<Viewer>> Viewer::script_settings() {
       {"box", "on|off", "the scene box",
        [](Viewer& v, const ScriptAction& a, int) -> Result {
          v.m_view.show_box = a.flag(1);
+         return {};
+       }},
+      {"points", "on|off", "the sparse point cloud (the dataset's PLY, an import's points)",
+       [](Viewer& v, const ScriptAction& a, int) -> Result {
+         v.m_view.show_points = a.flag(1);
          return {};
        }},
       {"curves", "on|off", "the large training-curves window",

@@ -17,6 +17,7 @@
 
 #include <sys/resource.h>
 
+#include "core/data/import_transforms.h"
 #include "core/nerf/evaluate.h"
 #include "core/util/file_util.h"
 #include "core/image/image_io.h"
@@ -367,7 +368,43 @@ void Viewer::on_state_change() {
   }
 }
 
+void Viewer::load_dataset_points(const Dataset& data) {
+  m_dataset_points.clear();
+  m_points_error.clear();
+  const std::string ply = dataset_point_cloud_path(data.source);
+  if (ply.empty()) return;
+  try {
+    std::vector<Eigen::Vector3d> xyz;
+    std::vector<std::array<uint8_t, 3>> rgb;
+    read_point_cloud_ply(ply, &xyz, &rgb);
+    m_dataset_points.reserve(xyz.size());
+    for (size_t i = 0; i < xyz.size(); ++i)
+      m_dataset_points.push_back({{float(xyz[i].x()), float(xyz[i].y()), float(xyz[i].z())},
+                                  {rgb[i][0] / 255.0f, rgb[i][1] / 255.0f, rgb[i][2] / 255.0f, 1.0f}});
+  } catch (const std::exception& e) {
+    // A missing or corrupt PLY costs only the points: the dataset trains on.
+    m_points_error = e.what();
+    log_warn("point cloud not shown: " + m_points_error);
+  }
+}
+
+// While an import runs: its latest model's cameras (frustums) and sparse points, in the import's
+// normalised world (cameras about kCaptureCameraRadius from the origin, up +Z).
+void Viewer::add_import_geometry(GeometryBatch& b) {
+  const auto st = m_import.status();
+  if (!st->running || !st->scene) return;
+  const ImportedScene& s = *st->scene;
+  if (m_view.show_cameras)
+    for (size_t i = 0; i < s.cameras.size() && i < s.intrinsics.size(); ++i)
+      b.frustum(s.intrinsics[i], s.cameras[i], 0.35f, Eigen::Vector4f(0.3f, 1.0f, 0.45f, 0.85f));
+  if (m_view.show_points)
+    for (size_t i = 0; i < s.points.size() && i < s.colours.size(); ++i)
+      b.points.push_back({{float(s.points[i].x()), float(s.points[i].y()), float(s.points[i].z())},
+                          {s.colours[i][0] / 255.0f, s.colours[i][1] / 255.0f, s.colours[i][2] / 255.0f, 1.0f}});
+}
+
 void Viewer::on_new_dataset(const Dataset& data) {
+  load_dataset_points(data);
   // Home: the scene centre seen from the train cameras' median distance; world up from the
   // cameras' mean up vector, snapped to an axis when close to one.
   const Eigen::Vector3d centre = data.aabb.center();
@@ -443,6 +480,8 @@ void Viewer::draw_panels(const Rect& left, const Rect& right, UiActions& act) {
     info.frame_times = &m_frame_times;
     info.frame_work = &m_frame_work;
     info.last_screenshot = m_last_screenshot;
+    info.points = m_dataset_points.size();
+    info.points_error = m_points_error;
     draw_view_panel(m_view, info, act);
     ImGui::Checkbox("large curves window [C]", &m_show_curves_window);
     ImGui::Checkbox("image fitting (2D exercise)", &m_fit_panel.open);
@@ -956,6 +995,11 @@ void Viewer::draw_scene(const Rect& vp) {
   GeometryBatch batch;
   build_overlay(batch, true);
   m_gl->overlay.draw(batch, mvp, m_view.mode == RenderMode::kOccupancy ? 3.0f : 8.0f, &m_gl->image.depth());
+  // Sparse point clouds and an import's cameras, with small points.
+  GeometryBatch cloud;
+  add_import_geometry(cloud);
+  if (m_view.show_points && !m_import.running()) cloud.points.insert(cloud.points.end(), m_dataset_points.begin(), m_dataset_points.end());
+  if (!cloud.points.empty() || !cloud.lines.empty()) m_gl->overlay.draw(cloud, mvp, 3.0f, &m_gl->image.depth());
   if (m_inspect.slice_on && m_inspect.slice.valid && m_dataset) {
     Eigen::Vector3f corners[4];
     const float uv[4][2] = {{0, 1}, {1, 1}, {1, 0}, {0, 0}};  // texture v runs top-down

@@ -204,6 +204,12 @@ class Viewer : public ScriptHost, public PathEditorHost {
   ImportRunner m_import;  // pleno import of a dropped folder or video
   ImportPanelState m_import_panel;
   uint64_t m_import_seen = 0;
+  // The loaded dataset's sparse points (dataset_point_cloud_path), ready to draw; the error
+  // when its PLY did not read (shown in the View panel; the dataset still trains).
+  std::vector<ColoredVertex> m_dataset_points;
+  std::string m_points_error;
+  void load_dataset_points(const Dataset& data);
+  void add_import_geometry(GeometryBatch& b);
   bool m_resume_training_after_render = false;
   uint64_t m_render_job_seen = 0;          // serial of the job whose end was handled
   std::unique_ptr<ImageFitRunner> m_fit;  // created when the window is first opened

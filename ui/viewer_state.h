@@ -33,6 +33,7 @@ struct ViewSettings {
   float target_fps = 12;             // preview frame rate held while the camera moves
   int max_samples_per_ray = 256;     // cap for the view (training has its own)
   bool show_cameras = true, show_box = true;
+  bool show_points = true;           // the sparse point cloud (the dataset's, or an import's)
   bool follow_training = true;       // render each model training publishes
 };
 

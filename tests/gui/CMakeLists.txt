@@ -44,6 +44,15 @@ set_tests_properties(gui_camera_path PROPERTIES TIMEOUT 300)
 pleno_gui_test(gui_camera_path_no_ffmpeg camera_path_no_ffmpeg.script)
 set_property(TEST gui_camera_path_no_ffmpeg APPEND PROPERTY ENVIRONMENT "PLENO_FFMPEG=/nonexistent/pleno/ffmpeg")
 
+# The dataset's sparse point cloud is drawn and toggles; a corrupt PLY is a message. The fixture
+# writes the datasets (points_dataset.cmake) with pleno make-scene.
+add_test(NAME gui_point_cloud_data
+  COMMAND ${CMAKE_COMMAND} -DPLENO=$<TARGET_FILE:pleno> -DDIR=${CMAKE_CURRENT_BINARY_DIR}/points_data
+          -P ${CMAKE_CURRENT_SOURCE_DIR}/points_dataset.cmake)
+set_tests_properties(gui_point_cloud_data PROPERTIES FIXTURES_SETUP gui_points LABELS gui)
+pleno_gui_test(gui_point_cloud point_cloud.script)
+set_tests_properties(gui_point_cloud PROPERTIES FIXTURES_REQUIRED gui_points)
+
 # Not a test: regenerates the committed screenshots/ (cmake --build BUILD --target gui_screenshots).
 # The scene is first trained headlessly for 150 s so the pictures show a formed scene on a busy
 # 2-core machine; the viewer then resumes training from that snapshot while it takes them. It runs
