@@ -121,11 +121,14 @@ Action add_view_command(CLI::App& root) {
   sub->add_option("--scene", args->scene, "Scene kind of a loaded dataset: auto, object, unbounded or forward (as pleno train)")
       ->check(CLI::IsMember(scene_kinds()))
       ->capture_default_str();
-  sub->add_option("--bench", args->bench_seconds,
+  CLI::Option* bench = sub->add_option("--bench", args->bench_seconds,
                   "Baked scenes: orbit for SECONDS with the view filling the window and print {\"fps\", "
                   "\"frame_ms_median\", \"frame_ms_p99\", \"width\", \"height\", \"triangles\"}")
       ->check(CLI::Range(0.5, 3600.0));
-  sub->add_flag("--json", args->json, "With --bench: the JSON line is the output (it always is; accepted for symmetry)");
+  // Without --bench there is no JSON to print (the viewer is interactive): a usage error, not a
+  // window that silently ignores the flag.
+  sub->add_flag("--json", args->json, "With --bench: the JSON line is the output (it always is; accepted for symmetry)")
+      ->needs(bench);
   return [args] { return run_view(*args); };
 }
 

@@ -348,7 +348,25 @@ void Viewer::frame() {
   glViewport(0, 0, fb_w, fb_h);
   glClearColor(0.06f, 0.065f, 0.075f, 1.0f);
   glClearDepth(1.0);
-  glClear(GL_COLOR_BUFFER_BIT | GL_DEPTH_BUFFER_BIT);
+  if (baked_mode() && m_baked && m_baked->ready()) {
+    // draw_scene clears the viewport with the scene's background (colour and depth): clear only
+    // the strips beside it here, so that every pixel is cleared once a frame (a full-window
+    // clear costs llvmpipe a pass over the framebuffer; with --bench there is no strip at all).
+    const float sx = float(fb_w) / float(std::max(1, win_w));
+    const int x0 = int(std::lround(viewport.x * sx)), x1 = int(std::lround((viewport.x + viewport.w) * sx));
+    glEnable(GL_SCISSOR_TEST);
+    if (x0 > 0) {
+      glScissor(0, 0, x0, fb_h);
+      glClear(GL_COLOR_BUFFER_BIT);
+    }
+    if (x1 < fb_w) {
+      glScissor(x1, 0, fb_w - x1, fb_h);
+      glClear(GL_COLOR_BUFFER_BIT);
+    }
+    glDisable(GL_SCISSOR_TEST);
+  } else {
+    glClear(GL_COLOR_BUFFER_BIT | GL_DEPTH_BUFFER_BIT);
+  }
   draw_scene(viewport);
   glViewport(0, 0, fb_w, fb_h);
   ImGui_ImplOpenGL3_RenderDrawData(ImGui::GetDrawData());

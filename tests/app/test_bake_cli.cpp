@@ -123,4 +123,12 @@ TEST(BakeCli, TruncatedGlbIsRefusedNamingTheFile) {
   EXPECT_NE(r.out.find(path), std::string::npos) << r.out;
 }
 
+// `view SCENE.glb --json` without --bench used to open an interactive window that ignored the
+// flag: now it is a usage error that says what --json needs, before any file or window is opened.
+TEST(BakeCli, ViewJsonWithoutBenchIsAUsageError) {
+  const auto r = run_pleno("view does-not-exist.glb --json");
+  EXPECT_NE(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("--bench"), std::string::npos) << r.out;
+}
+
 }  // namespace
