@@ -1,7 +1,9 @@
 // pleno bake SNAPSHOT --out SCENE.glb: the field baked into a textured mesh with view-dependent
 // texture terms (core/export/bake.h), for real-time viewing (`pleno view SCENE.glb`) and any
 // glTF viewer (the diffuse texture).
+#include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <memory>
@@ -11,6 +13,7 @@
 #include "app/progress.h"
 #include "core/data/dataset_io.h"
 #include "core/export/bake.h"
+#include "core/nerf/evaluate.h"
 #include "core/nerf/snapshot.h"
 #include "core/nerf/trainer.h"
 #include "core/util/error.h"
@@ -41,6 +44,20 @@ int run_bake(BakeArgs a) {
     const Dataset data = load_dataset(a.data, dopts);
     for (const View& v : data.train) a.o.cameras.push_back(v.c2w.col(3).cast<float>());
     if (a.o.cameras.empty()) throw Error(error_text(a.data, "train", "the dataset has no training cameras"));
+    // The training photographs the textures are refined against (pinhole views only).
+    if (a.o.refine_iterations > 0) {
+      for (const View& v : data.train) {
+        if (v.intrinsics.model != CameraModel::kPinhole) continue;
+        const ImageF gt = ground_truth_rgb(v, data.background);
+        BakeRefineView rv;
+        rv.intrinsics = v.intrinsics;
+        rv.c2w = v.c2w;
+        rv.rgb = ImageU8(gt.width, gt.height, 3);
+        for (size_t k = 0; k < gt.data.size(); ++k)
+          rv.rgb.data[k] = uint8_t(std::lround(std::clamp(gt.data[k], 0.0f, 1.0f) * 255.0f));
+        a.o.refine_views.push_back(std::move(rv));
+      }
+    }
   }
   std::string last_stage;
   a.o.progress = [&](const std::string& stage, double f) {
@@ -70,10 +87,14 @@ int run_bake(BakeArgs a) {
   std::printf("times: surface %.1f s, simplify %.1f s, texels %.1f s, write %.1f s, total %.1f s; file %.1f MB\n",
               st.seconds_surface, st.seconds_simplify, st.seconds_texels, now_seconds() - t_write, seconds,
               double(bytes) / 1e6);
+  if (st.refine_pixels > 0)
+    std::printf("refined against %zu photographs (%lld pixels) in %.1f s: RMSE %.4f -> %.4f\n", a.o.refine_views.size(),
+                (long long)st.refine_pixels, st.seconds_refine, st.refine_rmse_before, st.refine_rmse_after);
   if (a.json) {
     nlohmann::json j = {{"triangles", st.triangles}, {"seconds", seconds},    {"bytes", bytes},
                         {"degree", a.o.degree},       {"texture_size", a.o.texture_size}, {"fit_rmse", st.fit_rmse},
-                        {"cell", st.cell}};
+                        {"cell", st.cell}, {"refine_pixels", st.refine_pixels},
+                        {"refine_rmse_before", st.refine_rmse_before}, {"refine_rmse_after", st.refine_rmse_after}};
     std::printf("%s\n", j.dump().c_str());
   }
   return 0;
@@ -105,6 +126,11 @@ Action add_bake_command(CLI::App& root) {
   sub->add_option("--data", a->data,
                   "The snapshot's dataset: view terms fitted to the directions its training cameras saw "
                   "(default: the whole visible hemisphere)");
+  sub->add_option("--refine", a->o.refine_iterations,
+                  "With --data: conjugate-gradient iterations fitting the textures to the training photographs "
+                  "as the mesh shows them (0: no refinement)")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 1000));
   sub->add_option("--composite", a->o.composite_samples,
                   "Texel colours composited along each view ray through the surface from N samples (0: the "
                   "field's radiance at the surface point)")

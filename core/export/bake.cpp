@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <limits>
 
 #include "core/export/mesh_export.h"
 #include "core/mesh/mesh_simplify.h"
@@ -51,7 +52,253 @@ struct Texel {
   float b1, b2;
 };
 
+// Least-squares refinement of the textures against photographs (bake.h, step 5). texel_at maps
+// an atlas texel (y * S + x) to its index in diffuse / coeff (-1: not a baked texel).
+void refine_textures(const BakedScene& out, const BakeOptions& o, const std::vector<int32_t>& texel_at,
+                     std::vector<float>& diffuse, std::vector<std::vector<float>>& coeff, BakeStats& st,
+                     const std::function<void(double)>& report) {
+  const int S = out.diffuse.width;
+  const int nb = view_basis_count(out.degree), U = 1 + nb;
+  const size_t n_tex = diffuse.size() / 3;
+  const size_t n_unk = n_tex * size_t(U) * 3;  // [texel][1 + nb][rgb]
+  struct Pixel {
+    int32_t tex[4];
+    float w[4];
+    float y[3];
+  };
+  const size_t V = o.refine_views.size();
+  std::vector<std::vector<Pixel>> px_of(V);
+  std::vector<std::vector<float>> beta_of(V);  // [pixels, nb]
+  ThreadPool::global().parallel_for(int64_t(V), [&](int64_t v0, int64_t v1, int) {
+    float basis[8], mean[8];
+    for (int64_t v = v0; v < v1; ++v) {
+      const BakeRefineView& view = o.refine_views[size_t(v)];
+      if (view.intrinsics.model != CameraModel::kPinhole)
+        throw_error("", "refine views", "only pinhole cameras can be rasterised");
+      if (view.rgb.width != view.intrinsics.width || view.rgb.height != view.intrinsics.height || view.rgb.channels != 3)
+        throw_error("", "refine views", "the image is not RGB of the camera's size");
+      const MeshRaster r = rasterise_mesh(out.mesh, view.intrinsics, view.c2w);
+      const Eigen::Vector3f eye = view.c2w.col(3).cast<float>();
+      std::vector<Pixel>& px = px_of[size_t(v)];
+      std::vector<float>& beta = beta_of[size_t(v)];
+      for (int y = 0; y < r.height; ++y)
+        for (int x = 0; x < r.width; ++x) {
+          const size_t i = size_t(y) * size_t(r.width) + size_t(x);
+          const int32_t t = r.triangle[i];
+          if (t < 0) continue;
+          const float b[3] = {1 - r.bary[i * 2] - r.bary[i * 2 + 1], r.bary[i * 2], r.bary[i * 2 + 1]};
+          Eigen::Vector2f uv(0, 0);
+          Eigen::Vector3f p(0, 0, 0), n(0, 0, 0);
+          for (int k = 0; k < 3; ++k) {
+            const size_t w = out.mesh.indices[size_t(t) * 3 + size_t(k)];
+            uv += b[k] * Eigen::Map<const Eigen::Vector2f>(&out.uvs[w * 2]);
+            p += b[k] * Eigen::Map<const Eigen::Vector3f>(&out.mesh.positions[w * 3]);
+            n += b[k] * Eigen::Map<const Eigen::Vector3f>(&out.mesh.normals[w * 3]);
+          }
+          // Bilinear texels as GL samples them (texel centres at (i + 0.5) / S).
+          const float tx = uv.x() * float(S) - 0.5f, ty = uv.y() * float(S) - 0.5f;
+          const int ix = int(std::floor(tx)), iy = int(std::floor(ty));
+          const float fx = tx - float(ix), fy = ty - float(iy);
+          Pixel q;
+          bool any = false;
+          for (int k = 0; k < 4; ++k) {
+            const int xx = std::clamp(ix + (k & 1), 0, S - 1), yy = std::clamp(iy + (k >> 1), 0, S - 1);
+            q.tex[k] = texel_at[size_t(yy) * size_t(S) + size_t(xx)];
+            q.w[k] = q.tex[k] < 0 ? 0.0f : ((k & 1) ? fx : 1 - fx) * ((k >> 1) ? fy : 1 - fy);
+            if (q.tex[k] < 0) q.tex[k] = 0;
+            any |= q.w[k] > 0;
+          }
+          if (!any) continue;
+          for (int a = 0; a < 3; ++a) q.y[a] = float(view.rgb.at(x, y, a)) * (1.0f / 255.0f);
+          px.push_back(q);
+          if (nb > 0) {
+            const Eigen::Vector3f d = (p - eye).normalized();
+            view_basis(out.degree, d, basis);
+            view_basis_mean(out.degree, n.norm() > 0 ? Eigen::Vector3f(n.normalized()) : Eigen::Vector3f(0, 0, 0), mean);
+            for (int k = 0; k < nb; ++k) beta.push_back(basis[k] - mean[k]);
+          }
+        }
+    }
+  });
+  std::vector<Pixel> px;
+  std::vector<float> beta;
+  for (size_t v = 0; v < V; ++v) {
+    px.insert(px.end(), px_of[v].begin(), px_of[v].end());
+    beta.insert(beta.end(), beta_of[v].begin(), beta_of[v].end());
+    std::vector<Pixel>().swap(px_of[v]);
+    std::vector<float>().swap(beta_of[v]);
+  }
+  const int64_t np = int64_t(px.size());
+  st.refine_pixels = np;
+  if (np == 0) return;
+  // x0: step 4's values; solve (A^T A + lambda I) delta = A^T (y - A x0) for delta = x - x0.
+  std::vector<float> x0(n_unk);
+  for (size_t i = 0; i < n_tex; ++i)
+    for (int a = 0; a < 3; ++a) {
+      x0[(i * size_t(U)) * 3 + size_t(a)] = diffuse[i * 3 + size_t(a)];
+      for (int k = 0; k < nb; ++k) x0[(i * size_t(U) + size_t(k + 1)) * 3 + size_t(a)] = coeff[size_t(k)][i * 3 + size_t(a)];
+    }
+  const int nw = ThreadPool::global().size();
+  std::vector<std::vector<float>> acc(size_t(std::max(1, nw)));
+  // A p per pixel (into pred, optional) and A^T (weights * that) accumulated into out_vec.
+  // mode 0: out = A^T A p; mode 1: out = A^T (y - A p), and the squared residual returned.
+  auto apply = [&](const std::vector<float>& pv, std::vector<float>& outv, int mode) -> double {
+    std::vector<double> sq(acc.size(), 0.0);
+    ThreadPool::global().parallel_for(
+        np,
+        [&](int64_t i0, int64_t i1, int worker) {
+          std::vector<float>& g = acc[size_t(worker)];
+          g.assign(n_unk, 0.0f);
+          float bt[9];
+          bt[0] = 1;
+          for (int64_t i = i0; i < i1; ++i) {
+            const Pixel& q = px[size_t(i)];
+            for (int k = 0; k < nb; ++k) bt[k + 1] = beta[size_t(i) * size_t(nb) + size_t(k)];
+            float pred[3] = {0, 0, 0};
+            for (int j = 0; j < 4; ++j) {
+              if (q.w[j] == 0) continue;
+              const float* xp = &pv[size_t(q.tex[j]) * size_t(U) * 3];
+              for (int u = 0; u < U; ++u) {
+                const float c = q.w[j] * bt[u];
+                for (int a = 0; a < 3; ++a) pred[a] += c * xp[u * 3 + a];
+              }
+            }
+            if (mode == 1)
+              for (int a = 0; a < 3; ++a) {
+                pred[a] = q.y[a] - pred[a];
+                sq[size_t(worker)] += double(pred[a]) * double(pred[a]);
+              }
+            for (int j = 0; j < 4; ++j) {
+              if (q.w[j] == 0) continue;
+              float* gp = &g[size_t(q.tex[j]) * size_t(U) * 3];
+              for (int u = 0; u < U; ++u) {
+                const float c = q.w[j] * bt[u];
+                for (int a = 0; a < 3; ++a) gp[u * 3 + a] += c * pred[a];
+              }
+            }
+          }
+        },
+        4096);
+    outv.assign(n_unk, 0.0f);
+    ThreadPool::global().parallel_for(int64_t(n_unk), [&](int64_t j0, int64_t j1, int) {
+      for (const std::vector<float>& g : acc)
+        if (!g.empty())
+          for (int64_t j = j0; j < j1; ++j) outv[size_t(j)] += g[size_t(j)];
+    }, 1 << 16);
+    for (std::vector<float>& g : acc) g.clear();
+    double s2 = 0;
+    for (double e : sq) s2 += e;
+    return s2;
+  };
+  // Jacobi preconditioner: the diagonal of A^T A + lambda (the same for the three channels).
+  const float lambda = std::max(1e-6f, o.refine_prior);
+  std::vector<float> diag(n_tex * size_t(U), lambda);
+  for (int64_t i = 0; i < np; ++i) {
+    const Pixel& q = px[size_t(i)];
+    for (int j = 0; j < 4; ++j)
+      for (int u = 0; u < U; ++u) {
+        const float bu = u == 0 ? 1.0f : beta[size_t(i) * size_t(nb) + size_t(u - 1)];
+        diag[size_t(q.tex[j]) * size_t(U) + size_t(u)] += q.w[j] * q.w[j] * bu * bu;
+      }
+  }
+  std::vector<float> r, z(n_unk), p, Ap, delta(n_unk, 0.0f);
+  const double sq0 = apply(x0, r, 1);
+  st.refine_rmse_before = std::sqrt(sq0 / double(np * 3));
+  auto precondition = [&](const std::vector<float>& in, std::vector<float>& o2) {
+    for (size_t j = 0; j < n_unk; ++j) o2[j] = in[j] / diag[j / 3];
+  };
+  auto dot = [](const std::vector<float>& a, const std::vector<float>& b) {
+    double s2 = 0;
+    for (size_t j = 0; j < a.size(); ++j) s2 += double(a[j]) * double(b[j]);
+    return s2;
+  };
+  precondition(r, z);
+  p = z;
+  double rz = dot(r, z);
+  for (int it = 0; it < o.refine_iterations && rz > 0; ++it) {
+    report(double(it) / double(std::max(1, o.refine_iterations)));
+    apply(p, Ap, 0);
+    for (size_t j = 0; j < n_unk; ++j) Ap[j] += lambda * p[j];
+    const double pAp = dot(p, Ap);
+    if (!(pAp > 0)) break;
+    const float alpha = float(rz / pAp);
+    for (size_t j = 0; j < n_unk; ++j) {
+      delta[j] += alpha * p[j];
+      r[j] -= alpha * Ap[j];
+    }
+    precondition(r, z);
+    const double rz_new = dot(r, z);
+    const float beta_cg = float(rz_new / rz);
+    rz = rz_new;
+    for (size_t j = 0; j < n_unk; ++j) p[j] = z[j] + beta_cg * p[j];
+  }
+  for (size_t j = 0; j < n_unk; ++j) x0[j] += delta[j];
+  std::vector<float> unused;
+  st.refine_rmse_after = std::sqrt(apply(x0, unused, 1) / double(np * 3));
+  for (size_t i = 0; i < n_tex; ++i)
+    for (int a = 0; a < 3; ++a) {
+      diffuse[i * 3 + size_t(a)] = x0[(i * size_t(U)) * 3 + size_t(a)];
+      for (int k = 0; k < nb; ++k) coeff[size_t(k)][i * 3 + size_t(a)] = x0[(i * size_t(U) + size_t(k + 1)) * 3 + size_t(a)];
+    }
+}
+
 }  // namespace
+
+MeshRaster rasterise_mesh(const Mesh& mesh, const Intrinsics& in, const Pose& c2w, float z_near) {
+  MeshRaster r;
+  r.width = in.width;
+  r.height = in.height;
+  const int W = in.width, H = in.height;
+  r.triangle.assign(size_t(W) * size_t(H), -1);
+  r.bary.assign(size_t(W) * size_t(H) * 2, 0.0f);
+  std::vector<float> depth(size_t(W) * size_t(H), std::numeric_limits<float>::infinity());
+  const Eigen::Matrix3d R = c2w.block<3, 3>(0, 0);
+  const Eigen::Vector3d eye = c2w.col(3);
+  const int64_t nt = mesh.triangle_count();
+  for (int64_t t = 0; t < nt; ++t) {
+    Eigen::Vector3d p[3];
+    double sx[3], sy[3], z[3];
+    bool skip = false;
+    for (int k = 0; k < 3; ++k) {
+      const uint32_t v = mesh.indices[size_t(t) * 3 + size_t(k)];
+      p[k] = Eigen::Map<const Eigen::Vector3f>(&mesh.positions[size_t(v) * 3]).cast<double>();
+      const Eigen::Vector3d c = R.transpose() * (p[k] - eye);  // OpenGL camera axes: looks along -z
+      z[k] = -c.z();
+      if (!(z[k] > z_near)) skip = true;
+      sx[k] = in.fx * c.x() / z[k] + in.cx;
+      sy[k] = in.cy - in.fy * c.y() / z[k];
+    }
+    if (skip) continue;
+    // Front faces: counter-clockwise from outside, i.e. the face normal points towards the eye.
+    if ((p[1] - p[0]).cross(p[2] - p[0]).dot(eye - p[0]) <= 0) continue;
+    // Signed area in pixel coordinates (rows down), and the pixel centres inside.
+    const double area = (sx[1] - sx[0]) * (sy[2] - sy[0]) - (sx[2] - sx[0]) * (sy[1] - sy[0]);
+    if (area == 0 || !std::isfinite(area)) continue;
+    const int x0 = std::max(0, int(std::ceil(std::min({sx[0], sx[1], sx[2]}) - 0.5)));
+    const int x1 = std::min(W - 1, int(std::floor(std::max({sx[0], sx[1], sx[2]}) - 0.5)));
+    const int y0 = std::max(0, int(std::ceil(std::min({sy[0], sy[1], sy[2]}) - 0.5)));
+    const int y1 = std::min(H - 1, int(std::floor(std::max({sy[0], sy[1], sy[2]}) - 0.5)));
+    for (int y = y0; y <= y1; ++y)
+      for (int x = x0; x <= x1; ++x) {
+        const double px = x + 0.5, py = y + 0.5;
+        // Screen-space weights of corners 1 and 2 (and 0).
+        const double l1 = ((px - sx[0]) * (sy[2] - sy[0]) - (sx[2] - sx[0]) * (py - sy[0])) / area;
+        const double l2 = ((sx[1] - sx[0]) * (py - sy[0]) - (px - sx[0]) * (sy[1] - sy[0])) / area;
+        const double l0 = 1 - l1 - l2;
+        if (l0 < 0 || l1 < 0 || l2 < 0) continue;
+        // Perspective-correct: weights of 1/z.
+        const double q0 = l0 / z[0], q1 = l1 / z[1], q2 = l2 / z[2], qs = q0 + q1 + q2;
+        const float d = float(1 / qs);
+        const size_t i = size_t(y) * size_t(W) + size_t(x);
+        if (d >= depth[i]) continue;
+        depth[i] = d;
+        r.triangle[i] = int32_t(t);
+        r.bary[i * 2] = float(q1 / qs);
+        r.bary[i * 2 + 1] = float(q2 / qs);
+      }
+  }
+  return r;
+}
 
 float ModelBakeSource::default_threshold() const { return default_mesh_threshold(m_model); }
 
@@ -180,6 +427,7 @@ BakedScene bake(const BakeSource& src, const BakeOptions& o, BakeStats* stats) {
   // 4. Texels.
   const double t2 = now_seconds();
   out.diffuse = ImageU8(S, S, 3, 0);
+  std::vector<float> diffuse(texels.size() * 3, 0.0f);              // [texels * 3]
   std::vector<std::vector<float>> coeff(static_cast<size_t>(nb));  // [nb][texels * 3]
   for (auto& v : coeff) v.assign(texels.size() * 3, 0.0f);
   const std::vector<Eigen::Vector3f> local_dirs = hemisphere_directions(o.degree == 0 ? std::max(1, o.directions) : o.directions);
@@ -194,7 +442,7 @@ BakedScene bake(const BakeSource& src, const BakeOptions& o, BakeStats* stats) {
   int64_t n_err = 0;
   const int64_t n_tex = int64_t(texels.size());
   for (int64_t b0 = 0; b0 < n_tex; b0 += chunk) {
-    report("texels", 0.3 + 0.7 * double(b0) / double(n_tex));
+    report("texels", 0.3 + (o.refine_views.empty() ? 0.7 : 0.5) * double(b0) / double(n_tex));
     const int64_t n = std::min(chunk, n_tex - b0);
     // Surface point and normal of each texel; the short ray along -n.
     pos.resize(size_t(n * NS) * 3);
@@ -331,9 +579,7 @@ BakedScene bake(const BakeSource& src, const BakeOptions& o, BakeStats* stats) {
               X = AtA.ldlt().solve(A.transpose() * Y);
             }
             err_part[size_t(worker)] += double((A * X - Y).squaredNorm());
-            const Texel& tx = texels[size_t(b0 + i)];
-            for (int a = 0; a < 3; ++a)
-              out.diffuse.at(tx.x, tx.y, a) = uint8_t(std::lround(std::clamp(X(0, a), 0.0f, 1.0f) * 255.0f));
+            for (int a = 0; a < 3; ++a) diffuse[size_t(b0 + i) * 3 + size_t(a)] = X(0, a);
             for (int q = 0; q < nb; ++q)
               for (int a = 0; a < 3; ++a) coeff[size_t(q)][size_t(b0 + i) * 3 + size_t(a)] = X(q + 1, a);
           }
@@ -343,6 +589,21 @@ BakedScene bake(const BakeSource& src, const BakeOptions& o, BakeStats* stats) {
     n_err += n * K * 3;
   }
   st.fit_rmse = n_err > 0 ? std::sqrt(sq_err / double(n_err)) : 0;
+  st.seconds_texels = now_seconds() - t2;
+
+  // 5. Refinement against the photographs.
+  if (!o.refine_views.empty()) {
+    const double t3 = now_seconds();
+    report("refine", 0.8);
+    std::vector<int32_t> texel_at(size_t(S) * size_t(S), -1);
+    for (size_t i = 0; i < texels.size(); ++i) texel_at[size_t(texels[i].y) * size_t(S) + size_t(texels[i].x)] = int32_t(i);
+    refine_textures(out, o, texel_at, diffuse, coeff, st, [&](double f) { report("refine", 0.8 + 0.2 * f); });
+    st.seconds_refine = now_seconds() - t3;
+  }
+  for (int64_t i = 0; i < n_tex; ++i)
+    for (int a = 0; a < 3; ++a)
+      out.diffuse.at(texels[size_t(i)].x, texels[size_t(i)].y, a) =
+          uint8_t(std::lround(std::clamp(diffuse[size_t(i) * 3 + size_t(a)], 0.0f, 1.0f) * 255.0f));
   // Quantise each view coefficient with its own scale: the 99.9th percentile of its magnitude
   // (a few ill-posed texels must not cost everyone's precision).
   for (int q = 0; q < nb; ++q) {
@@ -373,7 +634,6 @@ BakedScene bake(const BakeSource& src, const BakeOptions& o, BakeStats* stats) {
   };
   mirror_fill(out.diffuse);
   for (ImageU8& img : out.view_terms) mirror_fill(img);
-  st.seconds_texels = now_seconds() - t2;
   st.seconds_total = now_seconds() - t0;
   report("done", 1.0);
   return out;

@@ -16,11 +16,18 @@
 //     point); there the field's colour is evaluated from `directions` view directions (from the
 //     training cameras that face it when given, else spread over the hemisphere that sees the
 //     surface), and the view model of the degree fitted to them
-//     by least squares (ridge-regularised so that directions no sample covers stay tame).
+//     by least squares (ridge-regularised so that directions no sample covers stay tame);
+//  5. refinement (when photographs are given): the textures fitted by least squares to the
+//     training images as the rasteriser shows them (each pixel centre's bilinear texels and view
+//     weights, from rasterise_mesh below), pulled towards step 4's values by a ridge prior, by
+//     preconditioned conjugate gradients. The mesh stays; its colours move to where the mesh
+//     shows them, which absorbs part of its geometric error (a slightly misplaced surface, an
+//     edge the field renders soft) and fits the view terms to the directions really seen.
 #include <atomic>
 #include <functional>
 #include <string>
 
+#include "core/camera/camera.h"
 #include "core/export/baked_scene.h"
 #include "core/nerf/nerf_model.h"
 #include "core/util/error.h"
@@ -56,6 +63,23 @@ class ModelBakeSource : public BakeSource {
   const NerfModel& m_model;
 };
 
+// A photograph to refine the textures against (BakeOptions::refine_views).
+struct BakeRefineView {
+  Intrinsics intrinsics;  // pinhole (distortion is not rasterised)
+  Pose c2w;
+  ImageU8 rgb;            // [height, width, 3], composited on the scene's background
+};
+
+// Which triangle each pixel centre of a pinhole view sees, as GL draws the mesh (back faces
+// culled: counter-clockwise seen from outside is the front; nearest wins).
+struct MeshRaster {
+  int width = 0, height = 0;
+  std::vector<int32_t> triangle;  // [height * width], -1: nothing
+  std::vector<float> bary;        // [height * width, 2]: perspective-correct weights of corners 1 and 2
+};
+// Triangles with a corner closer to the camera plane than z_near are skipped.
+MeshRaster rasterise_mesh(const Mesh& mesh, const Intrinsics& intrinsics, const Pose& c2w, float z_near = 1e-3f);
+
 struct BakeOptions {
   int resolution = 256;          // marching-cubes samples along the box's longest side
   float threshold = 0;           // iso-density; <= 0: the source's default
@@ -77,6 +101,12 @@ struct BakeOptions {
   // from those that face it (the view model is fitted where training constrained the field);
   // texels no camera faces, or all texels without cameras, use the fixed hemisphere set.
   std::vector<Eigen::Vector3f> cameras;
+  // Photographs (the training views) the textures are refined against (step 5); empty: none.
+  std::vector<BakeRefineView> refine_views;
+  int refine_iterations = 30;   // conjugate-gradient iterations
+  // Weight of step 4's value of each texel, in units of one pixel seeing it with full weight.
+  // Small: a texel that photographs see is theirs; one that none sees keeps its value.
+  float refine_prior = 0.05f;
   // Called from the baking thread with (stage name, fraction of the whole bake done in [0, 1]).
   std::function<void(const std::string&, double)> progress;
   const std::atomic<bool>* cancel = nullptr;  // when set and true, bake() throws BakeCancelled
@@ -88,6 +118,9 @@ struct BakeStats {
   float threshold = 0;
   double seconds_surface = 0, seconds_simplify = 0, seconds_texels = 0, seconds_total = 0;
   double fit_rmse = 0;  // of the view model against the evaluated colours, over texels and directions
+  // Refinement: pixels used, and their RMSE against the photographs before and after.
+  int64_t refine_pixels = 0;
+  double refine_rmse_before = 0, refine_rmse_after = 0, seconds_refine = 0;
 };
 
 struct BakeCancelled : Error {

@@ -369,3 +369,174 @@ TEST(BakeGlb, TruncatedFileIsRefusedWithItsName) {
 }
 
 }  // namespace
+
+namespace {
+
+// A pinhole camera at `eye` looking at the origin (OpenGL axes), z up.
+pleno::Pose look_at_origin(const Eigen::Vector3d& eye) {
+  const Eigen::Vector3d back = eye.normalized();  // camera +z
+  Eigen::Vector3d up(0, 0, 1);
+  if (std::abs(back.dot(up)) > 0.95) up = Eigen::Vector3d(0, 1, 0);
+  const Eigen::Vector3d right = up.cross(back).normalized();
+  pleno::Pose c2w;
+  c2w.col(0) = right;
+  c2w.col(1) = back.cross(right);
+  c2w.col(2) = back;
+  c2w.col(3) = eye;
+  return c2w;
+}
+
+pleno::Intrinsics small_pinhole(int size, double focal) {
+  pleno::Intrinsics in;
+  in.width = in.height = size;
+  in.fx = in.fy = focal;
+  in.cx = in.cy = size / 2.0;
+  return in;
+}
+
+// World direction of pixel (x, y)'s centre.
+Eigen::Vector3d pixel_dir(const pleno::Intrinsics& in, const pleno::Pose& c2w, int x, int y) {
+  const Eigen::Vector3d c((x + 0.5 - in.cx) / in.fx, -(y + 0.5 - in.cy) / in.fy, -1);
+  return (c2w.block<3, 3>(0, 0) * c).normalized();
+}
+
+// The baked scene's mesh photographed: at each pixel centre the colour(surface point, ray
+// direction) of the point the rasteriser shows there (so a perfect texture fit reproduces it),
+// white elsewhere; or, with `scene` given, the baked scene drawn on the CPU as the GL renderer draws it
+// (rasterise_mesh, then baked_colour at each pixel centre).
+pleno::ImageU8 photograph(const pleno::BakedScene& s, const pleno::Intrinsics& in, const pleno::Pose& c2w,
+                          const std::function<Eigen::Vector3f(const Eigen::Vector3f&, const Eigen::Vector3f&)>& colour,
+                          bool baked = false) {
+  const pleno::MeshRaster r = pleno::rasterise_mesh(s.mesh, in, c2w);
+  pleno::ImageU8 img(in.width, in.height, 3, 255);
+  for (int y = 0; y < in.height; ++y)
+    for (int x = 0; x < in.width; ++x) {
+      const size_t i = size_t(y) * size_t(in.width) + size_t(x);
+      const int32_t t = r.triangle[i];
+      if (t < 0) continue;
+      const float b[3] = {1 - r.bary[i * 2] - r.bary[i * 2 + 1], r.bary[i * 2], r.bary[i * 2 + 1]};
+      Eigen::Vector2f uv(0, 0);
+      Eigen::Vector3f p(0, 0, 0), nn(0, 0, 0);
+      for (int k = 0; k < 3; ++k) {
+        const uint32_t v = s.mesh.indices[size_t(t) * 3 + size_t(k)];
+        uv += b[k] * Eigen::Map<const Eigen::Vector2f>(&s.uvs[size_t(v) * 2]);
+        p += b[k] * Eigen::Map<const Eigen::Vector3f>(&s.mesh.positions[size_t(v) * 3]);
+        nn += b[k] * Eigen::Map<const Eigen::Vector3f>(&s.mesh.normals[size_t(v) * 3]);
+      }
+      const Eigen::Vector3f d = pixel_dir(in, c2w, x, y).cast<float>();
+      const Eigen::Vector3f rgb = baked ? pleno::baked_colour(s, uv, nn.normalized(), d) : colour(p, d);
+      for (int a = 0; a < 3; ++a) img.at(x, y, a) = uint8_t(std::lround(std::clamp(rgb[a], 0.0f, 1.0f) * 255));
+    }
+  return img;
+}
+
+double rmse(const pleno::ImageU8& a, const pleno::ImageU8& b) {
+  double sq = 0;
+  for (size_t k = 0; k < a.data.size(); ++k) {
+    const double e = (double(a.data[k]) - double(b.data[k])) / 255.0;
+    sq += e * e;
+  }
+  return std::sqrt(sq / double(a.data.size()));
+}
+
+// Cameras on a sphere of radius 3 around the ball (a golden-angle spiral, both hemispheres).
+std::vector<pleno::Pose> cameras_around(int n) {
+  std::vector<pleno::Pose> out;
+  for (int i = 0; i < n; ++i) {
+    const double z = 0.9 - 1.8 * (i + 0.5) / n, r = std::sqrt(1 - z * z), a = i * M_PI * (3 - std::sqrt(5.0));
+    out.push_back(look_at_origin(3.0 * Eigen::Vector3d(r * std::cos(a), r * std::sin(a), z)));
+  }
+  return out;
+}
+
+}  // namespace
+
+TEST(BakeRaster, PixelsSeeTheNearSideOfTheBallOnTheirRays) {
+  // The ball's marching-cubes mesh seen from the +x side: every pixel whose ray hits the
+  // analytic ball (away from its rim) is covered, its barycentric point lies on that ray, at the
+  // near intersection (back faces are culled, the nearest front face wins), and pixels whose ray
+  // misses by a margin are empty.
+  pleno::test::BallSource src([](const Eigen::Vector3f&) { return Eigen::Vector3f(0.5f, 0.5f, 0.5f); });
+  const Mesh m = src.surface(64, 10);
+  const Intrinsics in = small_pinhole(64, 80);
+  const Pose c2w = look_at_origin(Eigen::Vector3d(2.5, 0.4, 0.3));
+  const MeshRaster r = rasterise_mesh(m, in, c2w);
+  const Eigen::Vector3d o = c2w.col(3);
+  int covered = 0;
+  for (int y = 0; y < in.height; ++y)
+    for (int x = 0; x < in.width; ++x) {
+      const Eigen::Vector3d d = pixel_dir(in, c2w, x, y);
+      const double b = o.dot(d), miss = std::sqrt(std::max(0.0, o.squaredNorm() - b * b));  // ray's distance to the centre
+      const size_t i = size_t(y) * size_t(in.width) + size_t(x);
+      // The iso-surface of density 10 is the sphere of radius 0.5 + 0.005 ln(39) = 0.518.
+      const double radius = 0.5 + 0.005 * std::log(39.0);
+      if (miss > radius + 0.02) {
+        EXPECT_EQ(r.triangle[i], -1) << x << ", " << y;
+        continue;
+      }
+      if (miss > radius - 0.02) continue;  // the rim: the mesh's polygon may differ from the ball there
+      ASSERT_GE(r.triangle[i], 0) << x << ", " << y;
+      ++covered;
+      const float bb[3] = {1 - r.bary[i * 2] - r.bary[i * 2 + 1], r.bary[i * 2], r.bary[i * 2 + 1]};
+      Eigen::Vector3d p(0, 0, 0);
+      for (int k = 0; k < 3; ++k)
+        p += double(bb[k]) * Eigen::Map<const Eigen::Vector3f>(&m.positions[size_t(m.indices[size_t(r.triangle[i]) * 3 + size_t(k)]) * 3]).cast<double>();
+      const Eigen::Vector3d v = p - o;
+      EXPECT_LT((v - v.dot(d) * d).norm(), 1e-4) << "off the pixel's ray at " << x << ", " << y;
+      const double t_near = -b - std::sqrt(radius * radius - miss * miss);
+      // Within a marching-cubes cell (2 / 64) of the sphere; the far side is >= 0.5 further.
+      if (miss < radius - 0.1) EXPECT_NEAR(v.dot(d), t_near, 0.035) << "not the near side at " << x << ", " << y;
+    }
+  EXPECT_GT(covered, 300);
+}
+
+TEST(BakeRefine, PhotographsCorrectAWrongFieldColour) {
+  // The field says grey everywhere; the photographs (of the bake's own mesh, so that a perfect
+  // fit exists) show a colour that varies over the surface. Refined against 24 of them, the
+  // bake draws a held-out view as its photograph shows it; unrefined it is off by the grey's
+  // error.
+  auto truth = [](const Eigen::Vector3f& p, const Eigen::Vector3f&) {
+    return Eigen::Vector3f(0.5f + 0.8f * p.x(), 0.5f + 0.8f * p.y(), 0.5f - 0.8f * p.z());
+  };
+  pleno::test::BallSource src([](const Eigen::Vector3f&) { return Eigen::Vector3f(0.5f, 0.5f, 0.5f); });
+  const Intrinsics in = small_pinhole(128, 300);
+  BakeOptions o = small_options(0);
+  o.texture_size = 128;  // 2 x 2 texels a triangle: the photographs' ~8k pixels each see them all
+  const BakedScene plain = bake(src, o);
+  for (const Pose& c2w : cameras_around(24)) o.refine_views.push_back({in, c2w, photograph(plain, in, c2w, truth)});
+  BakeStats st;
+  const BakedScene refined = bake(src, o, &st);
+  EXPECT_GT(st.refine_pixels, 24 * 6000);
+  EXPECT_LT(st.refine_rmse_after, 0.1 * st.refine_rmse_before);
+  const Pose held_out = look_at_origin(Eigen::Vector3d(1.3, -2.2, 1.1));
+  const ImageU8 want = photograph(plain, in, held_out, truth);
+  const double e_plain = rmse(photograph(plain, in, held_out, truth, true), want);
+  const double e_refined = rmse(photograph(refined, in, held_out, truth, true), want);
+  std::printf("held-out view RMSE: unrefined %.4f, refined %.4f (training pixels %.4f -> %.4f)\n", e_plain, e_refined,
+              st.refine_rmse_before, st.refine_rmse_after);
+  EXPECT_GT(e_plain, 0.08);
+  EXPECT_LT(e_refined, 0.01);
+}
+
+TEST(BakeRefine, PhotographsFitTheViewTermsOfADirectionalColour) {
+  // A colour of the view direction only, which degree 1 holds exactly, and a field that has no
+  // view dependence: refinement must put it into the view terms (the basis and its hemisphere
+  // mean as baked_colour and the shader evaluate them), so a held-out direction comes out right.
+  auto truth = [](const Eigen::Vector3f&, const Eigen::Vector3f& d) {
+    return Eigen::Vector3f(0.5f + 0.3f * d.x(), 0.5f - 0.25f * d.z(), 0.5f + 0.2f * d.y());
+  };
+  pleno::test::BallSource src([](const Eigen::Vector3f&) { return Eigen::Vector3f(0.5f, 0.5f, 0.5f); });
+  const Intrinsics in = small_pinhole(128, 300);
+  BakeOptions o = small_options(1);
+  o.texture_size = 128;
+  const BakedScene plain = bake(src, o);
+  for (const Pose& c2w : cameras_around(32)) o.refine_views.push_back({in, c2w, photograph(plain, in, c2w, truth)});
+  const BakedScene refined = bake(src, o);
+  const Pose held_out = look_at_origin(Eigen::Vector3d(-1.9, 1.5, -1.4));
+  const ImageU8 want = photograph(plain, in, held_out, truth);
+  const double e_plain = rmse(photograph(plain, in, held_out, truth, true), want);
+  const double e_refined = rmse(photograph(refined, in, held_out, truth, true), want);
+  std::printf("held-out view RMSE: unrefined %.4f, refined %.4f\n", e_plain, e_refined);
+  EXPECT_GT(e_plain, 0.05);
+  EXPECT_LT(e_refined, 0.015);
+}
