@@ -1,9 +1,7 @@
 // pleno bake SNAPSHOT --out SCENE.glb: the field baked into a textured mesh with view-dependent
 // texture terms (core/export/bake.h), for real-time viewing (`pleno view SCENE.glb`) and any
 // glTF viewer (the diffuse texture).
-#include <algorithm>
 #include <chrono>
-#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <memory>
@@ -13,7 +11,6 @@
 #include "app/progress.h"
 #include "core/data/dataset_io.h"
 #include "core/export/bake.h"
-#include "core/nerf/evaluate.h"
 #include "core/nerf/snapshot.h"
 #include "core/nerf/trainer.h"
 #include "core/util/error.h"
@@ -42,22 +39,8 @@ int run_bake(BakeArgs a) {
     DatasetOptions dopts;
     dopts.skip_missing_images = true;
     const Dataset data = load_dataset(a.data, dopts);
-    for (const View& v : data.train) a.o.cameras.push_back(v.c2w.col(3).cast<float>());
+    add_training_views(data, &a.o);
     if (a.o.cameras.empty()) throw Error(error_text(a.data, "train", "the dataset has no training cameras"));
-    // The training photographs the textures are refined against (pinhole views only).
-    if (a.o.refine_iterations > 0) {
-      for (const View& v : data.train) {
-        if (v.intrinsics.model != CameraModel::kPinhole) continue;
-        const ImageF gt = ground_truth_rgb(v, data.background);
-        BakeRefineView rv;
-        rv.intrinsics = v.intrinsics;
-        rv.c2w = v.c2w;
-        rv.rgb = ImageU8(gt.width, gt.height, 3);
-        for (size_t k = 0; k < gt.data.size(); ++k)
-          rv.rgb.data[k] = uint8_t(std::lround(std::clamp(gt.data[k], 0.0f, 1.0f) * 255.0f));
-        a.o.refine_views.push_back(std::move(rv));
-      }
-    }
   }
   std::string last_stage;
   a.o.progress = [&](const std::string& stage, double f) {
@@ -131,6 +114,11 @@ Action add_bake_command(CLI::App& root) {
                   "as the mesh shows them (0: no refinement)")
       ->capture_default_str()
       ->check(CLI::Range(0, 1000));
+  sub->add_option("--refine-prior", a->o.refine_prior,
+                  "Refinement: weight of the field's own texel values against the photographs (per texel, in "
+                  "pixels of full weight)")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
   sub->add_option("--composite", a->o.composite_samples,
                   "Texel colours composited along each view ray through the surface from N samples (0: the "
                   "field's radiance at the surface point)")

@@ -1164,8 +1164,8 @@ void Viewer::start_bake() {
   o.triangles = m_bake_panel.triangles;
   o.texture_size = m_bake_panel.texture_size;
   o.degree = m_bake_panel.degree;
-  if (m_dataset)
-    for (const View& v : m_dataset->train) o.cameras.push_back(v.c2w.col(3).cast<float>());
+  // The training photographs refine the textures as `pleno bake --data` does.
+  if (m_dataset) add_training_views(*m_dataset, &o);
   m_bake.start(m_model, o, m_bake_panel.out_path, m_dataset ? m_dataset->background : Eigen::Vector3f(1, 1, 1));
 }
 

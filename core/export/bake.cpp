@@ -8,6 +8,7 @@
 
 #include "core/export/mesh_export.h"
 #include "core/mesh/mesh_simplify.h"
+#include "core/nerf/evaluate.h"
 #include "core/util/error.h"
 #include "core/util/thread_pool.h"
 
@@ -298,6 +299,23 @@ MeshRaster rasterise_mesh(const Mesh& mesh, const Intrinsics& in, const Pose& c2
       }
   }
   return r;
+}
+
+size_t add_training_views(const Dataset& data, BakeOptions* o) {
+  size_t added = 0;
+  for (const View& v : data.train) {
+    o->cameras.push_back(v.c2w.col(3).cast<float>());
+    if (o->refine_iterations <= 0 || v.intrinsics.model != CameraModel::kPinhole) continue;
+    const ImageF gt = ground_truth_rgb(v, data.background);
+    BakeRefineView rv;
+    rv.intrinsics = v.intrinsics;
+    rv.c2w = v.c2w;
+    rv.rgb = ImageU8(gt.width, gt.height, 3);
+    for (size_t k = 0; k < gt.data.size(); ++k) rv.rgb.data[k] = uint8_t(std::lround(std::clamp(gt.data[k], 0.0f, 1.0f) * 255.0f));
+    o->refine_views.push_back(std::move(rv));
+    ++added;
+  }
+  return added;
 }
 
 float ModelBakeSource::default_threshold() const { return default_mesh_threshold(m_model); }

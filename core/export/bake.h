@@ -28,6 +28,7 @@
 #include <string>
 
 #include "core/camera/camera.h"
+#include "core/data/dataset.h"
 #include "core/export/baked_scene.h"
 #include "core/nerf/nerf_model.h"
 #include "core/util/error.h"
@@ -126,6 +127,11 @@ struct BakeStats {
 struct BakeCancelled : Error {
   BakeCancelled() : Error("bake cancelled") {}
 };
+
+// The dataset's training views into o: their camera centres (o->cameras) and, when
+// o->refine_iterations > 0, their pinhole photographs composited on the dataset's background
+// (o->refine_views). Returns the number of photographs added.
+size_t add_training_views(const Dataset& data, BakeOptions* o);
 
 // Throws pleno::Error when there is nothing to bake (no surface above the threshold: the message
 // says so and gives the densest value found), or on bad options; BakeCancelled when cancelled.
