@@ -39,7 +39,7 @@ int run_bake(BakeArgs a) {
     DatasetOptions dopts;
     dopts.skip_missing_images = true;
     const Dataset data = load_dataset(a.data, dopts);
-    for (const View& v : data.train) a.o.cameras.push_back(v.c2w.col(3).cast<float>());
+    add_training_views(data, &a.o);
     if (a.o.cameras.empty()) throw Error(error_text(a.data, "train", "the dataset has no training cameras"));
   }
   std::string last_stage;
@@ -70,10 +70,14 @@ int run_bake(BakeArgs a) {
   std::printf("times: surface %.1f s, simplify %.1f s, texels %.1f s, write %.1f s, total %.1f s; file %.1f MB\n",
               st.seconds_surface, st.seconds_simplify, st.seconds_texels, now_seconds() - t_write, seconds,
               double(bytes) / 1e6);
+  if (st.refine_pixels > 0)
+    std::printf("refined against %zu photographs (%lld pixels) in %.1f s: RMSE %.4f -> %.4f\n", a.o.refine_views.size(),
+                (long long)st.refine_pixels, st.seconds_refine, st.refine_rmse_before, st.refine_rmse_after);
   if (a.json) {
     nlohmann::json j = {{"triangles", st.triangles}, {"seconds", seconds},    {"bytes", bytes},
                         {"degree", a.o.degree},       {"texture_size", a.o.texture_size}, {"fit_rmse", st.fit_rmse},
-                        {"cell", st.cell}};
+                        {"cell", st.cell}, {"refine_pixels", st.refine_pixels},
+                        {"refine_rmse_before", st.refine_rmse_before}, {"refine_rmse_after", st.refine_rmse_after}};
     std::printf("%s\n", j.dump().c_str());
   }
   return 0;
@@ -105,6 +109,16 @@ Action add_bake_command(CLI::App& root) {
   sub->add_option("--data", a->data,
                   "The snapshot's dataset: view terms fitted to the directions its training cameras saw "
                   "(default: the whole visible hemisphere)");
+  sub->add_option("--refine", a->o.refine_iterations,
+                  "With --data: conjugate-gradient iterations fitting the textures to the training photographs "
+                  "as the mesh shows them (0: no refinement)")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 1000));
+  sub->add_option("--refine-prior", a->o.refine_prior,
+                  "Refinement: weight of the field's own texel values against the photographs (per texel, in "
+                  "pixels of full weight)")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
   sub->add_option("--composite", a->o.composite_samples,
                   "Texel colours composited along each view ray through the surface from N samples (0: the "
                   "field's radiance at the surface point)")

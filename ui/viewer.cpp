@@ -349,7 +349,25 @@ void Viewer::frame() {
   glViewport(0, 0, fb_w, fb_h);
   glClearColor(0.06f, 0.065f, 0.075f, 1.0f);
   glClearDepth(1.0);
-  glClear(GL_COLOR_BUFFER_BIT | GL_DEPTH_BUFFER_BIT);
+  if (baked_mode() && m_baked && m_baked->ready()) {
+    // draw_scene clears the viewport with the scene's background (colour and depth): clear only
+    // the strips beside it here, so that every pixel is cleared once a frame (a full-window
+    // clear costs llvmpipe a pass over the framebuffer; with --bench there is no strip at all).
+    const float sx = float(fb_w) / float(std::max(1, win_w));
+    const int x0 = int(std::lround(viewport.x * sx)), x1 = int(std::lround((viewport.x + viewport.w) * sx));
+    glEnable(GL_SCISSOR_TEST);
+    if (x0 > 0) {
+      glScissor(0, 0, x0, fb_h);
+      glClear(GL_COLOR_BUFFER_BIT);
+    }
+    if (x1 < fb_w) {
+      glScissor(x1, 0, fb_w - x1, fb_h);
+      glClear(GL_COLOR_BUFFER_BIT);
+    }
+    glDisable(GL_SCISSOR_TEST);
+  } else {
+    glClear(GL_COLOR_BUFFER_BIT | GL_DEPTH_BUFFER_BIT);
+  }
   draw_scene(viewport);
   glViewport(0, 0, fb_w, fb_h);
   ImGui_ImplOpenGL3_RenderDrawData(ImGui::GetDrawData());
@@ -1190,8 +1208,8 @@ void Viewer::start_bake() {
   o.triangles = m_bake_panel.triangles;
   o.texture_size = m_bake_panel.texture_size;
   o.degree = m_bake_panel.degree;
-  if (m_dataset)
-    for (const View& v : m_dataset->train) o.cameras.push_back(v.c2w.col(3).cast<float>());
+  // The training photographs refine the textures as `pleno bake --data` does.
+  if (m_dataset) add_training_views(*m_dataset, &o);
   m_bake.start(m_model, o, m_bake_panel.out_path, m_dataset ? m_dataset->background : Eigen::Vector3f(1, 1, 1));
 }
 
