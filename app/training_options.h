@@ -28,6 +28,7 @@ inline TrainerOptions trainer_options(const TrainingChoice& c) {
   o.lr = c.lr;
   o.seed = c.seed;
   o.scene = c.scene;
+  o.appearance_embedding = -1;  // auto (core/nerf/appearance_choice.h)
   return o;
 }
 

@@ -139,6 +139,7 @@ class Viewer : public ScriptHost, public PathEditorHost {
   TrainerOptions dataset_options() const {
     TrainerOptions o;
     o.scene = m_opts.scene;
+    o.appearance_embedding = -1;  // auto, as the commands (core/nerf/appearance_choice.h)
     return o;
   }
   void snap(int split, int index);

@@ -17,6 +17,34 @@ struct FieldContext {
   virtual ~FieldContext() = default;
 };
 
+// Per-sample conditioning: field inputs other than position and direction that travel with each
+// training ray and so with every sample of it. Today the index of the training image the ray
+// was drawn from (the per-image appearance embedding, nerfacto's, so exposure and white-balance
+// changes between photos are not baked into the field); a capture time for dynamic scenes can
+// join it. Every member is optional: null means "not given" and the field uses its neutral
+// value (the mean appearance embedding), which is what novel views, renders and evaluation get.
+struct SampleConditioning {
+  const int32_t* image = nullptr;  // [n] training-image index of each sample, in [0, FieldConditioning::n_images)
+};
+
+// The conditioning a field's config asks for: what the trainer must give it per sample.
+struct FieldConditioning {
+  int n_images = 0;        // > 0: one learned appearance embedding per training image
+  int appearance_dim = 0;  // its width (0 = no embedding)
+  bool uses_image() const { return n_images > 0 && appearance_dim > 0; }
+};
+
+// Per-ray conditioning repeated over each ray's samples, for Field::forward_encoded.
+class ConditioningBuffer {
+ public:
+  // per_ray: rays [0, n_rays); offsets [n_rays + 1] their samples' ranges (offsets[0] need not
+  // be 0: samples are counted from it). The view stays valid until the next expand().
+  SampleConditioning expand(const SampleConditioning& per_ray, const int64_t* offsets, int64_t n_rays);
+
+ private:
+  std::vector<int32_t> m_image;
+};
+
 // How a model places the samples of a ray for this field (read from the field's config).
 struct FieldSampling {
   // n_coarse == 0: march the occupancy grid with a fixed step (ngp).
@@ -41,6 +69,8 @@ class Field {
   // Whether colour depends on the direction (false when the config turns it off).
   virtual bool view_dependent() const = 0;
   virtual FieldSampling sampling() const { return {}; }
+  // The per-sample conditioning the field takes (none by default).
+  virtual FieldConditioning conditioning() const { return {}; }
 
   // pos [n, 3] in [0, 1]^3, dir [n, 3] unit; writes sigma [n] (>= 0, finite) and rgb [n, 3].
   virtual std::unique_ptr<FieldContext> forward(const float* pos, const float* dir, int64_t n, const float* params,
@@ -62,20 +92,25 @@ class Field {
     (void)encoding;
     density(pos, n, params, sigma);
   }
-  // forward() given the encoding density_encoded() wrote for these points and parameters (null:
-  // computed here): point i's is row rows[i] of `encoding` (row i when rows is null). Same
-  // outputs and context as forward(pos, ...).
+  // The general forward, and the one training uses: forward() given the encoding
+  // density_encoded() wrote for these points and parameters (null: computed here), point i's in
+  // row rows[i] of `encoding` (row i when rows is null), and the samples' conditioning (null, or
+  // null members: neutral values, as forward()). With neither it is forward(pos, ...); the
+  // context it returns remembers the conditioning for backward().
   virtual std::unique_ptr<FieldContext> forward_encoded(const float* encoding, const int64_t* rows, const float* pos,
-                                                        const float* dir, int64_t n, const float* params, float* sigma,
-                                                        float* rgb, bool need_context) const {
+                                                        const float* dir, const SampleConditioning* cond, int64_t n,
+                                                        const float* params, float* sigma, float* rgb,
+                                                        bool need_context) const {
     (void)encoding;
     (void)rows;
+    (void)cond;
     return forward(pos, dir, n, params, sigma, rgb, need_context);
   }
   // Plain double-precision forward from the modules' references: what the fp32 forward and
-  // the finite-difference gradient check (tests/core/nerf/test_gradients.cpp) are measured against.
-  virtual void forward_reference(const double* pos, const double* dir, int64_t n, const double* params, double* sigma,
-                                 double* rgb) const = 0;
+  // the finite-difference gradient check (tests/core/nerf/test_gradients.cpp) are measured
+  // against. cond as forward_encoded's (null: neutral values).
+  virtual void forward_reference(const double* pos, const double* dir, const SampleConditioning* cond, int64_t n,
+                                 const double* params, double* sigma, double* rgb) const = 0;
 };
 
 // {"type": "ngp" | "nerf", ...}: ngp is the hash grid + SH + two small MLPs (instant-ngp's

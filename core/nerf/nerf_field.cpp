@@ -288,8 +288,9 @@ class NerfField final : public Field {
     }
   }
 
-  void forward_reference(const double* pos, const double* dir, int64_t n, const double* params, double* sigma,
-                         double* rgb) const override {
+  // No per-sample conditioning (the original NeRF has no appearance input): cond is ignored.
+  void forward_reference(const double* pos, const double* dir, const SampleConditioning* /*cond*/, int64_t n,
+                         const double* params, double* sigma, double* rgb) const override {
     const int np = m_pos_enc->n_outputs(), ne = m_dir_enc ? m_dir_enc->n_outputs() : 0;
     const int nb = m_width + m_n_x, nh = 1 + m_width, nc = m_width + m_n_d;
     std::vector<double> pe(size_t(n) * np), x(size_t(n) * m_n_x), a(size_t(n) * m_width);

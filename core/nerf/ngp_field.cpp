@@ -3,6 +3,12 @@
 //   h        = density_mlp(features)               [n, 16], sigma = trunc_exp(h[:, 0])
 //   rgb      = colour_mlp(concat(h, sh(dir)))      [n, 3], sigmoid
 // With "view_dependent": false the SH part is left out and the colour net sees h alone.
+// With "appearance_embedding": {"dim": D > 0, "n_images": N} (nerfacto's per-image appearance
+// embedding) the colour net also sees a learned D-vector of the sample's training image
+// (SampleConditioning::image), appended after sh(dir); samples without an image (novel views,
+// renders, evaluation) get the mean of the N embeddings. The table [N, D] follows the colour
+// net's parameters, so with D = 0 the layout and every output are exactly those of the field
+// without it.
 #include <algorithm>
 #include <cmath>
 #include <cstring>
@@ -22,6 +28,7 @@ struct NgpContext : FieldContext {
   // Written completely by forward before they are read (no zero fill).
   UninitVector<float> features, h, sh, colour_in;
   std::unique_ptr<ModuleContext> grid_ctx, density_ctx, sh_ctx, colour_ctx;
+  std::vector<int32_t> image;  // appearance embedding: each sample's image (empty: the mean embedding)
 };
 
 class NgpField final : public Field {
@@ -41,9 +48,20 @@ class NgpField final : public Field {
       m_sh = make_module(m_config["direction_encoding"]);
       if (m_sh->n_inputs() != 3) throw Error(error_text("", "direction_encoding", "expected 3 inputs"));
     }
+    const nlohmann::json& app = m_config["appearance_embedding"];
+    if (!app.is_object()) throw Error(error_text("", "appearance_embedding", "expected {\"dim\": D, \"n_images\": N}"));
+    m_app_dim = app.value("dim", 0);
+    m_app_images = app.value("n_images", 0);
+    if (m_app_dim < 0 || m_app_dim > 256)
+      throw Error(error_text("", "appearance_embedding.dim", "expected an integer in [0, 256], got " + std::to_string(m_app_dim)));
+    if (m_app_dim > 0 && m_app_images < 1)
+      throw Error(error_text("", "appearance_embedding.n_images", "expected at least 1 training image, got " +
+                                                                     std::to_string(m_app_images)));
+    if (m_app_dim == 0) m_app_images = 0;
+    m_config["appearance_embedding"] = {{"dim", m_app_dim}, {"n_images", m_app_images}};
     nlohmann::json ccfg = m_config["colour_mlp"];
     ccfg["type"] = "mlp";
-    ccfg["n_input_dims"] = m_geo + (m_sh ? m_sh->n_outputs() : 0);
+    ccfg["n_input_dims"] = m_geo + (m_sh ? m_sh->n_outputs() : 0) + m_app_dim;
     ccfg["n_output_dims"] = 3;
     m_colour = make_module(ccfg);
     m_config["grid"] = m_grid->config();
@@ -52,18 +70,23 @@ class NgpField final : public Field {
     if (m_sh) m_config["direction_encoding"] = m_sh->config();
     m_off_density = m_grid->n_params();
     m_off_colour = m_off_density + m_density->n_params();
-    m_n_params = m_off_colour + m_colour->n_params();
+    m_off_app = m_off_colour + m_colour->n_params();
+    m_n_params = m_off_app + size_t(m_app_images) * size_t(m_app_dim);
   }
 
   nlohmann::json config() const override { return m_config; }
   size_t n_params() const override { return m_n_params; }
   bool view_dependent() const override { return m_view_dependent; }
+  FieldConditioning conditioning() const override { return {m_app_images, m_app_dim}; }
 
   std::vector<ParamGroup> param_groups() const override {
     std::vector<ParamGroup> out;
     append_param_groups(&out, m_grid->param_groups(), 0, "grid");
     append_param_groups(&out, m_density->param_groups(), m_off_density, "density_mlp");
     append_param_groups(&out, m_colour->param_groups(), m_off_colour, "colour_mlp");
+    // Every image's row gets a gradient in most steps; no weight decay (it would pull the
+    // embeddings, and so the mean that novel views use, towards zero for no reason).
+    if (m_app_dim > 0) out.push_back(ParamGroup{m_off_app, m_n_params - m_off_app, false, false, "appearance_embedding"});
     return out;
   }
 
@@ -71,6 +94,9 @@ class NgpField final : public Field {
     m_grid->init_params(params, seed);
     m_density->init_params(params + m_off_density, seed + 1);
     m_colour->init_params(params + m_off_colour, seed + 2);
+    // Zero: every image starts at the mean, and the field at the start is the field without
+    // the embedding (its columns of the colour net's first layer see zeros).
+    std::fill(params + m_off_app, params + m_n_params, 0.0f);
   }
 
   std::unique_ptr<FieldContext> forward(const float* pos, const float* dir, int64_t n, const float* params,
@@ -95,20 +121,23 @@ class NgpField final : public Field {
   int encoding_width() const override { return m_grid->n_outputs(); }
 
   std::unique_ptr<FieldContext> forward_encoded(const float* encoding, const int64_t* rows, const float* pos,
-                                                const float* dir, int64_t n, const float* params, float* sigma,
-                                                float* rgb, bool need_context) const override {
-    if (!encoding) return forward(pos, dir, n, params, sigma, rgb, need_context);
+                                                const float* dir, const SampleConditioning* cond, int64_t n,
+                                                const float* params, float* sigma, float* rgb,
+                                                bool need_context) const override {
+    const int32_t* image = m_app_dim > 0 && cond ? cond->image : nullptr;
+    if (!encoding && !image) return forward(pos, dir, n, params, sigma, rgb, need_context);
     auto ctx = std::make_unique<NgpContext>();
-    forward_into(ctx.get(), pos, dir, n, params, sigma, rgb, need_context, encoding, rows);
+    forward_into(ctx.get(), pos, dir, n, params, sigma, rgb, need_context, encoding, rows, image);
     if (!need_context) return nullptr;
     return ctx;
   }
 
   // features: the hash-grid features of pos (density_encoded), point i's in row rows[i] (row i
-  // when rows is null), or null to compute them.
+  // when rows is null), or null to compute them. image: each point's training image (the
+  // appearance embedding's row), or null for the mean embedding.
   void forward_into(NgpContext* ctx, const float* pos, const float* dir, int64_t n, const float* params, float* sigma,
                     float* rgb, bool need_context, const float* features = nullptr,
-                    const int64_t* rows = nullptr) const {
+                    const int64_t* rows = nullptr, const int32_t* image = nullptr) const {
     const int nf = m_grid->n_outputs();
     ctx->features.resize(size_t(n) * nf);
     ctx->h.resize(size_t(n) * m_geo);
@@ -133,6 +162,21 @@ class NgpField final : public Field {
       // The SH encoding takes unit directions as they are (core/nn/spherical_harmonics.h).
       ctx->sh_ctx = m_sh->forward(dir, n, nullptr, ctx->sh.data(), need_context);
     }
+    // The appearance embedding of each point: its image's row of the table, or their mean.
+    const float* table = params + m_off_app;
+    std::vector<float> mean;
+    if (m_app_dim > 0) {
+      if (image) {
+        for (int64_t i = 0; i < n; ++i)
+          if (image[i] < 0 || image[i] >= m_app_images)
+            throw Error(error_text("", "appearance_embedding", "sample image index " + std::to_string(image[i]) +
+                                                                   " outside [0, " + std::to_string(m_app_images) + ")"));
+        if (need_context) ctx->image.assign(image, image + n);
+      } else {
+        mean = mean_embedding(table);
+        ctx->image.clear();
+      }
+    }
     ThreadPool::global().parallel_for(n, [&](int64_t b, int64_t e, int) {
       const int ns = m_sh ? m_sh->n_outputs() : 0;
       for (int64_t i = b; i < e; ++i) {
@@ -140,6 +184,9 @@ class NgpField final : public Field {
         float* ci = &ctx->colour_in[size_t(i) * nc];
         std::memcpy(ci, &ctx->h[size_t(i) * m_geo], sizeof(float) * m_geo);
         if (ns) std::memcpy(ci + m_geo, &ctx->sh[size_t(i) * ns], sizeof(float) * ns);
+        if (m_app_dim > 0)
+          std::memcpy(ci + m_geo + ns, image ? table + size_t(image[i]) * m_app_dim : mean.data(),
+                      sizeof(float) * m_app_dim);
       }
     }, 256);
     ctx->colour_ctx = m_colour->forward(ctx->colour_in.data(), n, params + m_off_colour, rgb, need_context);
@@ -159,6 +206,7 @@ class NgpField final : public Field {
         d_h[size_t(i) * m_geo] += d_sigma[i] * density_activation_grad(ctx->h[size_t(i) * m_geo]);
       }
     }, 256);
+    if (m_app_dim > 0) accumulate_embedding_grad(ctx, d_cin.data(), n, d_params + m_off_app);
     UninitVector<float> d_features(size_t(n) * m_grid->n_outputs());
     m_density->backward(ctx->density_ctx.get(), ctx->features.data(), n, params + m_off_density, d_h.data(),
                         d_params + m_off_density, d_features.data());
@@ -184,29 +232,80 @@ class NgpField final : public Field {
     }
   }
 
-  void forward_reference(const double* pos, const double* dir, int64_t n, const double* params, double* sigma,
-                         double* rgb) const override {
+  void forward_reference(const double* pos, const double* dir, const SampleConditioning* cond, int64_t n,
+                         const double* params, double* sigma, double* rgb) const override {
     std::vector<double> features(size_t(n) * m_grid->n_outputs()), h(size_t(n) * m_geo);
     m_grid->forward_reference(pos, n, params, features.data());
     m_density->forward_reference(features.data(), n, params + m_off_density, h.data());
     const int nc = m_colour->n_inputs(), ns = m_sh ? m_sh->n_outputs() : 0;
     std::vector<double> sh(size_t(n) * ns), colour_in(size_t(n) * nc);
     if (m_sh) m_sh->forward_reference(dir, n, nullptr, sh.data());
+    const double* table = params + m_off_app;
+    const int32_t* image = cond ? cond->image : nullptr;
+    std::vector<double> mean(size_t(m_app_dim), 0.0);
+    for (int k = 0; k < m_app_images; ++k)
+      for (int c = 0; c < m_app_dim; ++c) mean[size_t(c)] += table[size_t(k) * m_app_dim + c] / m_app_images;
     for (int64_t i = 0; i < n; ++i) {
       sigma[i] = std::min(std::exp(h[size_t(i) * m_geo]), double(std::numeric_limits<float>::max()));
       std::copy_n(&h[size_t(i) * m_geo], m_geo, &colour_in[size_t(i) * nc]);
       std::copy_n(sh.data() + size_t(i) * ns, ns, &colour_in[size_t(i) * nc + m_geo]);
+      std::copy_n(image ? table + size_t(image[i]) * m_app_dim : mean.data(), m_app_dim,
+                  &colour_in[size_t(i) * nc + m_geo + ns]);
     }
     m_colour->forward_reference(colour_in.data(), n, params + m_off_colour, rgb);
   }
 
  private:
+  // The mean of the table's rows: the embedding of a view that is not a training image.
+  std::vector<float> mean_embedding(const float* table) const {
+    std::vector<double> sum(size_t(m_app_dim), 0.0);
+    for (int k = 0; k < m_app_images; ++k)
+      for (int c = 0; c < m_app_dim; ++c) sum[size_t(c)] += table[size_t(k) * m_app_dim + c];
+    std::vector<float> mean(static_cast<size_t>(m_app_dim));
+    for (int c = 0; c < m_app_dim; ++c) mean[size_t(c)] = float(sum[size_t(c)] / m_app_images);
+    return mean;
+  }
+
+  // ADDS the table's gradient from the colour net's input gradient d_cin [n, nc] (the
+  // embedding's columns are its last m_app_dim). Sums in fixed blocks of points, then over the
+  // blocks in order: deterministic whatever the thread count, and no two threads share a row.
+  void accumulate_embedding_grad(const NgpContext* ctx, const float* d_cin, int64_t n, float* d_table) const {
+    const int nc = m_colour->n_inputs(), c0 = nc - m_app_dim;
+    const size_t table = size_t(m_app_images) * size_t(m_app_dim);
+    constexpr int64_t kBlock = 4096;
+    const int64_t n_blocks = (n + kBlock - 1) / kBlock;
+    const bool per_image = !ctx->image.empty();
+    std::vector<double> partial(size_t(n_blocks) * (per_image ? table : size_t(m_app_dim)), 0.0);
+    ThreadPool::global().parallel_for(n_blocks, [&](int64_t b, int64_t e, int) {
+      for (int64_t blk = b; blk < e; ++blk) {
+        double* acc = partial.data() + size_t(blk) * (per_image ? table : size_t(m_app_dim));
+        for (int64_t i = blk * kBlock; i < std::min(n, (blk + 1) * kBlock); ++i) {
+          double* row = per_image ? acc + size_t(ctx->image[size_t(i)]) * m_app_dim : acc;
+          const float* g = d_cin + size_t(i) * nc + c0;
+          for (int c = 0; c < m_app_dim; ++c) row[c] += g[c];
+        }
+      }
+    }, 1);
+    if (per_image) {
+      for (int64_t blk = 0; blk < n_blocks; ++blk)
+        for (size_t k = 0; k < table; ++k) d_table[k] += float(partial[size_t(blk) * table + k]);
+    } else {
+      // The mean embedding: each row gets 1 / N of the mean's gradient.
+      for (int c = 0; c < m_app_dim; ++c) {
+        double g = 0;
+        for (int64_t blk = 0; blk < n_blocks; ++blk) g += partial[size_t(blk) * m_app_dim + c];
+        for (int k = 0; k < m_app_images; ++k) d_table[size_t(k) * m_app_dim + c] += float(g / m_app_images);
+      }
+    }
+  }
+
   static constexpr int64_t kInferenceChunk = 1 << 16;
   nlohmann::json m_config;
   bool m_view_dependent = true;
   std::unique_ptr<Module> m_grid, m_density, m_sh, m_colour;
   int m_geo = 16;
-  size_t m_off_density = 0, m_off_colour = 0, m_n_params = 0;
+  int m_app_dim = 0, m_app_images = 0;  // appearance embedding: width, rows
+  size_t m_off_density = 0, m_off_colour = 0, m_off_app = 0, m_n_params = 0;
 };
 
 }  // namespace
@@ -239,6 +338,9 @@ nlohmann::json ngp_default_config() {
       {"colour_mlp",
        {{"n_neurons", 64}, {"n_hidden_layers", 2}, {"output_activation", "sigmoid"},
         {"precision", bf16_available() ? "bf16" : "fp32"}}},
+      // Off in the field's own default; the trainer sets it per dataset
+      // (TrainerOptions::appearance_embedding, core/nerf/appearance_choice.h).
+      {"appearance_embedding", {{"dim", 0}, {"n_images", 0}}},
   };
 }
 

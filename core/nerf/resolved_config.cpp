@@ -109,6 +109,13 @@ ResolvedConfig resolve_training_config(const Trainer& trainer) {
   line(strprintf("model: %s, %zu parameters", o.model.c_str(), model.params().size()));
   line(model.field().view_dependent() ? "view dependence: used (colour depends on the direction)"
                                       : "view dependence: left out (turned off: colour ignores the direction)");
+  const AppearanceChoice& app = trainer.appearance_choice();
+  j["appearance_embedding"] = {{"requested", app.requested}, {"dim", app.dim}, {"n_images", app.n_images},
+                               {"reason", app.reason}};
+  line(app.dim > 0 ? strprintf("appearance embedding: used, %d numbers per training image (%d images) into the colour "
+                               "network; novel views and evaluation use their mean (%s)",
+                               app.dim, app.n_images, app.reason.c_str())
+                   : strprintf("appearance embedding: left out (%s)", app.reason.c_str()));
 
   // Sampling.
   if (model.hierarchical()) {

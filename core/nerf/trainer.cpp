@@ -21,6 +21,7 @@ nlohmann::json TrainerOptions::to_json() const {
   return {{"model", model},
           {"scene", scene},
           {"field_overrides", field_overrides},
+          {"appearance_embedding", appearance_embedding},
           {"target_samples", target_samples},
           {"max_rays", max_rays},
           {"hierarchical_max_rays", hierarchical_max_rays},
@@ -60,6 +61,8 @@ TrainerOptions TrainerOptions::from_json(const nlohmann::json& j) {
   o.model = j.value("model", o.model);
   o.scene = j.value("scene", o.scene);
   o.field_overrides = j.value("field_overrides", o.field_overrides);
+  // A snapshot from before the embedding trained without it (its field config says so too).
+  o.appearance_embedding = j.value("appearance_embedding", 0);
   o.target_samples = j.value("target_samples", o.target_samples);
   o.max_rays = j.value("max_rays", o.max_rays);
   o.hierarchical_max_rays = j.value("hierarchical_max_rays", o.hierarchical_max_rays);
@@ -170,6 +173,7 @@ struct TrainingRays {
   std::vector<Eigen::Vector3f> origins, dirs, target, background;  // [n], world space
   std::vector<float> jitter;                                       // [n], in [0, 1)
   std::vector<int32_t> cell;                                       // [n], error-map cell, or empty
+  std::vector<int32_t> image;  // [n], the training view each ray is from: its conditioning (appearance)
 };
 
 // Random pixels of random training views. With an error map (not empty), a share 1 - uniform of
@@ -182,6 +186,7 @@ TrainingRays sample_training_rays(const Dataset& data, const TrainerOptions& opt
   t.target.resize(size_t(n));
   t.background.resize(size_t(n));
   t.jitter.resize(size_t(n));
+  t.image.resize(size_t(n));
   const bool by_error = !error_map.empty();
   if (by_error) t.cell.resize(size_t(n));
   ThreadPool::global().parallel_for(
@@ -203,6 +208,7 @@ TrainingRays sample_training_rays(const Dataset& data, const TrainerOptions& opt
             y = y0 + int(rng() % uint64_t(y1 - y0));
           }
           const View& v = *view;
+          t.image[size_t(r)] = int32_t(vi);
           if (by_error) t.cell[size_t(r)] = error_map.cell_of(vi, x, y, v.width(), v.height());
           const Ray ray = pixel_ray(v.intrinsics, v.c2w, x + u(rng), y + u(rng));
           t.origins[r] = ray.origin;
@@ -230,13 +236,22 @@ Trainer::Trainer(std::shared_ptr<const Dataset> dataset, const TrainerOptions& o
     : m_dataset(std::move(dataset)), m_options(options) {
   if (!m_dataset || m_dataset->train.empty()) throw Error("trainer: the dataset has no training views");
   if (!(m_options.lr > 0)) m_options.lr = default_learning_rate(m_options.model);
-  m_scene = choose_scene(*m_dataset, m_options.scene, !make_field(field_config_for(m_options))->sampling().hierarchical());
+  nlohmann::json field_config = field_config_for(m_options);
+  {
+    const std::unique_ptr<Field> probe = make_field(field_config);
+    m_scene = choose_scene(*m_dataset, m_options.scene, !probe->sampling().hierarchical());
+    m_appearance = choose_appearance(*m_dataset, m_options.appearance_embedding,
+                                     probe->config().contains("appearance_embedding"));
+  }
+  m_options.appearance_embedding = m_appearance.dim;
+  if (m_appearance.dim > 0)
+    field_config["appearance_embedding"] = {{"dim", m_appearance.dim}, {"n_images", m_appearance.n_images}};
   // One occupancy cascade per doubling of the box over the scene's content (instant-ngp);
   // contracted space is one cube.
   const int cascades = m_scene.space.contracted()
                            ? 1
                            : std::clamp(1 + int(std::ceil(std::log2(std::max(1.0, m_dataset->aabb_scale)) - 1e-9)), 1, 8);
-  m_model = std::make_unique<NerfModel>(field_config_for(m_options), m_dataset->aabb, m_options.occupancy_resolution,
+  m_model = std::make_unique<NerfModel>(field_config, m_dataset->aabb, m_options.occupancy_resolution,
                                         cascades, m_scene.space, m_options.march_steps);
   m_model->init_params(m_options.seed + 1);
   init();
@@ -250,6 +265,15 @@ Trainer::Trainer(std::shared_ptr<const Dataset> dataset, const Snapshot& snap) :
   m_scene.requested = m_options.scene;
   m_scene.space = m_model->space();
   m_scene.reason = "from the snapshot";
+  const FieldConditioning fc = m_model->field().conditioning();
+  m_appearance.requested = m_options.appearance_embedding;
+  m_appearance.dim = fc.appearance_dim;
+  m_appearance.n_images = fc.n_images;
+  m_appearance.reason = "from the snapshot";
+  if (fc.uses_image() && fc.n_images != int(m_dataset->train.size()))
+    throw Error(error_text("snapshot", "appearance_embedding",
+                           "trained with one embedding per image of " + std::to_string(fc.n_images) +
+                               " training views, but the dataset has " + std::to_string(m_dataset->train.size())));
   m_step = snap.config.value("step", int64_t(0));
   m_seconds = snap.config.value("train_seconds", 0.0);
   m_samples_per_ray = snap.config.value("samples_per_ray", 16.0);
@@ -322,7 +346,8 @@ double Trainer::progress() const {
 
 double Trainer::learning_rate() const { return double(m_options.lr) * m_options.lr_factor(m_step, progress()); }
 
-void Trainer::train_chunk(const PackedSamples& s, const float* pos, const float* dir, const float* encoding,
+void Trainer::train_chunk(const PackedSamples& s, const float* pos, const float* dir,
+                          const SampleConditioning& ray_cond, const float* encoding,
                           const int64_t* encoding_rows, const float* params, float* d_params, const float* target, const float* background, int64_t n_batch, double* loss,
                           double* sq_err, float* weights_out) {
   const Field& field = m_model->field();
@@ -334,7 +359,11 @@ void Trainer::train_chunk(const PackedSamples& s, const float* pos, const float*
   m_pred.resize(size_t(nr) * 3);
   m_d_pred.resize(size_t(nr) * 3);
   std::unique_ptr<FieldContext> ctx;
-  if (ns > 0) ctx = field.forward_encoded(encoding, encoding_rows, pos, dir, ns, params, m_sigma.data(), m_rgb.data(), true);
+  if (ns > 0) {
+    const SampleConditioning cond = m_conditioning.expand(ray_cond, s.offsets, nr);
+    ctx = field.forward_encoded(encoding, encoding_rows, pos, dir, &cond, ns, params, m_sigma.data(), m_rgb.data(),
+                                true);
+  }
   CompositeOptions copts;
   copts.t_stop = m_options.transmittance_stop;
   copts.background_per_ray = background;
@@ -469,7 +498,9 @@ StepStats Trainer::step() {
     const std::vector<float> target = flatten(rays.target, size_t(r0), size_t(nr));
     const std::vector<float> bg = flatten(rays.background, size_t(r0), size_t(nr));
     const bool reuse = m_options.compact && model.field().encoding_width() > 0;
-    train_chunk(packed, pos.data() + s0 * 3, sdir.data() + s0 * 3, reuse ? m_encoding.data() : nullptr,
+    SampleConditioning ray_cond;
+    if (model.field().conditioning().uses_image()) ray_cond.image = rays.image.data() + r0;
+    train_chunk(packed, pos.data() + s0 * 3, sdir.data() + s0 * 3, ray_cond, reuse ? m_encoding.data() : nullptr,
                 reuse ? m_encoding_rows.data() + s0 : nullptr, model.params().data(), m_grads.data(),
                 target.data(), bg.data(), n_rays, &loss, &sq_err, nullptr);
     if (!rays.cell.empty()) {
@@ -541,12 +572,14 @@ StepStats Trainer::step_hierarchical() {
     const std::vector<float> bg = flatten(rays.background, size_t(r0), size_t(nr));
     weights.resize(size_t(coarse.n_samples()));
     model.sample_inputs(coarse, rays.origins.data() + r0, rays.dirs.data() + r0, &pos, &sdir);
-    train_chunk(coarse.view(), pos.data(), sdir.data(), nullptr, nullptr, model.coarse_params(), grads_coarse, target.data(), bg.data(),
+    SampleConditioning ray_cond;
+    if (field.conditioning().uses_image()) ray_cond.image = rays.image.data() + r0;
+    train_chunk(coarse.view(), pos.data(), sdir.data(), ray_cond, nullptr, nullptr, model.coarse_params(), grads_coarse, target.data(), bg.data(),
                 n_rays, &loss_coarse, &sq_coarse, weights.data());
     const SampleBuffer fine =
         model.fine_samples(coarse, weights.data(), true, mix_seeds(step_seed ^ 0xF12Eull, uint64_t(r0)));
     model.sample_inputs(fine, rays.origins.data() + r0, rays.dirs.data() + r0, &pos, &sdir);
-    train_chunk(fine.view(), pos.data(), sdir.data(), nullptr, nullptr, model.params().data(), grads_fine, target.data(), bg.data(),
+    train_chunk(fine.view(), pos.data(), sdir.data(), ray_cond, nullptr, nullptr, model.params().data(), grads_fine, target.data(), bg.data(),
                 n_rays, &loss_fine, &sq_fine, nullptr);
     n_evaluations += coarse.n_samples() + fine.n_samples();
   }

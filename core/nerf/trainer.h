@@ -19,6 +19,7 @@
 #include <string>
 
 #include "core/data/dataset.h"
+#include "core/nerf/appearance_choice.h"
 #include "core/nerf/error_map.h"
 #include "core/nerf/nerf_model.h"
 #include "core/nerf/scene_choice.h"
@@ -34,6 +35,11 @@ struct TrainerOptions {
   // the field. The library default keeps the scene box; the commands and the viewer pass auto.
   std::string scene = "object";
   nlohmann::json field_overrides = nlohmann::json::object();  // merged over the model's defaults
+  // Per-image appearance embedding (core/nerf/appearance_choice.h): -1 = auto (on for opaque
+  // photos, off for RGBA renders), 0 = off, D > 0 = D numbers per training image. Sets the
+  // field's "appearance_embedding" (over field_overrides). The library default is off, as the
+  // scene box; the commands and the viewer pass auto. The Trainer stores its decision here.
+  int appearance_embedding = 0;
   // Field evaluations per step. 2^16 keeps interactive sessions (the viewer) responsive; the
   // train and bench commands ask for 2^18 (instant-ngp's value), where the fixed per-step costs
   // (Adam over every hash entry, the gradient reset) are amortised: measured under equal load,
@@ -146,6 +152,9 @@ class Trainer {
   const Dataset& dataset() const { return *m_dataset; }
   // The scene kind decided for options().scene (a resumed run: the snapshot's).
   const SceneChoice& scene_choice() const { return m_scene; }
+  // The appearance embedding decided for options().appearance_embedding (a resumed run: the
+  // snapshot field's).
+  const AppearanceChoice& appearance_choice() const { return m_appearance; }
 
   Snapshot snapshot() const;
 
@@ -156,8 +165,10 @@ class Trainer {
   // n_batch rays: adds the loss (as its share of the batch mean) to *loss and the squared error to
   // *sq_err, and the gradient into d_params. weights_out [s.n_samples()] when not null; encoding:
   // the field's encoding of the samples, sample i's in row encoding_rows[i] (Field::forward_encoded),
-  // or null.
-  void train_chunk(const PackedSamples& s, const float* pos, const float* dir, const float* encoding,
+  // or null. ray_cond: the chunk's rays' conditioning (ray k's image at ray_cond.image[k]),
+  // repeated over their samples for the field.
+  void train_chunk(const PackedSamples& s, const float* pos, const float* dir, const SampleConditioning& ray_cond,
+                   const float* encoding,
                    const int64_t* encoding_rows, const float* params, float* d_params, const float* target, const float* background,
                    int64_t n_batch, double* loss, double* sq_err, float* weights_out);
   // Adam step (skipped for a non-finite loss or gradient, or an empty batch) and the counters.
@@ -167,6 +178,7 @@ class Trainer {
   std::shared_ptr<const Dataset> m_dataset;
   TrainerOptions m_options;
   SceneChoice m_scene;
+  AppearanceChoice m_appearance;
   std::unique_ptr<NerfModel> m_model;
   std::unique_ptr<Adam> m_adam;
   std::vector<float> m_grads;
@@ -183,6 +195,7 @@ class Trainer {
   mutable std::unique_ptr<NerfModel> m_ema_model;  // eval_model()'s copy  // TrainerOptions::error_map_resolution > 0 (made at the first step)
   // Scratch of train_chunk, reused between chunks and steps.
   std::vector<float> m_sigma, m_rgb, m_d_sigma, m_d_rgb, m_pred, m_d_pred;
+  ConditioningBuffer m_conditioning;
 };
 
 // A model restored from a snapshot, for rendering and evaluation without training.

@@ -140,19 +140,22 @@ std::string field_case_name(const ::testing::TestParamInfo<nlohmann::json>& info
   return info.param.value("type", std::string("field")) + "_" + std::to_string(info.index);
 }
 
-double field_loss_ref(const Field& f, const std::vector<double>& pos, const std::vector<double>& dir, int64_t n,
-                      const std::vector<double>& p, const std::vector<double>& gs, const std::vector<double>& gc) {
+double field_loss_ref(const Field& f, const std::vector<double>& pos, const std::vector<double>& dir,
+                      const SampleConditioning* cond, int64_t n, const std::vector<double>& p,
+                      const std::vector<double>& gs, const std::vector<double>& gc) {
   std::vector<double> sigma(static_cast<size_t>(n)), rgb(size_t(n) * 3);
-  f.forward_reference(pos.data(), dir.data(), n, p.data(), sigma.data(), rgb.data());
+  f.forward_reference(pos.data(), dir.data(), cond, n, p.data(), sigma.data(), rgb.data());
   double l = 0;
   for (int64_t i = 0; i < n; ++i) l += gs[size_t(i)] * sigma[size_t(i)];
   for (size_t i = 0; i < rgb.size(); ++i) l += gc[i] * rgb[i];
   return l;
 }
 
-TEST_P(FieldGradientCheck, ForwardMatchesReferenceAndBackwardMatchesFiniteDifferences) {
-  const nlohmann::json& cfg = GetParam();
+// Fields with per-sample conditioning (the appearance embedding) are checked twice: with each
+// sample's training image given (training) and without (the mean embedding of novel views).
+void check_field_gradients(const nlohmann::json& cfg, bool with_images) {
   SCOPED_TRACE(cfg.dump());
+  SCOPED_TRACE(with_images ? "per-image conditioning" : "neutral conditioning");
   std::unique_ptr<Field> f = make_field(cfg);
   const int64_t n = 37;
   const size_t np = f->n_params();
@@ -171,10 +174,19 @@ TEST_P(FieldGradientCheck, ForwardMatchesReferenceAndBackwardMatchesFiniteDiffer
   }
   const std::vector<double> pd(pf.begin(), pf.end()), posd(posf.begin(), posf.end()), dird(dirf.begin(), dirf.end());
 
+  std::vector<int32_t> images(static_cast<size_t>(n));
+  const int n_images = std::max(1, f->conditioning().n_images);
+  for (int64_t i = 0; i < n; ++i) images[size_t(i)] = int32_t((i * 7 + 1) % n_images);  // every image, unevenly
+  SampleConditioning cond;
+  cond.image = images.data();
+  const SampleConditioning* c = with_images ? &cond : nullptr;
+
   std::vector<float> sigma(static_cast<size_t>(n)), rgb(size_t(n) * 3);
-  auto ctx = f->forward(posf.data(), dirf.data(), n, pf.data(), sigma.data(), rgb.data(), true);
+  auto ctx = with_images ? f->forward_encoded(nullptr, nullptr, posf.data(), dirf.data(), c, n, pf.data(), sigma.data(),
+                                              rgb.data(), true)
+                         : f->forward(posf.data(), dirf.data(), n, pf.data(), sigma.data(), rgb.data(), true);
   std::vector<double> sigma_ref(static_cast<size_t>(n)), rgb_ref(size_t(n) * 3);
-  f->forward_reference(posd.data(), dird.data(), n, pd.data(), sigma_ref.data(), rgb_ref.data());
+  f->forward_reference(posd.data(), dird.data(), c, n, pd.data(), sigma_ref.data(), rgb_ref.data());
   for (int64_t i = 0; i < n; ++i)
     ASSERT_NEAR(sigma[size_t(i)], sigma_ref[size_t(i)], 1e-4 * (1 + std::abs(sigma_ref[size_t(i)]))) << i;
   for (size_t i = 0; i < rgb.size(); ++i) ASSERT_NEAR(rgb[i], rgb_ref[i], 1e-4 * (1 + std::abs(rgb_ref[i]))) << i;
@@ -198,9 +210,9 @@ TEST_P(FieldGradientCheck, ForwardMatchesReferenceAndBackwardMatchesFiniteDiffer
     const double h = 1e-6 * std::max(1.0, std::abs(pd[i]));
     std::vector<double> pp = pd;
     pp[i] = pd[i] + h;
-    const double lp = field_loss_ref(*f, posd, dird, n, pp, gs, gc);
+    const double lp = field_loss_ref(*f, posd, dird, c, n, pp, gs, gc);
     pp[i] = pd[i] - h;
-    const double lm = field_loss_ref(*f, posd, dird, n, pp, gs, gc);
+    const double lm = field_loss_ref(*f, posd, dird, c, n, pp, gs, gc);
     const double fd = (lp - lm) / (2 * h);
     ASSERT_TRUE(std::isfinite(dp[i]));
     EXPECT_NEAR(dp[i], fd, 2e-3 * (1 + std::abs(fd))) << "param " << i;
@@ -211,6 +223,17 @@ TEST_P(FieldGradientCheck, ForwardMatchesReferenceAndBackwardMatchesFiniteDiffer
   }
   EXPECT_LE(std::sqrt(err2), 2e-3 * (1 + std::sqrt(ref2)));
   EXPECT_GT(dense_nonzero, 0.5 * dense) << "most sampled MLP weights should influence the loss";
+}
+
+TEST_P(FieldGradientCheck, ForwardMatchesReferenceAndBackwardMatchesFiniteDifferences) {
+  check_field_gradients(GetParam(), false);
+  if (make_field(GetParam())->conditioning().uses_image()) check_field_gradients(GetParam(), true);
+}
+
+TEST(FieldGradientCheck, RegistryCoversTheAppearanceEmbedding) {
+  int with = 0;
+  for (const nlohmann::json& cfg : registered_field_configs()) with += make_field(cfg)->conditioning().uses_image();
+  EXPECT_GE(with, 1);
 }
 
 INSTANTIATE_TEST_SUITE_P(Registered, FieldGradientCheck, ::testing::ValuesIn(registered_field_configs()),

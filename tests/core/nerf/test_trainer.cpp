@@ -213,7 +213,8 @@ TEST(Trainer, CompactedSamplesGiveTheWholeMarchsGradient) {
                       const int64_t* rows = nullptr) {
     const int64_t ns = m.n_samples();
     std::vector<float> sigma(ns), rgb(ns * 3), pred(n * 3), d_pred(n * 3), d_sigma(ns), d_rgb(ns * 3);
-    auto ctx = field.forward_encoded(encoding, rows, p.data(), d.data(), ns, params, sigma.data(), rgb.data(), true);
+    auto ctx = field.forward_encoded(encoding, rows, p.data(), d.data(), nullptr, ns, params, sigma.data(), rgb.data(),
+                                     true);
     const PackedSamples ps{n, m.offsets.data(), m.t0.data(), m.t1.data()};
     CompositeOptions co;
     co.t_stop = t_stop;

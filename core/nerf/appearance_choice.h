@@ -1,0 +1,36 @@
+#pragma once
+// Whether a training run learns a per-image appearance embedding (nerfacto's: a small learned
+// vector per training image fed to the colour network, so exposure and white-balance changes
+// between the photos of a capture are explained by the image's vector instead of being baked
+// into the field; novel views, renders and evaluation use the mean vector):
+// TrainerOptions::appearance_embedding.
+//
+//   -1 (auto)  on, with kDefaultAppearanceDim numbers per image, for opaque photos (no view has
+//              an alpha channel: real captures, whose exposure and white balance drift) when
+//              the field takes one (ngp) and there are at least two training images; off for
+//              RGBA views (synthetic renders: one exposure for all, nothing to explain).
+//   0          off.
+//   D > 0      on with D numbers per image (an error for fields without the input, nerf).
+#include <nlohmann/json.hpp>
+#include <string>
+
+#include "core/data/dataset.h"
+
+namespace pleno {
+
+// fox (50 phone photos, downscale 4): see bench/RESULTS.md, issue 16.
+constexpr int kDefaultAppearanceDim = 16;
+
+struct AppearanceChoice {
+  int requested = 0;   // as asked (-1 = auto)
+  int dim = 0;         // the decision: numbers per training image, 0 = off
+  int n_images = 0;    // rows of the table (the training views) when dim > 0
+  std::string reason;  // one line: why
+};
+
+// field_takes_it: the field's config has an "appearance_embedding" entry. Throws pleno::Error
+// naming "appearance_embedding" for a value below -1 or above 256, or D > 0 with a field
+// without the input.
+AppearanceChoice choose_appearance(const Dataset& dataset, int requested, bool field_takes_it);
+
+}  // namespace pleno
