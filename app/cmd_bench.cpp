@@ -36,6 +36,7 @@ struct BenchArgs {
   int max_views = 0, downscale = 1, threads = 0;
   uint64_t seed = 0;
   std::string scene = "auto";
+  int appearance = -1;
   bool json = false;
   bool skip_missing = false;
 };
@@ -145,7 +146,7 @@ int run_bench(const BenchArgs& a) {
   auto data = std::make_shared<const Dataset>(load_dataset(a.data, dopts));
   const std::vector<View>& views = data->test.empty() ? data->val : data->test;
   if (views.empty()) throw Error(error_text(a.data, "test", "the dataset has no test or val views to evaluate"));
-  TrainerOptions o = trainer_options({a.model, a.batch, 0.0f, a.seed, a.scene});
+  TrainerOptions o = trainer_options({a.model, a.batch, 0.0f, a.seed, a.scene, a.appearance});
   // The learning-rate schedule spans the whole run: up to the last budget.
   if (by_steps)
     o.budget_steps = int64_t(std::llround(budgets.back()));
@@ -258,6 +259,11 @@ Action add_bench_command(CLI::App& root) {
   sub->add_option("--model", a->model, "Model (ngp: hash grid, the default; nerf: the original MLP)")->check(CLI::IsMember(field_models()))->capture_default_str();
   sub->add_option("--out", a->out, "Output folder")->capture_default_str();
   sub->add_option("--batch", a->batch, "Target samples per step")->capture_default_str();
+  sub->add_option("--appearance", a->appearance,
+                  "Per-image appearance embedding: -1 auto (off for now, with the reason in the resolved config), 0 off, D numbers per "
+                  "training image (ngp)")
+      ->check(CLI::Range(-1, 256))
+      ->capture_default_str();
   sub->add_option("--max-views", a->max_views, "Evaluate at most this many test views (0: all)");
   sub->add_option("--downscale", a->downscale, "Downscale images by this factor")->check(CLI::Range(1, 64));
   sub->add_option("--threads", a->threads, "Worker threads (0: all cores)");

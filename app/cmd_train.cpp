@@ -188,6 +188,11 @@ Action add_train_command(CLI::App& root) {
                   "capture), forward (contracted, cameras facing one way)")
       ->check(CLI::IsMember(scene_kinds()))
       ->capture_default_str();
+  sub->add_option("--appearance", args->appearance,
+                  "Per-image appearance embedding: -1 auto (off for now, with the reason in the resolved config), 0 off, D numbers per "
+                  "training image (ngp)")
+      ->check(CLI::Range(-1, 256))
+      ->capture_default_str();
   sub->add_option("--threads", args->threads, "Worker threads (0: all cores)")->capture_default_str();
   sub->add_option("--downscale", args->downscale, "Downscale images by this factor")->check(CLI::Range(1, 64));
   sub->add_option("--resume", args->resume, "Resume from a snapshot");

@@ -19,6 +19,7 @@ struct TrainingChoice {
   float lr = 0;                   // 0: the model's default (default_learning_rate)
   uint64_t seed = 0;
   std::string scene = "auto";  // --scene (core/nerf/scene_choice.h)
+  int appearance = -1;         // --appearance: -1 auto, 0 off, D per image (core/nerf/appearance_choice.h)
 };
 
 inline TrainerOptions trainer_options(const TrainingChoice& c) {
@@ -28,7 +29,7 @@ inline TrainerOptions trainer_options(const TrainingChoice& c) {
   o.lr = c.lr;
   o.seed = c.seed;
   o.scene = c.scene;
-  o.appearance_embedding = -1;  // auto (core/nerf/appearance_choice.h)
+  o.appearance_embedding = c.appearance;
   return o;
 }
 

@@ -31,8 +31,9 @@ AppearanceChoice choose_appearance(const Dataset& ds, int requested, bool field_
     } else if (n_train < 2) {
       c.reason = "auto: one training image (its embedding would be the mean)";
     } else {
-      c.dim = kDefaultAppearanceDim;
-      c.reason = "auto: opaque photos (no alpha channel), whose exposure and white balance can differ between shots";
+      c.reason = strprintf("auto: opaque photos, but on the fox it cost 1.9 dB on held-out views at 300 steps "
+                           "(bench/RESULTS.md); ask for it with --appearance %d",
+                           kMeasuredAppearanceDim);
     }
   }
   if (c.dim > 0) c.n_images = n_train;

@@ -5,10 +5,14 @@
 // into the field; novel views, renders and evaluation use the mean vector):
 // TrainerOptions::appearance_embedding.
 //
-//   -1 (auto)  on, with kDefaultAppearanceDim numbers per image, for opaque photos (no view has
-//              an alpha channel: real captures, whose exposure and white balance drift) when
-//              the field takes one (ngp) and there are at least two training images; off for
-//              RGBA views (synthetic renders: one exposure for all, nothing to explain).
+//   -1 (auto)  off, for now, with the reason: RGBA views (synthetic renders: one exposure for
+//              all, nothing to explain); fields without the input (nerf); and opaque photos too,
+//              because on the fox, the one real capture measured, it cost 1.9 dB on the
+//              held-out views at 300 steps (20.95 against 22.84 dB, bench/RESULTS.md, issue 16):
+//              held-out views render with the mean embedding, and early in training the
+//              per-image vectors absorb what the field should learn. Longer runs and other
+//              captures may turn it on for opaque photos (kMeasuredAppearanceDim is the width
+//              measured).
 //   0          off.
 //   D > 0      on with D numbers per image (an error for fields without the input, nerf).
 #include <nlohmann/json.hpp>
@@ -18,8 +22,8 @@
 
 namespace pleno {
 
-// fox (50 phone photos, downscale 4): see bench/RESULTS.md, issue 16.
-constexpr int kDefaultAppearanceDim = 16;
+// The width measured on the fox (bench/RESULTS.md, issue 16): what to ask for with D > 0.
+constexpr int kMeasuredAppearanceDim = 16;
 
 struct AppearanceChoice {
   int requested = 0;   // as asked (-1 = auto)

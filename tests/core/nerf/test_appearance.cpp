@@ -167,14 +167,20 @@ View as_photo(const View& v, float gain) {
   return o;
 }
 
-TEST(AppearanceEmbedding, AutoIsOnForOpaquePhotosAndOffForRgbaRenders) {
+// Auto is off everywhere for now (it measured worse on the fox), each time with its reason;
+// an explicit width turns it on, and the resolved configuration says which.
+TEST(AppearanceEmbedding, AutoDecidesWithAReasonAndAnExplicitWidthTurnsItOn) {
   auto rgba = builtin(16, 4);
   auto photos = std::make_shared<Dataset>(*rgba);
   for (View& v : photos->train) v = as_photo(v, 1.0f);
   for (View& v : photos->test) v = as_photo(v, 1.0f);
   EXPECT_EQ(choose_appearance(*rgba, -1, true).dim, 0);
-  const AppearanceChoice on = choose_appearance(*photos, -1, true);
-  EXPECT_EQ(on.dim, kDefaultAppearanceDim);
+  EXPECT_NE(choose_appearance(*rgba, -1, true).reason.find("alpha"), std::string::npos);
+  const AppearanceChoice photo_auto = choose_appearance(*photos, -1, true);
+  EXPECT_EQ(photo_auto.dim, 0);
+  EXPECT_NE(photo_auto.reason.find("fox"), std::string::npos) << "the measurement behind the default";
+  const AppearanceChoice on = choose_appearance(*photos, kMeasuredAppearanceDim, true);
+  EXPECT_EQ(on.dim, kMeasuredAppearanceDim);
   EXPECT_EQ(on.n_images, 4);
   EXPECT_EQ(choose_appearance(*photos, -1, false).dim, 0);  // nerf: no such input
   EXPECT_EQ(choose_appearance(*photos, 0, true).dim, 0);
@@ -186,13 +192,16 @@ TEST(AppearanceEmbedding, AutoIsOnForOpaquePhotosAndOffForRgbaRenders) {
   o.appearance_embedding = -1;
   o.occupancy_resolution = 16;
   o.field_overrides = {{"grid", {{"log2_hashmap_size", 10}}}};
-  const Trainer t_photo(photos, o), t_rgba(rgba, o);
-  EXPECT_EQ(t_photo.options().appearance_embedding, kDefaultAppearanceDim);  // the decision is stored
+  TrainerOptions asked = o;
+  asked.appearance_embedding = kMeasuredAppearanceDim;
+  const Trainer t_photo(photos, asked), t_rgba(rgba, o), t_auto(photos, o);
+  EXPECT_EQ(t_auto.options().appearance_embedding, 0);  // the decision is stored
+  EXPECT_EQ(t_photo.options().appearance_embedding, kMeasuredAppearanceDim);
   EXPECT_EQ(t_photo.model().field().conditioning().n_images, 4);
   EXPECT_EQ(t_rgba.options().appearance_embedding, 0);
   EXPECT_FALSE(t_rgba.model().field().conditioning().uses_image());
   const ResolvedConfig rp = resolve_training_config(t_photo), rr = resolve_training_config(t_rgba);
-  EXPECT_EQ(rp.json["appearance_embedding"]["dim"], kDefaultAppearanceDim);
+  EXPECT_EQ(rp.json["appearance_embedding"]["dim"], kMeasuredAppearanceDim);
   EXPECT_EQ(rr.json["appearance_embedding"]["dim"], 0);
   auto has = [](const ResolvedConfig& r, const std::string& s) {
     for (const std::string& l : r.lines)
@@ -200,7 +209,8 @@ TEST(AppearanceEmbedding, AutoIsOnForOpaquePhotosAndOffForRgbaRenders) {
     return false;
   };
   EXPECT_TRUE(has(rp, "appearance embedding: used")) << "the printed config says it is on";
-  EXPECT_TRUE(has(rp, "opaque photos")) << "and why";
+  EXPECT_TRUE(has(rp, "(asked)")) << "and why";
+  EXPECT_TRUE(has(resolve_training_config(t_auto), "appearance embedding: left out (auto: opaque photos"));
   EXPECT_TRUE(has(rr, "appearance embedding: left out")) << "the printed config says it is off";
   EXPECT_TRUE(has(rr, "alpha channel")) << "and why";
   TrainerOptions nerf = o;
