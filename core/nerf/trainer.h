@@ -35,8 +35,8 @@ struct TrainerOptions {
   // the field. The library default keeps the scene box; the commands and the viewer pass auto.
   std::string scene = "object";
   nlohmann::json field_overrides = nlohmann::json::object();  // merged over the model's defaults
-  // Per-image appearance embedding (core/nerf/appearance_choice.h): -1 = auto (on for opaque
-  // photos, off for RGBA renders), 0 = off, D > 0 = D numbers per training image. Sets the
+  // Per-image appearance embedding (core/nerf/appearance_choice.h): -1 = auto (off for now,
+  // with the measured reason), 0 = off, D > 0 = D numbers per training image. Sets the
   // field's "appearance_embedding" (over field_overrides). The library default is off, as the
   // scene box; the commands and the viewer pass auto. The Trainer stores its decision here.
   int appearance_embedding = 0;
