@@ -152,36 +152,30 @@ TEST(OccupancyGrid, CascadedMarchSkipsEmptySpace) {
   }
 }
 
-// Three small balls: most 8^3 blocks of the grid are empty, a few are partly occupied.
-void balls(const float* p, int64_t n, float* sigma) {
-  const float c[3][3] = {{0.3f, 0.3f, 0.4f}, {0.62f, 0.55f, 0.5f}, {0.5f, 0.75f, 0.7f}};
+// Density 100 inside any of three balls of squared radius r2 around `centres`, else 0.
+void three_balls(const float (&centres)[3][3], float r2, const float* p, int64_t n, float* sigma) {
   for (int64_t i = 0; i < n; ++i) {
     sigma[i] = 0;
-    for (const auto& b : c) {
+    for (const auto& b : centres) {
       const float dx = p[3 * i] - b[0], dy = p[3 * i + 1] - b[1], dz = p[3 * i + 2] - b[2];
-      if (dx * dx + dy * dy + dz * dz < 0.0064f) sigma[i] = 100.0f;
+      if (dx * dx + dy * dy + dz * dz < r2) sigma[i] = 100.0f;
     }
   }
 }
 
+// Three small balls: most 8^3 blocks of the grid are empty, a few are partly occupied.
+constexpr float kBallCentres[3][3] = {{0.3f, 0.3f, 0.4f}, {0.62f, 0.55f, 0.5f}, {0.5f, 0.75f, 0.7f}};
+void balls(const float* p, int64_t n, float* sigma) { three_balls(kBallCentres, 0.0064f, p, n, sigma); }
+
 // Three specks about a cell wide, far apart: the march crosses long stretches of empty blocks
 // in a few jumps (OccupancyGrid::block_distance), and a jump too far would miss a speck.
-void specks(const float* p, int64_t n, float* sigma) {
-  const float c[3][3] = {{0.21f, 0.33f, 0.4f}, {0.7f, 0.52f, 0.61f}, {0.45f, 0.8f, 0.18f}};
-  for (int64_t i = 0; i < n; ++i) {
-    sigma[i] = 0;
-    for (const auto& b : c) {
-      const float dx = p[3 * i] - b[0], dy = p[3 * i + 1] - b[1], dz = p[3 * i + 2] - b[2];
-      if (dx * dx + dy * dy + dz * dz < 0.0003f) sigma[i] = 100.0f;
-    }
-  }
-}
+constexpr float kSpeckCentres[3][3] = {{0.21f, 0.33f, 0.4f}, {0.7f, 0.52f, 0.61f}, {0.45f, 0.8f, 0.18f}};
+void specks(const float* p, int64_t n, float* sigma) { three_balls(kSpeckCentres, 0.0003f, p, n, sigma); }
 
 // The fixed-step march (empty cells and cubes of empty blocks jumped over) emits exactly the lattice
 // points t0 + (jitter + k) dt whose segment midpoint lies in an occupied cell, as walking the
 // lattice one step at a time finds them.
 TEST(OccupancyGrid, MarchEqualsAStepByStepWalkOfTheLattice) {
-  const float speck_centres[3][3] = {{0.21f, 0.33f, 0.4f}, {0.7f, 0.52f, 0.61f}, {0.45f, 0.8f, 0.18f}};
   for (int cascades : {1, 2})
     for (const bool sparse : {false, true}) {
     SCOPED_TRACE(cascades);
@@ -202,7 +196,7 @@ TEST(OccupancyGrid, MarchEqualsAStepByStepWalkOfTheLattice) {
       float d[3] = {axis ? 1.0f : u(rng) - 0.5f, axis ? 0.0f : u(rng) - 0.5f, axis ? 0.0f : u(rng) - 0.5f};
       if (sparse && !axis) {
         // Aimed at a speck (within about its radius), so the rays find something.
-        const float* c = speck_centres[ray % 3];
+        const float* c = kSpeckCentres[ray % 3];
         for (int a = 0; a < 3; ++a) d[a] = c[a] + 0.03f * (u(rng) - 0.5f) - o[a];
       }
       const float len = std::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
