@@ -1,5 +1,6 @@
 // pleno make-scene OUT_DIR: renders the built-in scene and writes it in the Blender /
-// NeRF-synthetic format, so any NeRF tool (and `pleno train OUT_DIR`) can read it.
+// NeRF-synthetic format, so any NeRF tool (and `pleno train OUT_DIR`) can read it; or, with
+// --photos, as a capture without poses for `pleno import` (the true cameras beside it).
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
@@ -15,6 +16,7 @@ namespace {
 struct MakeSceneArgs {
   std::string out_dir;
   BuiltinSceneOptions scene;
+  bool photos = false;
 };
 }  // namespace
 
@@ -37,10 +39,26 @@ Action add_make_scene_command(CLI::App& root) {
   sub->add_option("--supersample", args->scene.supersample, "Antialiasing subsamples per pixel axis")
       ->check(CLI::Range(1, 16))
       ->capture_default_str();
+  sub->add_option("--surround", args->scene.surround,
+                  "Unbounded variant: the still life inside a textured sphere of this radius (>= 5; opaque RGB views)")
+      ->check(CLI::Range(0.0, 1e6));
+  sub->add_flag("--photos", args->photos,
+                "Write the views as photos without poses for `pleno import` (OUT_DIR/images/NNNN.jpg, over white) and "
+                "the true cameras as OUT_DIR/reference_transforms.json (for import --reference)");
   return [args] {
     const auto t0 = std::chrono::steady_clock::now();
     const Dataset ds = make_builtin_scene(args->scene);
     const auto t1 = std::chrono::steady_clock::now();
+    if (args->photos) {
+      const size_t n = write_photo_capture(ds, args->out_dir);
+      const std::string dir = std::filesystem::path(args->out_dir).string();
+      std::printf("wrote %zu photos of builtin:default to %s/images (%dx%d JPEG, no poses) and the true cameras to "
+                  "%s/reference_transforms.json\n",
+                  n, dir.c_str(), args->scene.size, args->scene.size, dir.c_str());
+      std::printf("  import them with: pleno import %s/images --out DATASET --reference %s/reference_transforms.json\n",
+                  dir.c_str(), dir.c_str());
+      return 0;
+    }
     write_blender_dataset(ds, args->out_dir);
     const auto t2 = std::chrono::steady_clock::now();
     const double render_s = std::chrono::duration<double>(t1 - t0).count();

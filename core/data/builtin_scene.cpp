@@ -369,14 +369,32 @@ Vec3 environment(const Vec3& dir) {
   return (1 - w) * sky + w * floor;
 }
 
+// A random value in [0, 1) per unit cell of a 3D lattice (a hash of the cell's integer corner).
+double cell_value(const Vec3& p) {
+  uint64_t h = uint64_t(int64_t(std::floor(p.x()))) * 0x9E3779B97F4A7C15ull ^
+               uint64_t(int64_t(std::floor(p.y()))) * 0xC2B2AE3D27D4EB4Full ^
+               uint64_t(int64_t(std::floor(p.z()))) * 0x165667B19E3779F9ull;
+  h ^= h >> 31;
+  h *= 0xBF58476D1CE4E5B9ull;
+  h ^= h >> 29;
+  return double(h >> 11) * 0x1.0p-53;
+}
+
 // The surround's colour where the ray leaves towards unit direction u (linear RGB): the
 // environment's sky and floor with a 36 x 18 latitude-longitude checker and a thin gold line every
-// 30 degrees of azimuth, so parallax against it is visible from every camera.
+// 30 degrees of azimuth, so parallax against it is visible from every camera, under
+// random colour mosaics, so that it looks like no other part of itself: photos of it carry
+// features a structure-from-motion matcher can tell apart (a bare checker repeats).
 Vec3 surround_colour(const Vec3& u) {
   const double az = std::atan2(u.y(), u.x()), el = std::asin(std::clamp(u.z(), -1.0, 1.0));
   const double tile = std::numbers::pi / 18;
   const int parity = (int(std::floor(az / tile)) + int(std::floor(el / tile))) & 1;
-  Vec3 c = environment(u) * (parity ? 0.55 : 1.0);
+  // Two random mosaics over the sphere (lattice cells cut by it: patches of many shapes with
+  // sharp edges and corners), one tinting and one shading.
+  const Vec3 tint(cell_value(9 * u + Vec3(0.5, 0, 0)), cell_value(9 * u + Vec3(0, 0.5, 100)),
+                  cell_value(9 * u + Vec3(200, 0, 0.5)));
+  const double shade = 0.3 + 0.9 * cell_value(23 * u + Vec3(0.25, 0.75, 0.5));
+  Vec3 c = environment(u).cwiseProduct(Vec3::Constant(0.45) + 1.1 * tint) * ((parity ? 0.6 : 1.0) * shade);
   const double line = std::fabs(std::remainder(az, std::numbers::pi / 6));
   if (line < 0.012) c = Vec3(0.85, 0.62, 0.15);
   return c;

@@ -205,6 +205,54 @@ void write_blender_dataset(const Dataset& dataset, const std::string& dir) {
   }
 }
 
+size_t write_photo_capture(const Dataset& dataset, const std::string& dir) {
+  std::vector<const View*> views;
+  for (const auto* split : {&dataset.train, &dataset.val, &dataset.test})
+    for (const View& v : *split) views.push_back(&v);
+  if (views.empty()) throw_error(dir, "views", "the dataset has no views to write");
+  const Intrinsics& k = views.front()->intrinsics;
+  for (const View* v : views) {
+    if (v->intrinsics.model != CameraModel::kPinhole || !v->intrinsics.distortion.is_zero() ||
+        !same_intrinsics(v->intrinsics, k))
+      throw_error(dir, v->name, "expected pinhole views of one size without distortion");
+    if (v->image_u8.empty() || (v->channels() != 3 && v->channels() != 4))
+      throw_error(dir, v->name, "expected an 8-bit RGB or RGBA image");
+  }
+  std::error_code ec;
+  fs::create_directories(fs::path(dir) / "images", ec);
+  if (ec) throw_error(dir, "images", "cannot create directory: " + ec.message());
+  json frames = json::array();
+  std::vector<std::string> names(views.size());
+  for (size_t i = 0; i < views.size(); ++i) {
+    names[i] = strprintf("images/%04zu.jpg", i + 1);
+    frames.push_back({{"file_path", names[i]}, {"transform_matrix", pose_to_json(views[i]->c2w)}});
+  }
+  std::vector<std::exception_ptr> errors(views.size());
+  ThreadPool::global().parallel_for(int64_t(views.size()), [&](int64_t b, int64_t e, int) {
+    for (int64_t i = b; i < e; ++i) {
+      try {
+        const ImageU8& src = views[i]->image_u8;
+        ImageU8 rgb(src.width, src.height, 3);
+        const int c = src.channels;
+        for (size_t p = 0; p < size_t(src.width) * size_t(src.height); ++p) {
+          const double a = c == 4 ? src.data[p * 4 + 3] / 255.0 : 1.0;
+          for (int ch = 0; ch < 3; ++ch)
+            rgb.data[p * 3 + ch] = uint8_t(std::lround(src.data[p * c + ch] * a + 255.0 * (1 - a)));
+        }
+        write_jpeg((fs::path(dir) / names[i]).string(), rgb, 95);
+      } catch (...) {
+        errors[i] = std::current_exception();
+      }
+    }
+  });
+  for (const auto& e : errors)
+    if (e) std::rethrow_exception(e);
+  const json doc = {{"w", k.width}, {"h", k.height}, {"fl_x", k.fx}, {"fl_y", k.fy}, {"cx", k.cx}, {"cy", k.cy},
+                    {"camera_angle_x", 2 * std::atan(0.5 * k.width / k.fx)}, {"frames", frames}};
+  write_file_atomic((fs::path(dir) / "reference_transforms.json").string(), doc.dump(2) + "\n");
+  return views.size();
+}
+
 Dataset load_blender_dataset(const std::string& dir, const DatasetOptions& options) {
   std::error_code ec;
   if (!fs::is_directory(dir, ec)) throw_error(dir, "", "not a directory; expected a Blender dataset folder");

@@ -35,6 +35,14 @@ void write_blender_dataset(const Dataset& dataset, const std::string& dir);
 
 Dataset load_blender_dataset(const std::string& dir, const DatasetOptions& options = {});
 
+// The views as a capture without poses, what `pleno import` takes: every view (train, then val,
+// then test) as an opaque photo DIR/images/NNNN.jpg (RGBA composited over white), plus the true
+// cameras in DIR/reference_transforms.json (instant-ngp form: fl_x/fl_y/cx/cy/w/h and frames
+// with file_path "images/NNNN.jpg" and the camera-to-world matrix, OpenGL axes), outside images/
+// so the folder still imports as photos (`pleno import DIR/images --reference ...`). Pinhole
+// views of one size only. Returns the number of photos written.
+size_t write_photo_capture(const Dataset& dataset, const std::string& dir);
+
 // True when dir contains transforms_train.json.
 bool is_blender_dataset(const std::string& dir);
 

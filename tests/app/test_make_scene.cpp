@@ -13,7 +13,10 @@
 #include <fstream>
 #include <string>
 
+#include "core/data/builtin_scene.h"
 #include "core/data/dataset_blender.h"
+#include "core/data/import_capture.h"
+#include "core/image/image_io.h"
 
 namespace fs = std::filesystem;
 
@@ -41,6 +44,40 @@ TEST(MakeSceneCli, WritesALoadableBlenderDataset) {
   EXPECT_EQ(ds.train[0].width(), 24);
   EXPECT_EQ(ds.train[0].channels(), 4);
   EXPECT_EQ(ds.train[0].depth.size(), 24u * 24u);
+}
+
+TEST(MakeSceneCli, PhotosWithoutPosesAndTheTrueCameras) {
+  TempDir dir("make_scene_photos");
+  const fs::path out = dir.path / "cap";
+  const Result r = run("make-scene " + out.string() + " --photos --surround 6 --views 2 --test-views 1 --size 24");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("pleno import"), std::string::npos) << r.out;
+  // Photos only: nothing a loader would take for a dataset, so the folder imports.
+  EXPECT_FALSE(fs::exists(out / "transforms_train.json"));
+  EXPECT_FALSE(fs::exists(out / "images" / "transforms.json"));
+  for (const char* f : {"images/0001.jpg", "images/0002.jpg", "images/0003.jpg"}) {
+    ASSERT_TRUE(fs::is_regular_file(out / f)) << f;
+    const pleno::ImageU8 img = pleno::read_image_u8((out / f).string());
+    EXPECT_EQ(img.width, 24);
+    EXPECT_EQ(img.channels, 3);  // opaque, as a photo
+  }
+  EXPECT_FALSE(fs::exists(out / "images" / "0004.jpg"));
+  // The true cameras: the built-in scene's train views, then its test view, by photo name.
+  const auto poses = pleno::read_transforms_poses((out / "reference_transforms.json").string());
+  ASSERT_EQ(poses.size(), 3u);
+  pleno::BuiltinSceneOptions so;
+  so.train_views = 2;
+  so.test_views = 1;
+  so.size = 24;
+  so.surround = 6;
+  const pleno::Dataset truth = pleno::make_builtin_scene(so);
+  EXPECT_EQ(poses[0].first, "0001");
+  EXPECT_TRUE(poses[1].second.isApprox(truth.train[1].c2w, 1e-9));
+  EXPECT_TRUE(poses[2].second.isApprox(truth.test[0].c2w, 1e-9));
+  // A surround the cameras would stand outside of is a runtime error naming it.
+  const Result bad = run("make-scene " + (dir.path / "bad").string() + " --photos --surround 3 --size 24");
+  EXPECT_EQ(bad.code, 1) << bad.out;
+  EXPECT_NE(bad.out.find("surround"), std::string::npos) << bad.out;
 }
 
 TEST(MakeSceneCli, UsageErrorsExitTwo) {

@@ -1,7 +1,7 @@
 // pleno import's pieces on closed-form cases (sharpness, frame windows, normalisation, aabb_scale,
 // COLMAP model files, pose comparison, bad input), the transforms.json it writes read back by the
-// loaders, and one small end-to-end COLMAP run on a dozen fox photos (skipped without ../shared or
-// colmap).
+// loaders, and two end-to-end COLMAP runs (skipped without colmap): photos of the built-in scene
+// against its true cameras (self-contained), and a dozen fox photos (skipped without ../shared).
 #include <gtest/gtest.h>
 
 #include <Eigen/Geometry>
@@ -12,7 +12,9 @@
 #include <map>
 
 #include "core/camera/pose_alignment.h"
+#include "core/data/builtin_scene.h"
 #include "core/data/colmap_model_io.h"
+#include "core/data/dataset_blender.h"
 #include "core/data/dataset_io.h"
 #include "core/data/import_capture.h"
 #include "core/data/import_frames.h"
@@ -50,7 +52,7 @@ ImageU8 textured(int w, int h, uint32_t seed) {
   uint32_t s = seed;
   for (int y = 0; y < h; ++y)
     for (int x = 0; x < w; ++x) {
-      s = s * 1664525u + 1013904223u;
+      s = s * 1664536u + 1013904223u;
       const int noise = int(s >> 24) - 128;
       for (int c = 0; c < 3; ++c)
         img.at(x, y, c) = uint8_t(std::clamp(128 + (x * 3 + y * (c + 1)) % 64 - 32 + noise / 2, 0, 255));
@@ -596,7 +598,76 @@ TEST(ImportFrames, PhotosDownscaledAndVideoSharpestFrames) {
   EXPECT_TRUE(fs::exists(tmp.path / "vid" / "frame_00006.jpg"));
 }
 
-// ---- end to end (COLMAP on a dozen fox photos) ----
+// ---- end to end ----
+
+// Photos of the built-in scene with its unbounded surround (a textured sphere close around the
+// cameras: parallax everywhere, and random mosaics a matcher can tell apart) from a turntable
+// orbit, imported by COLMAP and aligned to the true cameras by a similarity. Also checks the
+// viewer's live model (on_model, fed by the mapper's snapshots) against the real mapper.
+TEST(ImportEndToEnd, BuiltinPhotosRecoverTheTrueCameras) {
+  std::string colmap;
+  try {
+    colmap = find_colmap();
+  } catch (const Error& e) {
+    GTEST_SKIP() << e.what();
+  }
+  TempDir tmp(test_name());
+  BuiltinSceneOptions so;
+  so.train_views = 1;  // one view from the spiral (30 degrees up), the rest an orbit at 15-35 degrees
+  so.test_views = 35;
+  so.size = 320;
+  so.supersample = 2;
+  so.surround = 5.5;
+  const Dataset truth = make_builtin_scene(so);
+  ASSERT_EQ(write_photo_capture(truth, (tmp.path / "cap").string()), 36u);
+  ImportOptions o;
+  o.input = (tmp.path / "cap" / "images").string();
+  o.out_dir = (tmp.path / "ds").string();
+  o.matcher = ImportMatcher::kSequential;  // the orbit's order, as a video's
+  o.sift_max_image_size = 320;
+  o.sift_max_features = 1024;
+  o.colmap = colmap;
+  std::vector<size_t> live;  // cameras in each on_model call, in order
+  o.on_model = [&](const ImportedScene& sc) {
+    EXPECT_EQ(sc.cameras.size(), sc.registered.size());
+    EXPECT_FALSE(sc.points.empty());
+    live.push_back(sc.cameras.size());
+  };
+  const auto t0 = std::chrono::steady_clock::now();
+  const ImportResult r = run_import(o);
+  const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  ASSERT_EQ(r.scene.registered.size(), 36u) << "dropped: " << r.scene.dropped.size();
+  // The live model grew through the mapper's snapshots to every camera (at least one snapshot
+  // before the end, then the mapped and the refined model, both complete).
+  ASSERT_GE(live.size(), 3u);
+  EXPECT_LT(live.front(), 36u);
+  for (size_t i = 1; i < live.size(); ++i) EXPECT_GE(live[i], live[i - 1]) << i;
+  EXPECT_EQ(live.back(), 36u);
+  // Against the truth.
+  std::map<std::string, Pose> ref;
+  for (const auto& [n, p] : read_transforms_poses((tmp.path / "cap" / "reference_transforms.json").string())) ref[n] = p;
+  ASSERT_EQ(ref.size(), 36u);
+  std::vector<Pose> pa, pb;
+  for (const auto& [n, p] : read_transforms_poses(r.transforms_path)) {
+    ASSERT_TRUE(ref.count(n)) << n;
+    pa.push_back(p);
+    pb.push_back(ref[n]);
+  }
+  const PoseComparison c = compare_poses(pa, pb);
+  std::printf("builtin x36 at 320x320: imported in %.1f s, rotation error median %.3f / max %.3f deg, centre error "
+              "median %.3f%% / max %.3f%%\n",
+              secs, c.median_rotation_deg, c.max_rotation_deg, 100 * c.median_centre_rel, 100 * c.max_centre_rel);
+  EXPECT_LT(c.median_rotation_deg, 1.0);
+  EXPECT_LT(c.max_rotation_deg, 3.0);
+  EXPECT_LT(c.median_centre_rel, 0.02);
+  EXPECT_LT(c.max_centre_rel, 0.06);
+  // The focal length COLMAP recovered is near the true one: with a pinhole truth and OPENCV
+  // distortion to estimate, focal and k1 trade off (runs at 256 px gave 295-355 px for 356).
+  const Dataset ds = load_dataset(o.out_dir);
+  std::printf("focal %.2f px (true %.2f), k1 %.4f\n", ds.train[0].intrinsics.fx, truth.train[0].intrinsics.fx,
+              ds.train[0].intrinsics.distortion.k1);
+  EXPECT_NEAR(ds.train[0].intrinsics.fx, truth.train[0].intrinsics.fx, 0.1 * truth.train[0].intrinsics.fx);
+}
 
 TEST(ImportEndToEnd, DozenFoxPhotos) {
   const fs::path fox = fs::path(PLENO_SHARED_DATA_DIR) / "fox";
