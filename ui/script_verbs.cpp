@@ -12,6 +12,7 @@
 #include "core/nerf/evaluate.h"
 #include "core/util/file_util.h"
 #include "core/util/log.h"
+#include "ui/display_path.h"
 #include "ui/viewer_impl.h"
 
 namespace pleno::ui {
@@ -134,6 +135,57 @@ std::span<const ScriptVerb<Viewer>> Viewer::script_verbs() {
          if (want == "cancelled" && !st->cancelled) return {true, "the bake was not cancelled"};
          if (want == "ok" && (st->cancelled || !st->scene)) return {true, "the bake did not finish"};
          if (want == "ok" && !(v.m_baked && v.m_baked->ready())) return {true, "the baked scene is not drawable"};
+         return {};
+       }},
+      {"drop", "PATH", "PATH dropped on the window (photos or a video import; a dataset or snapshot loads)",
+       [](Viewer& v, const ScriptAction& a, int) -> Result {
+         v.m_dropped.push_back(a.arg(0));
+         return {};
+       }},
+      {"wait_import", "[T]", "until the import has ended (fails after T seconds, default 600)",
+       [](Viewer& v, const ScriptAction& a, int frame) -> Result {
+         if (frame == 0) v.m_import_wait_start = v.now_seconds();
+         const auto st = v.m_import.status();
+         // Ended, and the viewer has taken the outcome (loaded the dataset) on a frame since.
+         if (frame > 1 && st->finished && !st->running && v.m_import_seen == st->serial) return {};
+         if (v.now_seconds() - v.m_import_wait_start > a.num(0, 600)) return {true, "the import is still running"};
+         return {false, ""};
+       }},
+      {"wait_import_cameras", "N [T]", "until a running import shows N cameras (fails after T seconds, default 600)",
+       [](Viewer& v, const ScriptAction& a, int frame) -> Result {
+         if (frame == 0) v.m_import_wait_start = v.now_seconds();
+         const auto st = v.m_import.status();
+         if (st->running && st->scene && st->scene->cameras.size() >= size_t(a.num(0, 1))) return {};
+         if (st->finished && !st->running && frame > 1) return {true, "the import ended first"};
+         if (v.now_seconds() - v.m_import_wait_start > a.num(1, 600)) return {true, "no such model yet"};
+         return {false, ""};
+       }},
+      {"expect_import", "ok N|error [TEXT]",
+       "how the last import ended: N cameras registered, shown live while it ran, the view framed on them, "
+       "and the dataset loaded (or an error mentioning TEXT)",
+       [](Viewer& v, const ScriptAction& a, int) -> Result {
+         const auto st = v.m_import.status();
+         std::printf("pleno view: script: import %s -> %s: %zu/%zu registered, %zu points, %zu cameras shown live%s%s\n",
+                     st->input.c_str(), st->out_dir.c_str(), st->registered, st->images, st->points,
+                     v.m_import_live_serial == st->serial ? v.m_import_live_cameras : size_t(0),
+                     st->error.empty() ? "" : ", error: ", st->error.c_str());
+         if (st->serial == 0 || !st->finished) return {true, "no finished import"};
+         if (a.arg(0) == "error") {
+           if (st->error.empty()) return {true, "the import did not fail"};
+           const std::string m = mention_error(st->error, a.arg(1));
+           if (!m.empty()) return {true, m};
+           return {};
+         }
+         if (!st->error.empty()) return {true, "the import failed: " + st->error};
+         if (st->cancelled) return {true, "the import was cancelled"};
+         const size_t want = size_t(a.num(1, 0));
+         if (want > 0 && st->registered != want)
+           return {true, strprintf("%zu cameras registered, expected %zu", st->registered, want)};
+         if (v.m_import_live_serial != st->serial || v.m_import_live_cameras == 0)
+           return {true, "no cameras were shown while the import ran"};
+         if (v.m_import_framed != st->serial) return {true, "the view was not framed on the import"};
+         if (v.m_train_panel.dataset_path != relative_to_working_dir(st->out_dir))
+           return {true, "the imported dataset was not loaded (dataset: " + v.m_train_panel.dataset_path + ")"};
          return {};
        }},
       {"set", "KEY VALUE", "a setting (the keys below)",

@@ -205,6 +205,11 @@ class Viewer : public ScriptHost, public PathEditorHost {
   ImportRunner m_import;  // pleno import of a dropped folder or video
   ImportPanelState m_import_panel;
   uint64_t m_import_seen = 0;
+  uint64_t m_import_framed = 0;  // the import whose first model the camera was framed on
+  // The most cameras a running import's model showed (the live model, before the import ended).
+  uint64_t m_import_live_serial = 0;
+  size_t m_import_live_cameras = 0;
+  double m_import_wait_start = 0;  // wait_import's start
   // The loaded dataset's sparse points (dataset_point_cloud_path), ready to draw; the error
   // when its PLY did not read (shown in the View panel; the dataset still trains).
   std::vector<ColoredVertex> m_dataset_points;
