@@ -188,6 +188,10 @@ ResolvedConfig resolve_training_config(const Trainer& trainer) {
                           static_cast<long long>(o.lr_decay_min_step), o.lr_final_factor)
               : strprintf("learning rate: %sthen constant (%s)", warm.c_str(),
                           budget ? "lr_final_factor 1: no decay" : "no budget, so no decay"));
+  j["ema_decay"] = tidy(o.ema_decay);
+  line(o.ema_decay > 0 ? strprintf("evaluation: the parameters' moving average (decay %g; renders and test PSNR use it)",
+                                   o.ema_decay)
+                       : "evaluation: the trained parameters (no moving average)");
   return r;
 }
 
