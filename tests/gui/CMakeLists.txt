@@ -56,8 +56,8 @@ set_tests_properties(gui_point_cloud PROPERTIES FIXTURES_REQUIRED gui_points)
 # Photos dropped on the window import with COLMAP (the real program, on 36 photos of the built-in
 # scene written by make-scene --photos), show their cameras live, then load and train.
 add_test(NAME gui_import_data
-  COMMAND $<TARGET_FILE:pleno> make-scene ${CMAKE_CURRENT_BINARY_DIR}/import_data/cap --photos --surround 5.5
-          --views 1 --test-views 35 --size 320 --supersample 2)
+  COMMAND ${CMAKE_COMMAND} -DPLENO=$<TARGET_FILE:pleno> -DDIR=${CMAKE_CURRENT_BINARY_DIR}/import_data
+          -P ${CMAKE_CURRENT_SOURCE_DIR}/import_dataset.cmake)
 set_tests_properties(gui_import_data PROPERTIES FIXTURES_SETUP gui_import LABELS gui)
 pleno_gui_test(gui_import import.script)
 set_tests_properties(gui_import PROPERTIES FIXTURES_REQUIRED gui_import TIMEOUT 600)
