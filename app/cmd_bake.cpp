@@ -70,6 +70,11 @@ int run_bake(BakeArgs a) {
   std::printf("times: surface %.1f s, simplify %.1f s, texels %.1f s, write %.1f s, total %.1f s; file %.1f MB\n",
               st.seconds_surface, st.seconds_simplify, st.seconds_texels, now_seconds() - t_write, seconds,
               double(bytes) / 1e6);
+  if (!a.o.refine_views.empty() && a.o.unseen_weight < 1)
+    std::printf("visibility: %lld of the %lld marched triangles seen by no photograph (weight %g in simplification, "
+                "%.1f s); %lld of the %lld baked triangles shown by none\n",
+                (long long)st.triangles_unseen_marched, (long long)st.triangles_marched, a.o.unseen_weight,
+                st.seconds_visibility, (long long)st.triangles_unseen, (long long)st.triangles);
   if (st.refine_pixels > 0)
     std::printf("refined against %zu photographs (%lld pixels) in %.1f s: RMSE %.4f -> %.4f\n", a.o.refine_views.size(),
                 (long long)st.refine_pixels, st.seconds_refine, st.refine_rmse_before, st.refine_rmse_after);
@@ -77,7 +82,8 @@ int run_bake(BakeArgs a) {
     nlohmann::json j = {{"triangles", st.triangles}, {"seconds", seconds},    {"bytes", bytes},
                         {"degree", a.o.degree},       {"texture_size", a.o.texture_size}, {"fit_rmse", st.fit_rmse},
                         {"cell", st.cell}, {"refine_pixels", st.refine_pixels},
-                        {"refine_rmse_before", st.refine_rmse_before}, {"refine_rmse_after", st.refine_rmse_after}};
+                        {"refine_rmse_before", st.refine_rmse_before}, {"refine_rmse_after", st.refine_rmse_after},
+                        {"triangles_unseen", st.triangles_unseen}, {"triangles_unseen_marched", st.triangles_unseen_marched}};
     std::printf("%s\n", j.dump().c_str());
   }
   return 0;
@@ -119,6 +125,11 @@ Action add_bake_command(CLI::App& root) {
                   "pixels of full weight)")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
+  sub->add_option("--unseen-weight", a->o.unseen_weight,
+                  "With --data: weight in the simplification of the triangles no training photograph sees (1: "
+                  "the same as the others; below 1 spends the triangle budget on what the photographs see)")
+      ->capture_default_str()
+      ->check(CLI::Range(1e-6, 1.0));
   sub->add_option("--composite", a->o.composite_samples,
                   "Texel colours composited along each view ray through the surface from N samples (0: the "
                   "field's radiance at the surface point)")

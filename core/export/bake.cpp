@@ -5,6 +5,7 @@
 #include <chrono>
 #include <cmath>
 #include <limits>
+#include <mutex>
 
 #include "core/export/mesh_export.h"
 #include "core/mesh/mesh_simplify.h"
@@ -70,6 +71,7 @@ void refine_textures(const BakedScene& out, const BakeOptions& o, const std::vec
   const size_t V = o.refine_views.size();
   std::vector<std::vector<Pixel>> px_of(V);
   std::vector<std::vector<float>> beta_of(V);  // [pixels, nb]
+  std::vector<std::vector<uint8_t>> shown_of(V);  // [triangles]: 1 where the view shows the triangle
   ThreadPool::global().parallel_for(int64_t(V), [&](int64_t v0, int64_t v1, int) {
     float basis[8], mean[8];
     for (int64_t v = v0; v < v1; ++v) {
@@ -82,11 +84,14 @@ void refine_textures(const BakedScene& out, const BakeOptions& o, const std::vec
       const Eigen::Vector3f eye = view.c2w.col(3).cast<float>();
       std::vector<Pixel>& px = px_of[size_t(v)];
       std::vector<float>& beta = beta_of[size_t(v)];
+      std::vector<uint8_t>& shown = shown_of[size_t(v)];
+      shown.assign(size_t(out.mesh.triangle_count()), 0);
       for (int y = 0; y < r.height; ++y)
         for (int x = 0; x < r.width; ++x) {
           const size_t i = size_t(y) * size_t(r.width) + size_t(x);
           const int32_t t = r.triangle[i];
           if (t < 0) continue;
+          shown[size_t(t)] = 1;
           const float b[3] = {1 - r.bary[i * 2] - r.bary[i * 2 + 1], r.bary[i * 2], r.bary[i * 2 + 1]};
           Eigen::Vector2f uv(0, 0);
           Eigen::Vector3f p(0, 0, 0), n(0, 0, 0);
@@ -123,6 +128,13 @@ void refine_textures(const BakedScene& out, const BakeOptions& o, const std::vec
   });
   std::vector<Pixel> px;
   std::vector<float> beta;
+  {
+    std::vector<uint8_t> shown(size_t(out.mesh.triangle_count()), 0);
+    for (const std::vector<uint8_t>& s : shown_of)
+      for (size_t t = 0; t < s.size(); ++t) shown[t] |= s[t];
+    st.triangles_unseen = int64_t(std::count(shown.begin(), shown.end(), uint8_t(0)));
+    std::vector<std::vector<uint8_t>>().swap(shown_of);
+  }
   for (size_t v = 0; v < V; ++v) {
     px.insert(px.end(), px_of[v].begin(), px_of[v].end());
     beta.insert(beta.end(), beta_of[v].begin(), beta_of[v].end());
@@ -275,6 +287,13 @@ MeshRaster rasterise_mesh(const Mesh& mesh, const Intrinsics& in, const Pose& c2
     // Signed area in pixel coordinates (rows down), and the pixel centres inside.
     const double area = (sx[1] - sx[0]) * (sy[2] - sy[0]) - (sx[2] - sx[0]) * (sy[1] - sy[0]);
     if (area == 0 || !std::isfinite(area)) continue;
+    // Twice the signed area of (a, b, p), the same number (negated) whichever way round the edge is.
+    auto edge = [&](int a, int b, double px, double py) {
+      const bool swap = sx[a] > sx[b] || (sx[a] == sx[b] && sy[a] > sy[b]);
+      const int u = swap ? b : a, v = swap ? a : b;
+      const double e = (sx[v] - sx[u]) * (py - sy[u]) - (sy[v] - sy[u]) * (px - sx[u]);
+      return swap ? -e : e;
+    };
     const int x0 = std::max(0, int(std::ceil(std::min({sx[0], sx[1], sx[2]}) - 0.5)));
     const int x1 = std::min(W - 1, int(std::floor(std::max({sx[0], sx[1], sx[2]}) - 0.5)));
     const int y0 = std::max(0, int(std::ceil(std::min({sy[0], sy[1], sy[2]}) - 0.5)));
@@ -282,10 +301,12 @@ MeshRaster rasterise_mesh(const Mesh& mesh, const Intrinsics& in, const Pose& c2
     for (int y = y0; y <= y1; ++y)
       for (int x = x0; x <= x1; ++x) {
         const double px = x + 0.5, py = y + 0.5;
-        // Screen-space weights of corners 1 and 2 (and 0).
-        const double l1 = ((px - sx[0]) * (sy[2] - sy[0]) - (sx[2] - sx[0]) * (py - sy[0])) / area;
-        const double l2 = ((sx[1] - sx[0]) * (py - sy[0]) - (px - sx[0]) * (sy[1] - sy[0])) / area;
-        const double l0 = 1 - l1 - l2;
+        // Screen-space weights of the corners: edge functions, each computed from its edge's
+        // endpoints in a fixed order, so that the two triangles sharing an edge get exactly
+        // opposite values there and a pixel centre on the edge is inside one or both of them
+        // (with weights 1 - l1 - l2, rounding left pixel centres on shared edges uncovered: cracks
+        // through which the far side showed).
+        const double l0 = edge(1, 2, px, py) / area, l1 = edge(2, 0, px, py) / area, l2 = edge(0, 1, px, py) / area;
         if (l0 < 0 || l1 < 0 || l2 < 0) continue;
         // Perspective-correct: weights of 1/z.
         const double q0 = l0 / z[0], q1 = l1 / z[1], q2 = l2 / z[2], qs = q0 + q1 + q2;
@@ -298,7 +319,50 @@ MeshRaster rasterise_mesh(const Mesh& mesh, const Intrinsics& in, const Pose& c2
         r.bary[i * 2 + 1] = float(q2 / qs);
       }
   }
+  r.depth = std::move(depth);
   return r;
+}
+
+std::vector<uint8_t> seen_vertices(const Mesh& mesh, const std::vector<BakeRefineView>& views, float tolerance) {
+  const int64_t nv = mesh.vertex_count();
+  const bool has_normals = int64_t(mesh.normals.size()) == nv * 3;
+  std::vector<uint8_t> seen(size_t(nv), 0);
+  std::mutex merge;
+  ThreadPool::global().parallel_for(int64_t(views.size()), [&](int64_t v0, int64_t v1, int) {
+    std::vector<uint8_t> mine(size_t(nv), 0);
+    for (int64_t v = v0; v < v1; ++v) {
+      const BakeRefineView& view = views[size_t(v)];
+      if (view.intrinsics.model != CameraModel::kPinhole) throw_error("", "views", "only pinhole cameras can be rasterised");
+      const MeshRaster r = rasterise_mesh(mesh, view.intrinsics, view.c2w);
+      const Intrinsics& in = view.intrinsics;
+      const Eigen::Matrix3d R = view.c2w.block<3, 3>(0, 0);
+      const Eigen::Vector3d eye = view.c2w.col(3);
+      for (int64_t i = 0; i < nv; ++i) {
+        if (mine[size_t(i)]) continue;
+        const Eigen::Vector3d p = Eigen::Map<const Eigen::Vector3f>(&mesh.positions[size_t(i) * 3]).cast<double>();
+        if (has_normals &&
+            Eigen::Map<const Eigen::Vector3f>(&mesh.normals[size_t(i) * 3]).cast<double>().dot(eye - p) < 0)
+          continue;
+        const Eigen::Vector3d c = R.transpose() * (p - eye);
+        const double z = -c.z();
+        if (!(z > 1e-3)) continue;
+        const double sx = in.fx * c.x() / z + in.cx, sy = in.cy - in.fy * c.y() / z;
+        if (!(sx >= 0 && sy >= 0 && sx < in.width && sy < in.height)) continue;
+        const int x = int(sx), y = int(sy);
+        bool ok = false;
+        for (int dy = -1; dy <= 1 && !ok; ++dy)
+          for (int dx = -1; dx <= 1 && !ok; ++dx) {
+            const int xx = x + dx, yy = y + dy;
+            if (xx < 0 || yy < 0 || xx >= r.width || yy >= r.height) continue;
+            ok = z <= double(r.depth[size_t(yy) * size_t(r.width) + size_t(xx)]) + double(tolerance);
+          }
+        if (ok) mine[size_t(i)] = 1;
+      }
+    }
+    std::lock_guard<std::mutex> lock(merge);
+    for (int64_t i = 0; i < nv; ++i) seen[size_t(i)] |= mine[size_t(i)];
+  });
+  return seen;
 }
 
 size_t add_training_views(const Dataset& data, BakeOptions* o) {
@@ -378,11 +442,27 @@ BakedScene bake(const BakeSource& src, const BakeOptions& o, BakeStats* stats) {
                 " (the field is empty space here; train longer or lower the threshold)");
   report("simplify", 0.2);
 
-  // 2. Simplification.
+  // 2. Simplification; with photographs, the triangles none of them sees weigh little.
   const double t1 = now_seconds();
+  const float h_cell = float(src.box().sizes().maxCoeff() / o.resolution);  // one marching-cubes cell
   if (mesh.triangle_count() > o.triangles) {
     SimplifyOptions so;
     so.target_triangles = o.triangles;
+    if (!o.refine_views.empty() && o.unseen_weight < 1) {
+      report("visibility", 0.2);
+      if (mesh.normals.empty()) compute_vertex_normals(&mesh);
+      const std::vector<uint8_t> seen = seen_vertices(mesh, o.refine_views, 2 * h_cell);
+      so.triangle_weights.assign(size_t(mesh.triangle_count()), 1.0f);
+      for (int64_t t = 0; t < mesh.triangle_count(); ++t) {
+        const uint32_t* f = &mesh.indices[size_t(t) * 3];
+        if (!seen[f[0]] && !seen[f[1]] && !seen[f[2]]) {
+          so.triangle_weights[size_t(t)] = std::max(1e-6f, o.unseen_weight);
+          ++st.triangles_unseen_marched;
+        }
+      }
+      st.seconds_visibility = now_seconds() - t1;
+      report("simplify", 0.25);
+    }
     mesh = simplify_mesh(mesh, so);
   } else if (mesh.normals.empty()) {
     compute_vertex_normals(&mesh);

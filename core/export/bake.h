@@ -3,6 +3,8 @@
 //  1. surface: marching cubes over the density at the iso-density of mesh export (closed mesh);
 //     components smaller than min_component_triangles dropped (floaters);
 //  2. simplification to the triangle budget by quadric edge collapse (core/mesh/mesh_simplify.h);
+//     optionally, with photographs, the triangles none of their cameras sees weigh little in the
+//     quadrics, so the budget goes to the surfaces they show (BakeOptions::unseen_weight, off);
 //  3. atlas: each triangle its own square cell of c x c texels (the largest c that fits the
 //     texture, rounded down to a multiple of 4 from 8 up, so that the first mipmap levels of
 //     the atlas average texels of one cell only; the viewer does not mipmap yet, since without
@@ -77,12 +79,23 @@ struct MeshRaster {
   int width = 0, height = 0;
   std::vector<int32_t> triangle;  // [height * width], -1: nothing
   std::vector<float> bary;        // [height * width, 2]: perspective-correct weights of corners 1 and 2
+  std::vector<float> depth;       // [height * width]: distance along the view axis, infinity where nothing
 };
 // Triangles with a corner closer to the camera plane than z_near are skipped.
 MeshRaster rasterise_mesh(const Mesh& mesh, const Intrinsics& intrinsics, const Pose& c2w, float z_near = 1e-3f);
 
+// Which vertices of the mesh some view sees: a vertex is seen by a view when it projects inside the
+// image, faces the camera side (its normal, when the mesh has normals, within 90 degrees of the
+// direction to the eye) and is no more than `tolerance` (world units) behind the nearest surface
+// at one of the 3 x 3 pixels around its projection (so sub-pixel triangles of a visible surface
+// count, although no pixel centre falls inside them). Returns [vertices], 1 = seen.
+std::vector<uint8_t> seen_vertices(const Mesh& mesh, const std::vector<BakeRefineView>& views, float tolerance);
+
 struct BakeOptions {
-  int resolution = 256;          // marching-cubes samples along the box's longest side
+  // Marching-cubes samples along the box's longest side. 512: on lego_half (2000-step snapshot, refined,
+  // 50k triangles) 24.57 dB against 23.89 at 256, while 100k triangles at 512 gave no more (24.52):
+  // the surface's placement, not the triangle count, limited it (bench/RESULTS.md).
+  int resolution = 512;
   float threshold = 0;           // iso-density; <= 0: the source's default
   // Budget after simplification. 50k measured as good as 200k and 570k (unsimplified) on lego_half at
   // 400x400 (20.99, 20.93, 20.78 dB, bench/RESULTS.md) and draws in half the time.
@@ -108,6 +121,14 @@ struct BakeOptions {
   // Weight of step 4's value of each texel, in units of one pixel seeing it with full weight.
   // Small: a texel that photographs see is theirs; one that none sees keeps its value.
   float refine_prior = 0.05f;
+  // With refine_views and a weight below 1: before simplification, the triangles none of their
+  // cameras sees (no corner in seen_vertices: hidden cavities, the underside of an object
+  // photographed from above) carry this weight in the simplification's quadrics, so the triangle
+  // budget goes to the surfaces the photographs show. Off (1) by default: on lego_half 48% of a
+  // 50k bake's triangles are seen by no training view, yet 0.01 moved the test views from 23.89 to
+  // 23.64 dB at resolution 256 and from 24.57 to 24.51 at 512 (training pixels fitted better):
+  // more triangles on the seen surfaces did not pay there (bench/RESULTS.md).
+  float unseen_weight = 1.0f;
   // Called from the baking thread with (stage name, fraction of the whole bake done in [0, 1]).
   std::function<void(const std::string&, double)> progress;
   const std::atomic<bool>* cancel = nullptr;  // when set and true, bake() throws BakeCancelled
@@ -115,6 +136,10 @@ struct BakeOptions {
 
 struct BakeStats {
   int64_t triangles_marched = 0, triangles = 0, texels = 0;
+  // Marched triangles no refinement view sees (step 2's weighting; 0 without views), and of the
+  // baked triangles.
+  int64_t triangles_unseen_marched = 0, triangles_unseen = 0;
+  double seconds_visibility = 0;
   int cell = 0;  // texels per atlas cell side
   float threshold = 0;
   double seconds_surface = 0, seconds_simplify = 0, seconds_texels = 0, seconds_total = 0;

@@ -5,6 +5,7 @@
 #include <chrono>
 #include <cmath>
 #include <queue>
+#include <string>
 #include <vector>
 
 #include "core/util/error.h"
@@ -92,6 +93,13 @@ Mesh simplify_mesh(const Mesh& in, const SimplifyOptions& o, SimplifyStats* stat
   st.triangles_in = in.triangle_count();
   const uint32_t nv = uint32_t(in.vertex_count());
   const int64_t nt = in.triangle_count();
+  if (!o.triangle_weights.empty()) {
+    if (int64_t(o.triangle_weights.size()) != nt)
+      throw_error("", "simplify triangle weights", "expected one per triangle (" + std::to_string(nt) + "), got " +
+                                                       std::to_string(o.triangle_weights.size()));
+    for (float w : o.triangle_weights)
+      if (!(w > 0) || !std::isfinite(w)) throw_error("", "simplify triangle weights", "expected positive finite weights");
+  }
 
   std::vector<Eigen::Vector3d> pos(nv);
   for (uint32_t i = 0; i < nv; ++i)
@@ -112,7 +120,7 @@ Mesh simplify_mesh(const Mesh& in, const SimplifyOptions& o, SimplifyStats* stat
     if (!(len > 0)) continue;
     n /= len;
     Quadric k;
-    k.add_plane(n, -n.dot(pos[f[0]]), 0.5 * len);
+    k.add_plane(n, -n.dot(pos[f[0]]), 0.5 * len * (o.triangle_weights.empty() ? 1.0 : double(o.triangle_weights[size_t(t)])));
     for (int c = 0; c < 3; ++c) q[f[c]] += k;
   }
   int64_t live = std::count(alive.begin(), alive.end(), uint8_t(1));

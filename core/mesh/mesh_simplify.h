@@ -5,6 +5,7 @@
 // that would flip a triangle, make a sliver, or join two sheets (the link condition) are refused,
 // so a closed manifold mesh stays closed and manifold.
 #include <cstdint>
+#include <vector>
 
 #include "core/mesh/mesh.h"
 
@@ -16,6 +17,11 @@ struct SimplifyOptions {
   double max_error = 0;
   // Refuse collapses after which a triangle's normal turns by more than this (cosine below it).
   double min_normal_cosine = 0.2;
+  // Optional, one per input triangle (else empty): the weight of its plane in the quadrics of its
+  // corners. A small weight makes moving the triangle cheap, so collapses spend the budget where
+  // the weights are large (the bake gives triangles no photograph sees a small weight). Must be
+  // positive and finite.
+  std::vector<float> triangle_weights;
 };
 
 struct SimplifyStats {

@@ -540,3 +540,157 @@ TEST(BakeRefine, PhotographsFitTheViewTermsOfADirectionalColour) {
   EXPECT_GT(e_plain, 0.05);
   EXPECT_LT(e_refined, 0.015);
 }
+
+namespace {
+
+// Marching cubes over the union of two balls (radius 0.3 at x = +0.5 and at x = -0.5), a
+// distance-like field so the mesh lies on the spheres.
+Mesh two_balls(int resolution) {
+  const double lo[3] = {-1, -1, -1}, hi[3] = {1, 1, 1};
+  Mesh m = marching_cubes(
+      [](const float* p, int64_t n, float* v) {
+        for (int64_t i = 0; i < n; ++i) {
+          const Eigen::Vector3f q = Eigen::Map<const Eigen::Vector3f>(p + i * 3);
+          v[i] = 0.3f - std::min((q - Eigen::Vector3f(0.5f, 0, 0)).norm(), (q - Eigen::Vector3f(-0.5f, 0, 0)).norm());
+        }
+      },
+      grid_for_box(lo, hi, resolution));
+  return m;
+}
+
+}  // namespace
+
+TEST(BakeRaster, NoCracksBetweenTrianglesOfAClosedMesh) {
+  // A fine closed mesh in a coarse image: many pixel centres fall on edges shared by two
+  // triangles. Each must be covered by the near ball (exactly opposite edge functions on a shared
+  // edge); a crack would show the far ball behind it, 1 further away.
+  const Mesh m = two_balls(96);
+  const Intrinsics in = small_pinhole(24, 120);
+  const MeshRaster r = rasterise_mesh(m, in, look_at_origin(Eigen::Vector3d(4, 0, 0)));
+  int inside = 0;
+  for (int y = 0; y < 24; ++y)
+    for (int x = 0; x < 24; ++x) {
+      if (std::hypot(x + 0.5 - 12, y + 0.5 - 12) > 9) continue;  // the near ball's disc has radius 10.3
+      ++inside;
+      EXPECT_LT(r.depth[size_t(y) * 24 + size_t(x)], 3.6f) << "crack at " << x << ", " << y;
+    }
+  EXPECT_GT(inside, 200);
+}
+
+TEST(BakeSimplify, TriangleWeightsSpendTheBudgetWhereTheyAreLarge) {
+  // The same sphere simplified with the triangles of its lower half (z < 0) weighted 0.01: the
+  // budget goes to the upper half, which keeps nearly all of it and stays closer to the sphere
+  // than with equal weights; the mesh stays closed. Equal weights split it evenly.
+  const double lo[3] = {-1, -1, -1}, hi[3] = {1, 1, 1};
+  const Mesh m = marching_cubes(
+      [](const float* p, int64_t n, float* v) {
+        for (int64_t i = 0; i < n; ++i) v[i] = 0.5f - Eigen::Map<const Eigen::Vector3f>(p + i * 3).norm();
+      },
+      grid_for_box(lo, hi, 64));
+  auto centroid_z = [](const Mesh& s, int64_t t) {
+    float z = 0;
+    for (int c = 0; c < 3; ++c) z += s.positions[size_t(s.indices[size_t(t) * 3 + size_t(c)]) * 3 + 2];
+    return z / 3;
+  };
+  auto upper_share_and_error = [&](const Mesh& s, double* worst_upper) {
+    int64_t up = 0;
+    for (int64_t t = 0; t < s.triangle_count(); ++t) up += centroid_z(s, t) > 0;
+    *worst_upper = 0;
+    for (int64_t i = 0; i < s.vertex_count(); ++i) {
+      const Eigen::Vector3f p = Eigen::Map<const Eigen::Vector3f>(&s.positions[size_t(i) * 3]);
+      if (p.z() > 0.05f) *worst_upper = std::max(*worst_upper, std::abs(double(p.norm()) - 0.5));
+    }
+    return double(up) / double(s.triangle_count());
+  };
+  SimplifyOptions o;
+  o.target_triangles = 1000;
+  const Mesh even = simplify_mesh(m, o);
+  o.triangle_weights.assign(size_t(m.triangle_count()), 1.0f);
+  for (int64_t t = 0; t < m.triangle_count(); ++t)
+    if (centroid_z(m, t) < 0) o.triangle_weights[size_t(t)] = 0.01f;
+  const Mesh weighted = simplify_mesh(m, o);
+  double err_even = 0, err_weighted = 0;
+  const double share_even = upper_share_and_error(even, &err_even);
+  const double share_weighted = upper_share_and_error(weighted, &err_weighted);
+  std::printf("upper half's share of the triangles: equal weights %.2f, lower half weighted 0.01: %.2f; its worst "
+              "distance to the sphere %.5f against %.5f\n",
+              share_even, share_weighted, err_weighted, err_even);
+  EXPECT_NEAR(share_even, 0.5, 0.05);
+  EXPECT_GT(share_weighted, 0.75);
+  EXPECT_LT(err_weighted, 0.8 * err_even);
+  EXPECT_LE(weighted.triangle_count(), 1000);
+  EXPECT_TRUE(mesh_topology(weighted).closed());
+  o.triangle_weights.pop_back();
+  EXPECT_THROW(simplify_mesh(m, o), Error);  // one weight per triangle
+}
+
+TEST(BakeVisibility, SeenVerticesAreTheFrontOfTheNearBallOnly) {
+  // Two balls on the x axis, a camera far out on +x: it sees the front of the near ball (x = +0.5)
+  // and nothing of the far one (hidden behind the near one, as seen from there) nor the back of the
+  // near one. A coarse image (triangles smaller than a pixel) must still find every front vertex.
+  const Mesh m = [] {
+    Mesh mm = two_balls(96);
+    compute_vertex_normals(&mm);
+    return mm;
+  }();
+  const Intrinsics in = small_pinhole(24, 120);  // the near ball spans ~20 pixels
+  const Pose c2w = look_at_origin(Eigen::Vector3d(4, 0, 0));
+  const std::vector<uint8_t> seen = seen_vertices(m, {{in, c2w, ImageU8(24, 24, 3)}}, 0.05f);
+  ASSERT_EQ(int64_t(seen.size()), m.vertex_count());
+  int front = 0, front_seen = 0, hidden_seen = 0, hidden = 0;
+  for (int64_t i = 0; i < m.vertex_count(); ++i) {
+    const Eigen::Vector3f p = Eigen::Map<const Eigen::Vector3f>(&m.positions[size_t(i) * 3]);
+    const Eigen::Vector3f c = p.x() > 0 ? Eigen::Vector3f(0.5f, 0, 0) : Eigen::Vector3f(-0.5f, 0, 0);
+    const float facing = (p - c).normalized().dot((Eigen::Vector3f(4, 0, 0) - p).normalized());
+    if (p.x() > 0 && facing > 0.2f) {
+      ++front;
+      front_seen += seen[size_t(i)];
+    } else if (p.x() < 0 || facing < -0.2f) {
+      ++hidden;
+      hidden_seen += seen[size_t(i)];
+    }
+  }
+  std::printf("front vertices seen %d of %d; hidden ones seen %d of %d\n", front_seen, front, hidden_seen, hidden);
+  EXPECT_GT(front, 500);
+  EXPECT_EQ(front_seen, front);
+  EXPECT_EQ(hidden_seen, 0);
+}
+
+TEST(BakeVisibility, TheBudgetGoesToWhatThePhotographsSee) {
+  // Photographs of the ball from high above only (75 degrees up): below 6 degrees south of its
+  // equator it is seen by none of them, so the refined bake puts most of its triangles on the upper half; weighting all
+  // alike (unseen_weight 1) splits them about evenly.
+  pleno::test::BallSource src([](const Eigen::Vector3f&) { return Eigen::Vector3f(0.5f, 0.5f, 0.5f); });
+  const Intrinsics in = small_pinhole(64, 150);
+  BakeOptions o = small_options(0);
+  o.triangles = 1500;
+  for (int i = 0; i < 8; ++i) {
+    const double a = i * M_PI / 4;
+    o.refine_views.push_back({in, look_at_origin(Eigen::Vector3d(0.8 * std::cos(a), 0.8 * std::sin(a), 3)),
+                              ImageU8(64, 64, 3, 128)});
+  }
+  auto upper_share = [](const BakedScene& s) {
+    int64_t up = 0;
+    for (int64_t t = 0; t < s.triangle_count(); ++t) {
+      float z = 0;
+      for (int c = 0; c < 3; ++c) z += s.mesh.positions[size_t(s.mesh.indices[size_t(t) * 3 + size_t(c)]) * 3 + 2];
+      up += z > 0;
+    }
+    return double(up) / double(s.triangle_count());
+  };
+  BakeStats st;
+  o.unseen_weight = 0.01f;
+  const BakedScene weighted = bake(src, o, &st);
+  o.unseen_weight = 1;
+  BakeStats st_even;
+  const BakedScene even = bake(src, o, &st_even);
+  std::printf("upper half's share: %.2f weighted (%lld of %lld marched triangles unseen), %.2f alike\n",
+              upper_share(weighted), (long long)st.triangles_unseen_marched, (long long)st.triangles_marched,
+              upper_share(even));
+  EXPECT_GT(st.triangles_unseen_marched, st.triangles_marched / 3);
+  EXPECT_EQ(st_even.triangles_unseen_marched, 0);
+  EXPECT_GT(upper_share(weighted), 0.7);
+  EXPECT_LT(upper_share(even), 0.6);
+  EXPECT_GT(st.triangles_unseen, 0);
+  EXPECT_LT(st.triangles_unseen, st_even.triangles_unseen);
+}
