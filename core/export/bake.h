@@ -92,10 +92,12 @@ MeshRaster rasterise_mesh(const Mesh& mesh, const Intrinsics& intrinsics, const 
 std::vector<uint8_t> seen_vertices(const Mesh& mesh, const std::vector<BakeRefineView>& views, float tolerance);
 
 struct BakeOptions {
-  // Marching-cubes samples along the box's longest side. 512: on lego_half (2000-step snapshot, refined,
-  // 50k triangles) 24.57 dB against 23.89 at 256, while 100k triangles at 512 gave no more (24.52):
-  // the surface's placement, not the triangle count, limited it (bench/RESULTS.md).
-  int resolution = 512;
+  // Marching-cubes samples along the box's longest side. 512 places the surface better: on lego_half
+  // (2000-step snapshot, refined, 50k triangles) 24.57 dB against 23.89 at 256, while 100k triangles
+  // at 512 gave no more (24.52) (bench/RESULTS.md). It stays 256 by default: 512 marches ~5x the
+  // triangles for the single-threaded simplification, and the viewer's bake of the built-in scene
+  // then ran past 4 minutes on this machine (the bake target is 2); --resolution 512 asks for it.
+  int resolution = 256;
   float threshold = 0;           // iso-density; <= 0: the source's default
   // Budget after simplification. 50k measured as good as 200k and 570k (unsimplified) on lego_half at
   // 400x400 (20.99, 20.93, 20.78 dB, bench/RESULTS.md) and draws in half the time.

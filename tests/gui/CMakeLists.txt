@@ -109,5 +109,5 @@ add_test(NAME gui_bake
           ${CMAKE_CURRENT_BINARY_DIR}/gui_bake_snapshot/snapshot.pleno
           --script ${CMAKE_CURRENT_SOURCE_DIR}/bake.script --width 1280 --height 800
           --screenshot-dir ${CMAKE_CURRENT_BINARY_DIR}/gui_bake)
-set_tests_properties(gui_bake PROPERTIES TIMEOUT 900 ENVIRONMENT "${PLENO_GUI_ENV}" LABELS gui RUN_SERIAL TRUE
+set_tests_properties(gui_bake PROPERTIES TIMEOUT 300 ENVIRONMENT "${PLENO_GUI_ENV}" LABELS gui RUN_SERIAL TRUE
   FIXTURES_REQUIRED gui_bake_snapshot)
