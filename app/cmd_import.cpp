@@ -7,7 +7,6 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
-#include <map>
 #include <memory>
 
 #include "app/commands.h"
@@ -55,26 +54,11 @@ std::function<void(const ImportProgress&)> import_progress() {
 }
 
 void compare_with_reference(const std::string& imported, const std::string& reference) {
-  const auto a = read_transforms_poses(imported);
-  const auto b = read_transforms_poses(reference);
-  std::map<std::string, Pose> ref(b.begin(), b.end());
-  std::vector<Pose> pa, pb;
-  std::vector<std::string> names;
-  for (const auto& [name, pose] : a) {
-    auto it = ref.find(name);
-    if (it == ref.end()) continue;
-    pa.push_back(pose);
-    pb.push_back(it->second);
-    names.push_back(name);
-  }
-  if (pa.size() < 3)
-    throw_error(reference, "frames",
-                strprintf("only %zu of the %zu imported images appear in the reference (matched by file name without "
-                          "folder and extension); need at least 3",
-                          pa.size(), a.size()));
-  const PoseComparison c = compare_poses(pa, pb);
+  const TransformsComparison t = compare_transforms(imported, reference);
+  const PoseComparison& c = t.poses;
+  const std::vector<std::string>& names = t.names;
   std::printf("against %s: %zu common cameras (of %zu imported, %zu in the reference), similarity scale %.4g\n",
-              reference.c_str(), pa.size(), a.size(), b.size(), c.alignment.scale);
+              reference.c_str(), names.size(), t.imported, t.reference, c.alignment.scale);
   std::printf("  rotation error: median %.3f deg, max %.3f deg\n", c.median_rotation_deg, c.max_rotation_deg);
   std::printf("  camera-centre error: median %.3f%%, max %.3f%% of the camera spread (RMS distance %.4g from the "
               "reference centroid)\n",

@@ -280,15 +280,16 @@ void Viewer::frame() {
   if (const auto imp = m_import.status(); imp->running && imp->scene) {
     if (imp->serial != m_import_live_serial) m_import_live_serial = imp->serial, m_import_live_cameras = 0;
     m_import_live_cameras = std::max(m_import_live_cameras, imp->scene->cameras.size());
-  }
-  if (const auto imp = m_import.status(); imp->running && imp->scene && imp->serial != m_import_framed) {
-    // The import's first model: home on its normalised world (cameras about
-    // kCaptureCameraRadius around the origin, up +Z), far enough that every camera is in view.
-    m_import_framed = imp->serial;
-    double r = kCaptureCameraRadius;
-    for (const Pose& c : imp->scene->cameras) r = std::max(r, c.col(3).norm());
-    m_camera.set_home(Eigen::Vector3d::Zero(), 1.15 * r / std::sin(0.5 * m_camera.state().fov_y), Eigen::Vector3d(0, 0, 1));
-    m_camera_moved = true;
+    if (imp->serial != m_import_framed) {
+      // The import's first model: home on its normalised world (cameras about
+      // kCaptureCameraRadius around the origin, up +Z), far enough that every camera is in view.
+      m_import_framed = imp->serial;
+      double r = kCaptureCameraRadius;
+      for (const Pose& c : imp->scene->cameras) r = std::max(r, c.col(3).norm());
+      m_camera.set_home(Eigen::Vector3d::Zero(), 1.15 * r / std::sin(0.5 * m_camera.state().fov_y),
+                        Eigen::Vector3d(0, 0, 1));
+      m_camera_moved = true;
+    }
   }
   if (const auto imp = m_import.status(); imp->finished && imp->serial != m_import_seen) {
     m_import_seen = imp->serial;
@@ -921,7 +922,8 @@ void Viewer::build_overlay(GeometryBatch& b, bool) {
   const float scale = box.sizes().maxCoeff();
   // While an import shows its model, the cameras drawn are its own (a different world from the
   // loaded dataset's; its sparse points replace the dataset's the same way).
-  const bool import_shown = m_import.running() && m_import.status()->scene;
+  const auto imp = m_import.status();
+  const bool import_shown = imp->running && imp->scene;
   if (m_view.show_box) b.box(box, Eigen::Vector4f(0.85f, 0.85f, 0.9f, 0.8f));
   if (m_view.show_cameras && !import_shown) {
     const float depth = 0.08f * scale;

@@ -8,6 +8,7 @@
 
 #include "core/util/error.h"
 #include "core/util/log.h"
+#include "core/util/random.h"
 #include "core/util/thread_pool.h"
 
 namespace pleno {
@@ -377,7 +378,7 @@ double cell_value(const Vec3& p) {
   h ^= h >> 31;
   h *= 0xBF58476D1CE4E5B9ull;
   h ^= h >> 29;
-  return double(h >> 11) * 0x1.0p-53;
+  return unit_double(h);
 }
 
 // The surround's colour where the ray leaves towards unit direction u (linear RGB): the

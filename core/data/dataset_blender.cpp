@@ -13,6 +13,7 @@
 #include "core/util/error.h"
 #include "core/util/file_util.h"
 #include "core/image/image_io.h"
+#include "core/image/metrics.h"
 #include "core/util/log.h"
 #include "core/util/thread_pool.h"
 
@@ -231,15 +232,8 @@ size_t write_photo_capture(const Dataset& dataset, const std::string& dir) {
   ThreadPool::global().parallel_for(int64_t(views.size()), [&](int64_t b, int64_t e, int) {
     for (int64_t i = b; i < e; ++i) {
       try {
-        const ImageU8& src = views[i]->image_u8;
-        ImageU8 rgb(src.width, src.height, 3);
-        const int c = src.channels;
-        for (size_t p = 0; p < size_t(src.width) * size_t(src.height); ++p) {
-          const double a = c == 4 ? src.data[p * 4 + 3] / 255.0 : 1.0;
-          for (int ch = 0; ch < 3; ++ch)
-            rgb.data[p * 3 + ch] = uint8_t(std::lround(src.data[p * c + ch] * a + 255.0 * (1 - a)));
-        }
-        write_jpeg((fs::path(dir) / names[i]).string(), rgb, 95);
+        write_jpeg((fs::path(dir) / names[i]).string(),
+                   to_u8(composite_on(to_float(views[i]->image_u8), 1.0f, 1.0f, 1.0f)), 95);
       } catch (...) {
         errors[i] = std::current_exception();
       }

@@ -171,6 +171,30 @@ std::vector<std::pair<std::string, Pose>> read_transforms_poses(const std::strin
   return out;
 }
 
+TransformsComparison compare_transforms(const std::string& imported, const std::string& reference) {
+  const auto a = read_transforms_poses(imported);
+  const auto b = read_transforms_poses(reference);
+  const std::map<std::string, Pose> ref(b.begin(), b.end());
+  TransformsComparison out;
+  out.imported = a.size();
+  out.reference = b.size();
+  std::vector<Pose> pa, pb;
+  for (const auto& [name, pose] : a) {
+    const auto it = ref.find(name);
+    if (it == ref.end()) continue;
+    pa.push_back(pose);
+    pb.push_back(it->second);
+    out.names.push_back(name);
+  }
+  if (pa.size() < 3)
+    throw_error(reference, "frames",
+                strprintf("only %zu of the %zu imported images appear in the reference (matched by file name without "
+                          "folder and extension); need at least 3",
+                          pa.size(), a.size()));
+  out.poses = compare_poses(pa, pb);
+  return out;
+}
+
 ImportResult run_import(const ImportOptions& o) {
   ImportResult res;
   res.stage_names.assign(std::begin(kStageNames), std::end(kStageNames));

@@ -29,6 +29,7 @@
 #include <vector>
 
 #include "core/data/import_frames.h"
+#include "core/camera/pose_alignment.h"
 #include "core/data/import_transforms.h"
 
 namespace pleno {
@@ -120,5 +121,15 @@ ImportResult run_import(const ImportOptions& options);
 // Reads frames of a transforms.json (file_path -> camera-to-world, OpenGL) without touching the
 // images; keys are the file names without folder and extension ("images/0001.jpg" -> "0001").
 std::vector<std::pair<std::string, Pose>> read_transforms_poses(const std::string& path);
+
+// The cameras of the `imported` transforms.json whose image (named as read_transforms_poses names
+// it) is also in `reference`, compared by compare_poses (similarity alignment, then rotation and
+// centre errors). Throws pleno::Error naming `reference` when fewer than 3 match.
+struct TransformsComparison {
+  PoseComparison poses;
+  std::vector<std::string> names;  // the matched cameras, in poses' order
+  size_t imported = 0, reference = 0;  // cameras in each file
+};
+TransformsComparison compare_transforms(const std::string& imported, const std::string& reference);
 
 }  // namespace pleno

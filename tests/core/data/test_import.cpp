@@ -600,17 +600,24 @@ TEST(ImportFrames, PhotosDownscaledAndVideoSharpestFrames) {
 
 // ---- end to end ----
 
+// The COLMAP program the end-to-end tests run, or "" with the reason in *why (they then skip).
+std::string colmap_or_reason(std::string* why) {
+  try {
+    return find_colmap();
+  } catch (const Error& e) {
+    *why = e.what();
+    return "";
+  }
+}
+
 // Photos of the built-in scene with its unbounded surround (a textured sphere close around the
 // cameras: parallax everywhere, and random mosaics a matcher can tell apart) from a turntable
 // orbit, imported by COLMAP and aligned to the true cameras by a similarity. Also checks the
 // viewer's live model (on_model, fed by the mapper's snapshots) against the real mapper.
 TEST(ImportEndToEnd, BuiltinPhotosRecoverTheTrueCameras) {
-  std::string colmap;
-  try {
-    colmap = find_colmap();
-  } catch (const Error& e) {
-    GTEST_SKIP() << e.what();
-  }
+  std::string why;
+  const std::string colmap = colmap_or_reason(&why);
+  if (colmap.empty()) GTEST_SKIP() << why;
   TempDir tmp(test_name());
   BuiltinSceneOptions so;
   so.train_views = 1;  // one view from the spiral (30 degrees up), the rest an orbit at 15-35 degrees
@@ -643,17 +650,12 @@ TEST(ImportEndToEnd, BuiltinPhotosRecoverTheTrueCameras) {
   EXPECT_LT(live.front(), 36u);
   for (size_t i = 1; i < live.size(); ++i) EXPECT_GE(live[i], live[i - 1]) << i;
   EXPECT_EQ(live.back(), 36u);
-  // Against the truth.
-  std::map<std::string, Pose> ref;
-  for (const auto& [n, p] : read_transforms_poses((tmp.path / "cap" / "reference_transforms.json").string())) ref[n] = p;
-  ASSERT_EQ(ref.size(), 36u);
-  std::vector<Pose> pa, pb;
-  for (const auto& [n, p] : read_transforms_poses(r.transforms_path)) {
-    ASSERT_TRUE(ref.count(n)) << n;
-    pa.push_back(p);
-    pb.push_back(ref[n]);
-  }
-  const PoseComparison c = compare_poses(pa, pb);
+  // Against the truth: every imported camera is one of the 36 true ones.
+  const TransformsComparison t =
+      compare_transforms(r.transforms_path, (tmp.path / "cap" / "reference_transforms.json").string());
+  ASSERT_EQ(t.reference, 36u);
+  ASSERT_EQ(t.names.size(), t.imported);
+  const PoseComparison& c = t.poses;
   std::printf("builtin x36 at 320x320: imported in %.1f s, rotation error median %.3f / max %.3f deg, centre error "
               "median %.3f%% / max %.3f%%\n",
               secs, c.median_rotation_deg, c.max_rotation_deg, 100 * c.median_centre_rel, 100 * c.max_centre_rel);
@@ -673,12 +675,9 @@ TEST(ImportEndToEnd, DozenFoxPhotos) {
   const fs::path fox = fs::path(PLENO_SHARED_DATA_DIR) / "fox";
   if (!fs::is_regular_file(fox / "transforms.json") || !fs::is_directory(fox / "images"))
     GTEST_SKIP() << "instant-ngp fox capture not found at " << fox << "; skipping the COLMAP end-to-end import";
-  std::string colmap;
-  try {
-    colmap = find_colmap();
-  } catch (const Error& e) {
-    GTEST_SKIP() << e.what();
-  }
+  std::string why;
+  const std::string colmap = colmap_or_reason(&why);
+  if (colmap.empty()) GTEST_SKIP() << why;
   TempDir tmp(test_name());
   fs::create_directories(tmp.path / "photos");
   // The first 12 photos in name order (0001 .. 0021, neighbours along the capture): enough overlap
@@ -705,17 +704,10 @@ TEST(ImportEndToEnd, DozenFoxPhotos) {
   ASSERT_TRUE(fs::exists(r.transforms_path));
   ASSERT_TRUE(fs::exists(r.ply_path));
   EXPECT_GT(r.scene.points.size(), 100u);
-  // Against the shipped poses.
-  const auto a = read_transforms_poses(r.transforms_path);
-  std::map<std::string, Pose> ref;
-  for (const auto& [n, p] : read_transforms_poses((fox / "transforms.json").string())) ref[n] = p;
-  std::vector<Pose> pa, pb;
-  for (const auto& [n, p] : a) {
-    ASSERT_TRUE(ref.count(n)) << n;
-    pa.push_back(p);
-    pb.push_back(ref[n]);
-  }
-  const PoseComparison c = compare_poses(pa, pb);
+  // Against the shipped poses: every imported camera is in them.
+  const TransformsComparison t = compare_transforms(r.transforms_path, (fox / "transforms.json").string());
+  ASSERT_EQ(t.names.size(), t.imported);
+  const PoseComparison& c = t.poses;
   std::printf("fox x12 at 360x640: imported in %.1f s, median rotation error %.3f deg, median centre error %.2f%%\n",
               secs, c.median_rotation_deg, 100 * c.median_centre_rel);
   EXPECT_LT(c.median_rotation_deg, 2.0);
