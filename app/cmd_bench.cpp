@@ -22,6 +22,7 @@
 #include "core/nerf/resolved_config.h"
 #include "core/image/plot.h"
 #include "core/util/thread_pool.h"
+#include "core/nerf/snapshot.h"
 #include "core/nerf/trainer.h"
 
 namespace pleno::app {
@@ -34,6 +35,8 @@ struct BenchArgs {
   std::string trainer_json;     // merged over the trainer options (experiments: any TrainerOptions key)
   int64_t batch = kCommandBatch;
   int max_views = 0, downscale = 1, threads = 0;
+  int train_views = 0;  // also evaluate this many training views (how much better they fit: over-fitting)
+  bool save = false;    // write the final snapshot to OUT/snapshot.pleno
   uint64_t seed = 0;
   std::string scene = "auto";
   int appearance = -1;
@@ -46,6 +49,7 @@ struct BenchRow {
   int64_t steps;
   double train_samples_per_ray;  // marched per training ray (the trainer's running mean)
   double space_skipped;          // share of the scene box the occupancy grid marks empty
+  double train_psnr;             // of the first --train-views training views (NaN without)
 };
 
 double peak_memory_mb() {
@@ -182,11 +186,19 @@ int run_bench(const BenchArgs& a) {
     eo.max_views = a.max_views;
     eo.progress = eval_progress(strprintf(by_steps ? "%.0f steps: evaluating" : "%.0f s: evaluating", budget));
     EvalResult er = evaluate(trainer.eval_model(), *data, views, eo);
+    double train_psnr = std::nan("");
+    if (a.train_views > 0) {
+      EvalOptions to = eo;
+      to.max_views = a.train_views;
+      to.progress = eval_progress(strprintf(by_steps ? "%.0f steps: evaluating training views" : "%.0f s: evaluating training views", budget));
+      train_psnr = evaluate(trainer.eval_model(), *data, data->train, to).mean_psnr;
+    }
     rows.push_back({train_seconds, er.mean_psnr, er.mean_ssim, samples / train_seconds, er.mean_samples_per_ray,
                     peak_memory_mb(), er.mean_render_seconds, trainer.steps(), trainer.mean_samples_per_ray(),
-                    1.0 - trainer.model().grid().occupied_fraction()});
-    std::fprintf(stderr, "%.1f s: %lld steps, test PSNR %.2f dB, SSIM %.4f, %.2fM trained samples/s\n", train_seconds,
-                 (long long)trainer.steps(), er.mean_psnr, er.mean_ssim, samples / train_seconds / 1e6);
+                    1.0 - trainer.model().grid().occupied_fraction(), train_psnr});
+    std::fprintf(stderr, "%.1f s: %lld steps, test PSNR %.2f dB, SSIM %.4f, %.2fM trained samples/s%s\n", train_seconds,
+                 (long long)trainer.steps(), er.mean_psnr, er.mean_ssim, samples / train_seconds / 1e6,
+                 a.train_views > 0 ? strprintf(" (training views: %.2f dB)", train_psnr).c_str() : "");
     const double per_step = 1e3 / double(std::max<int64_t>(1, trainer.steps()));
     std::fprintf(stderr,
                  "  per step so far: march %.1f ms (density pass over %.2fx the trained samples), forward+backward "
@@ -213,18 +225,22 @@ int run_bench(const BenchArgs& a) {
 
   std::string csv =
       "seconds,steps,psnr,ssim,samples_per_second,samples_per_ray,train_samples_per_ray,space_skipped,peak_memory_mb,"
-      "render_seconds_per_view\n";
+      "render_seconds_per_view,train_view_psnr\n";
   nlohmann::json results = nlohmann::json::array();
   for (const auto& r : rows) {
-    csv += strprintf("%.2f,%lld,%.4f,%.5f,%.0f,%.2f,%.2f,%.4f,%.1f,%.3f\n", r.seconds, (long long)r.steps, r.psnr,
+    csv += strprintf("%.2f,%lld,%.4f,%.5f,%.0f,%.2f,%.2f,%.4f,%.1f,%.3f,%s\n", r.seconds, (long long)r.steps, r.psnr,
                      r.ssim, r.samples_per_second, r.samples_per_ray, r.train_samples_per_ray, r.space_skipped,
-                     r.peak_memory_mb, r.render_seconds);
-    results.push_back({{"seconds", r.seconds}, {"steps", r.steps}, {"psnr", r.psnr}, {"ssim", r.ssim},
-                       {"samples_per_second", r.samples_per_second}, {"samples_per_ray", r.samples_per_ray},
-                       {"peak_memory_mb", r.peak_memory_mb}, {"render_seconds_per_view", r.render_seconds},
-                       {"train_samples_per_ray", r.train_samples_per_ray}, {"space_skipped", r.space_skipped}});
+                     r.peak_memory_mb, r.render_seconds,
+                     std::isnan(r.train_psnr) ? "" : strprintf("%.4f", r.train_psnr).c_str());
+    nlohmann::json row = {{"seconds", r.seconds}, {"steps", r.steps}, {"psnr", r.psnr}, {"ssim", r.ssim},
+                          {"samples_per_second", r.samples_per_second}, {"samples_per_ray", r.samples_per_ray},
+                          {"peak_memory_mb", r.peak_memory_mb}, {"render_seconds_per_view", r.render_seconds},
+                          {"train_samples_per_ray", r.train_samples_per_ray}, {"space_skipped", r.space_skipped}};
+    if (!std::isnan(r.train_psnr)) row["train_view_psnr"] = r.train_psnr;
+    results.push_back(row);
   }
   nlohmann::json summary = {{"model", a.model}, {"dataset", a.data}, {"test_views", views.size()}, {"results", results}};
+  if (a.save) save_snapshot(a.out + "/snapshot.pleno", trainer.snapshot());
   write_file_atomic(a.out + "/bench.md", md);
   write_file_atomic(a.out + "/bench.csv", csv);
   write_file_atomic(a.out + "/bench.json", summary.dump(2) + "\n");
@@ -265,6 +281,10 @@ Action add_bench_command(CLI::App& root) {
       ->check(CLI::Range(-1, 256))
       ->capture_default_str();
   sub->add_option("--max-views", a->max_views, "Evaluate at most this many test views (0: all)");
+  sub->add_option("--train-views", a->train_views,
+                  "Also evaluate the first N training views at each checkpoint (the gap to the test views shows over-fitting)")
+      ->check(CLI::NonNegativeNumber);
+  sub->add_flag("--save", a->save, "Write the final snapshot to OUT/snapshot.pleno");
   sub->add_option("--downscale", a->downscale, "Downscale images by this factor")->check(CLI::Range(1, 64));
   sub->add_option("--threads", a->threads, "Worker threads (0: all cores)");
   sub->add_option("--seed", a->seed, "Random seed");

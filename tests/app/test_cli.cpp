@@ -8,6 +8,8 @@
 #include <string>
 #include <sys/wait.h>
 
+#include <nlohmann/json.hpp>
+
 namespace {
 
 using Result = pleno::test::RunResult;
@@ -77,6 +79,27 @@ TEST(Cli, BenchAtStepCheckpointsWithTrainerOptions) {
   }
   EXPECT_EQ(run("bench '" + scene + "' --steps 2 --out " + out + " --trainer '{not json'").code, 2);
   EXPECT_EQ(run("bench '" + scene + "' --steps 0 --out " + out).code, 2);
+}
+
+// bench --train-views also scores training views (the over-fitting gap), and --save writes the
+// final snapshot: eval of that snapshot on the same training views gives the same PSNR.
+TEST(Cli, BenchTrainViewsAndSavedSnapshotAgreeWithEval) {
+  const std::string out = ::testing::TempDir() + "pleno_cli_bench_save";
+  const std::string scene = "builtin:default?size=16&views=4&test_views=2&supersample=1";
+  Result r = run("bench '" + scene + "' --steps 3 --batch 4096 --train-views 2 --save --json --out " + out, false);
+  ASSERT_EQ(r.code, 0) << r.out;
+  const nlohmann::json bench = nlohmann::json::parse(r.out.substr(r.out.rfind("\n{") + 1));
+  ASSERT_TRUE(bench["results"][0].contains("train_view_psnr")) << r.out;
+  const double train_psnr = bench["results"][0]["train_view_psnr"].get<double>();
+  r = run("eval " + out + "/snapshot.pleno '" + scene + "' --split train --max-views 2 --json", false);
+  ASSERT_EQ(r.code, 0) << r.out;
+  const nlohmann::json eval = nlohmann::json::parse(r.out.substr(r.out.rfind("\n{") + 1));
+  EXPECT_NEAR(eval["psnr"].get<double>(), train_psnr, 1e-6);
+  EXPECT_EQ(eval["views"].get<int>(), 2);
+  // Without --train-views the rows carry no training-view score.
+  r = run("bench '" + scene + "' --steps 2 --batch 4096 --json --out " + out, false);
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_EQ(r.out.find("train_view_psnr"), std::string::npos) << r.out;
 }
 
 }  // namespace
