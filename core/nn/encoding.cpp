@@ -49,15 +49,6 @@ std::vector<nlohmann::json> encoding_registered_configs() {
                {"log2_hashmap_size", 8},
                {"base_resolution", 4},
                {"finest_resolution", 16}});
-  // The same with tiny-cuda-nn's half-cell vertex offset (the ngp field's default).
-  c.push_back({{"type", "hash_grid"},
-               {"n_dims_in", 3},
-               {"n_levels", 2},
-               {"n_features_per_level", 4},
-               {"log2_hashmap_size", 8},
-               {"base_resolution", 4},
-               {"finest_resolution", 16},
-               {"vertex_offset", 0.5}});
   c.push_back({{"type", "hash_grid"},
                {"n_dims_in", 3},
                {"n_levels", 2},

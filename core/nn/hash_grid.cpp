@@ -19,8 +19,7 @@ constexpr int kBlock = 64;  // points per block: index/weight buffers of one lev
 // One level as the fp32 kernels see it.
 struct LevelView {
   float scale = 0;          // N_l
-  float vertex_offset = 0;  // added to x * N_l (HashGridEncoding's vertex_offset)
-  int max_cell = 0;         // last cell: N_l - 1, or N_l with an offset
+  int max_cell = 0;         // N_l - 1
   uint32_t stride[3] = {};  // dense: 1, N+1, (N+1)^2; hashed: the primes
   uint32_t mask = 0;        // hashed: n_entries - 1
   bool hashed = false;
@@ -48,7 +47,7 @@ inline void level_corners(const float* x, int nb, const LevelView& lv, Corners<D
     uint32_t lo[D], hi[D];
     float f[D];
     for (int j = 0; j < D; ++j) {
-      const float p = clamp01(x[i * D + j]) * lv.scale + lv.vertex_offset;
+      const float p = clamp01(x[i * D + j]) * lv.scale;
       const int c = std::min(static_cast<int>(p), lv.max_cell);
       f[j] = p - static_cast<float>(c);
       out.frac[j][i] = f[j];
@@ -284,18 +283,17 @@ struct InputGradFn {
   }
 };
 
-std::vector<LevelView> level_views(const std::vector<HashGridLevel>& levels, float vertex_offset) {
+std::vector<LevelView> level_views(const std::vector<HashGridLevel>& levels, int d) {
   std::vector<LevelView> out(levels.size());
   for (size_t l = 0; l < levels.size(); ++l) {
     const HashGridLevel& L = levels[l];
     LevelView& v = out[l];
     v.scale = static_cast<float>(L.resolution);
-    v.vertex_offset = vertex_offset;
-    v.max_cell = L.vertices_per_axis - 2;
+    v.max_cell = L.resolution - 1;
     v.hashed = L.hashed;
     v.offset = L.param_offset;
     v.mask = static_cast<uint32_t>(L.n_entries - 1);
-    const uint32_t r = static_cast<uint32_t>(L.vertices_per_axis);
+    const uint32_t r = static_cast<uint32_t>(L.resolution + 1);
     for (int j = 0; j < 3; ++j) v.stride[j] = L.hashed ? kPrimes[j] : (j == 0 ? 1u : j == 1 ? r : r * r);
   }
   return out;
@@ -306,7 +304,7 @@ std::vector<LevelView> level_views(const std::vector<HashGridLevel>& levels, flo
 HashGridEncoding::HashGridEncoding(const nlohmann::json& config) {
   ConfigReader r(config, "hash_grid");
   r.reject_unknown({"n_dims_in", "n_levels", "n_features_per_level", "log2_hashmap_size", "base_resolution",
-                    "finest_resolution", "per_level_scale", "vertex_offset"});
+                    "finest_resolution", "per_level_scale"});
   m_n_dims = static_cast<int>(r.get_int("n_dims_in", 3, 2, 3));
   m_n_levels = static_cast<int>(r.get_int("n_levels", 16, 1, 32));
   m_n_features = static_cast<int>(r.get_int("n_features_per_level", 2, 1, 8));
@@ -314,7 +312,6 @@ HashGridEncoding::HashGridEncoding(const nlohmann::json& config) {
     r.fail("n_features_per_level", "expected 1, 2, 4 or 8, got " + std::to_string(m_n_features));
   m_log2_size = static_cast<int>(r.get_int("log2_hashmap_size", 19, 4, 26));
   m_base_resolution = static_cast<int>(r.get_int("base_resolution", 16, 1, kMaxResolution));
-  m_vertex_offset = static_cast<float>(r.get_double("vertex_offset", 0.0, 0.0, 0.999));
   if (r.has("finest_resolution") && r.has("per_level_scale"))
     r.fail("per_level_scale", "give either finest_resolution or per_level_scale, not both");
   m_scale_given = r.has("per_level_scale");
@@ -337,10 +334,8 @@ HashGridEncoding::HashGridEncoding(const nlohmann::json& config) {
     const double res = l == m_n_levels - 1 && !m_scale_given ? m_finest_resolution
                                                              : m_base_resolution * std::pow(m_per_level_scale, l);
     lv.resolution = std::max(1, static_cast<int>(std::lround(res)));
-    // x N_l + offset spans [offset, N_l + offset]: one more cell per axis with an offset.
-    lv.vertices_per_axis = lv.resolution + (m_vertex_offset > 0 ? 2 : 1);
     uint64_t dense = 1;
-    for (int j = 0; j < m_n_dims; ++j) dense *= uint64_t(lv.vertices_per_axis);
+    for (int j = 0; j < m_n_dims; ++j) dense *= uint64_t(lv.resolution) + 1;
     lv.hashed = dense > max_rows;
     lv.n_entries = lv.hashed ? max_rows : (dense + 7) / 8 * 8;
     lv.param_offset = offset;
@@ -357,7 +352,6 @@ nlohmann::json HashGridEncoding::config() const {
                       {"n_features_per_level", m_n_features},
                       {"log2_hashmap_size", m_log2_size},
                       {"base_resolution", m_base_resolution}};
-  if (m_vertex_offset > 0) c["vertex_offset"] = m_vertex_offset;
   if (m_scale_given)
     c["per_level_scale"] = m_per_level_scale;
   else
@@ -393,14 +387,14 @@ uint32_t HashGridEncoding::vertex_index(int level, const int* coords) const {
   uint32_t id = 0, stride = 1;
   for (int j = 0; j < m_n_dims; ++j) {
     id += static_cast<uint32_t>(coords[j]) * stride;
-    stride *= static_cast<uint32_t>(lv.vertices_per_axis);
+    stride *= static_cast<uint32_t>(lv.resolution + 1);
   }
   return id;
 }
 
 std::unique_ptr<ModuleContext> HashGridEncoding::forward(const float* x, int64_t n, const float* params, float* y,
                                                          bool need_context) const {
-  const std::vector<LevelView> lv = level_views(m_levels, m_vertex_offset);
+  const std::vector<LevelView> lv = level_views(m_levels, m_n_dims);
   const int n_out = n_outputs();
   ThreadPool::global().parallel_for(
       n,
@@ -413,7 +407,7 @@ std::unique_ptr<ModuleContext> HashGridEncoding::forward(const float* x, int64_t
 
 void HashGridEncoding::backward(const ModuleContext*, const float* x, int64_t n, const float* params, const float* d_y,
                                 float* d_params, float* d_x) const {
-  const std::vector<LevelView> lv = level_views(m_levels, m_vertex_offset);
+  const std::vector<LevelView> lv = level_views(m_levels, m_n_dims);
   const int n_out = n_outputs();
   ThreadPool& pool = ThreadPool::global();
   if (d_params && n > 0) {
@@ -444,8 +438,8 @@ void HashGridEncoding::forward_reference(const double* x, int64_t n, const doubl
       for (int j = 0; j < d; ++j) {
         double v = x[i * d + j];
         v = v > 0 ? (v < 1 ? v : 1) : 0;
-        const double p = v * lv.resolution + m_vertex_offset;
-        cell[j] = std::min(static_cast<int>(std::floor(p)), lv.vertices_per_axis - 2);
+        const double p = v * lv.resolution;
+        cell[j] = std::min(static_cast<int>(std::floor(p)), lv.resolution - 1);
         frac[j] = p - cell[j];
       }
       double* out = y + i * n_out + l * F;

@@ -8,12 +8,9 @@
 //
 // Level l has resolution N_l = round(base_resolution * b^l) cells per axis, b the per-level
 // scale (from finest_resolution: b = (finest / base)^(1 / (L - 1))). An input x in [0, 1]^d
-// (clamped; NaN -> 0) maps to x * N_l + o, o = "vertex_offset" (default 0); vertices sit at
-// integer positions 0..N_l (0..N_l + 1 with an offset), so x = (k - o) / N_l returns exactly the
-// features of vertex k. With o = 0 and a per-level scale of 2, every vertex of a level is also
-// a vertex of each finer one: all levels' cell faces coincide on the coarsest level's planes.
-// tiny-cuda-nn offsets by 0.5, which puts each level's vertices between the next one's. A level whose (N_l + 1)^d vertices fit into 2^T
-// rows is indexed densely (c_0 + c_1 V + c_2 V^2, V vertices per axis, no collisions); a larger level uses
+// (clamped; NaN -> 0) maps to x * N_l; vertices sit at integer positions 0..N_l, so x = k / N_l
+// returns exactly the features of vertex k. A level whose (N_l + 1)^d vertices fit into 2^T
+// rows is indexed densely (c_0 + c_1 (N+1) + c_2 (N+1)^2, no collisions); a larger level uses
 // the spatial hash (c_0 * 1 ^ c_1 * 2654435761 ^ c_2 * 805459861) mod 2^T in uint32. Features
 // are d-linearly interpolated (bilinear in 2D, trilinear in 3D) between the 2^d cell corners.
 //
@@ -33,8 +30,7 @@
 namespace pleno {
 
 struct HashGridLevel {
-  int resolution = 0;         // N: x in [0, 1] maps to x N + vertex_offset
-  int vertices_per_axis = 0;  // N + 1 (vertices 0..N), N + 2 with a vertex offset
+  int resolution = 0;       // N: cells per axis; vertices 0..N per axis
   uint64_t n_entries = 0;   // table rows of this level (each n_features floats), multiple of 8
   size_t param_offset = 0;  // first float of this level in the parameter array
   bool hashed = false;      // spatial hash (true) or dense vertex index (false)
@@ -70,9 +66,8 @@ class HashGridEncoding final : public Module {
   int log2_hashmap_size() const { return m_log2_size; }
   int base_resolution() const { return m_base_resolution; }
   double per_level_scale() const { return m_per_level_scale; }
-  float vertex_offset() const { return m_vertex_offset; }
   const std::vector<HashGridLevel>& levels() const { return m_levels; }
-  // Row of vertex `coords` [n_dims] (each in 0..vertices_per_axis - 1) within level `level` (add the level's
+  // Row of vertex `coords` [n_dims] (each in 0..N_l) within level `level` (add the level's
   // param_offset / F for the absolute row).
   uint32_t vertex_index(int level, const int* coords) const;
 
@@ -82,7 +77,6 @@ class HashGridEncoding final : public Module {
   int m_n_features = 2;
   int m_log2_size = 19;
   int m_base_resolution = 16;
-  float m_vertex_offset = 0;
   bool m_scale_given = false;  // config had per_level_scale (else finest_resolution)
   double m_finest_resolution = 2048;
   double m_per_level_scale = 1;

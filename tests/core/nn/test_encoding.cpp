@@ -217,72 +217,38 @@ TEST(HashGrid, InstantNgpConfigForwardMatchesReference) {
 }
 
 TEST(HashGrid, VertexInputsReturnVertexFeatures) {
-  for (const float offset : {0.0f, 0.5f})
-    for (int d : {2, 3}) {
-      // One dense level ((8 + 1 or 2)^d rows fit into 2^10) and one hashed level (33^d do not).
-      auto m = make_module({{"type", "hash_grid"},
-                            {"n_dims_in", d},
-                            {"n_levels", 2},
-                            {"n_features_per_level", 2},
-                            {"log2_hashmap_size", 10},
-                            {"base_resolution", 8},
-                            {"finest_resolution", 32},
-                            {"vertex_offset", offset}});
-      const HashGridEncoding& g = as_grid(m);
-      ASSERT_FALSE(g.levels()[0].hashed);
-      ASSERT_TRUE(g.levels()[1].hashed);
-      std::vector<float> p(m->n_params());
-      for (size_t i = 0; i < p.size(); ++i) p[i] = float(i % 977) * 0.001f;
-      std::mt19937 rng(d);
-      for (int l = 0; l < 2; ++l) {
-        const int N = g.levels()[l].resolution;
-        ASSERT_EQ(g.levels()[l].vertices_per_axis, N + (offset > 0 ? 2 : 1));
-        // With an offset, vertex 0 and vertex N + 1 lie half a cell outside [0, 1].
-        std::uniform_int_distribution<int> pick(offset > 0 ? 1 : 0, N);
-        for (int t = 0; t < 20; ++t) {
-          int c[3];
-          float x[3];
-          for (int j = 0; j < d; ++j) c[j] = pick(rng), x[j] = (float(c[j]) - offset) / float(N);
-          // Make x * N + offset land exactly on the vertex in fp32.
-          for (int j = 0; j < d; ++j)
-            while (x[j] * float(N) + offset < float(c[j])) x[j] = std::nextafter(x[j], 2.0f);
-          float y[4];
-          m->forward(x, 1, p.data(), y, false);
-          const size_t row = g.levels()[l].param_offset + size_t(g.vertex_index(l, c)) * 2;
-          EXPECT_EQ(y[2 * l], p[row]) << "offset " << offset << " d " << d << " level " << l;
-          EXPECT_EQ(y[2 * l + 1], p[row + 1]) << "offset " << offset << " d " << d << " level " << l;
-        }
+  for (int d : {2, 3}) {
+    // One dense level (9^d rows fit into 2^10) and one hashed level (33^d do not).
+    auto m = make_module({{"type", "hash_grid"},
+                          {"n_dims_in", d},
+                          {"n_levels", 2},
+                          {"n_features_per_level", 2},
+                          {"log2_hashmap_size", 10},
+                          {"base_resolution", 8},
+                          {"finest_resolution", 32}});
+    const HashGridEncoding& g = as_grid(m);
+    ASSERT_FALSE(g.levels()[0].hashed);
+    ASSERT_TRUE(g.levels()[1].hashed);
+    std::vector<float> p(m->n_params());
+    for (size_t i = 0; i < p.size(); ++i) p[i] = float(i % 977) * 0.001f;
+    std::mt19937 rng(d);
+    for (int l = 0; l < 2; ++l) {
+      const int N = g.levels()[l].resolution;
+      std::uniform_int_distribution<int> pick(0, N);
+      for (int t = 0; t < 20; ++t) {
+        int c[3];
+        float x[3];
+        for (int j = 0; j < d; ++j) c[j] = pick(rng), x[j] = float(c[j]) / float(N);
+        // Make x * N land exactly on the vertex in fp32.
+        for (int j = 0; j < d; ++j)
+          if (x[j] * float(N) != float(c[j])) x[j] = std::nextafter(x[j], 2.0f);
+        float y[4];
+        m->forward(x, 1, p.data(), y, false);
+        const size_t row = g.levels()[l].param_offset + size_t(g.vertex_index(l, c)) * 2;
+        EXPECT_EQ(y[2 * l], p[row]) << "d " << d << " level " << l;
+        EXPECT_EQ(y[2 * l + 1], p[row + 1]) << "d " << d << " level " << l;
       }
     }
-}
-
-TEST(HashGrid, VertexOffsetSeparatesTheLevelsVertices) {
-  // Per-level scale 2: without an offset, level 0's vertex k / 4 is level 1's vertex 2k / 8, so
-  // the input at a level-0 vertex reads one row of each level; with the half-cell offset the
-  // same input falls inside a level-1 cell (weights 1/4 and 3/4 along each axis).
-  auto cfg = [](float offset) {
-    return nlohmann::json{{"type", "hash_grid"},     {"n_dims_in", 2},       {"n_levels", 2},
-                          {"n_features_per_level", 1}, {"log2_hashmap_size", 10}, {"base_resolution", 4},
-                          {"per_level_scale", 2.0},  {"vertex_offset", offset}};
-  };
-  for (const float offset : {0.0f, 0.5f}) {
-    auto m = make_module(cfg(offset));
-    const HashGridEncoding& g = as_grid(m);
-    std::vector<float> p(m->n_params(), 0.0f);
-    // Level 1 holds its vertices' first coordinate: the output is x * 8 + offset, interpolated.
-    const int V = g.levels()[1].vertices_per_axis;
-    for (int b = 0; b < V; ++b)
-      for (int a = 0; a < V; ++a) {
-        const int c[2] = {a, b};
-        p[g.levels()[1].param_offset + g.vertex_index(1, c)] = float(a);
-      }
-    const float x[2] = {(1.0f - offset) / 4.0f, (2.0f - offset) / 4.0f};  // level 0's vertex (1, 2)
-    float y[2];
-    m->forward(x, 1, p.data(), y, false);
-    const float level1 = x[0] * 8.0f + offset;
-    EXPECT_NEAR(y[1], level1, 1e-5);
-    const float frac = level1 - std::floor(level1);
-    EXPECT_NEAR(frac, offset > 0 ? 0.5f : 0.0f, 1e-5) << "offset " << offset;
   }
 }
 
