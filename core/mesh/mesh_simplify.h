@@ -3,13 +3,17 @@
 // the sum of the squared distances to the planes of its original triangles (area weighted); the
 // edge whose collapse to its quadric-optimal point adds the least error goes first. Collapses
 // that would flip a triangle, make a sliver, or join two sheets (the link condition) are refused,
-// so a closed manifold mesh stays closed and manifold.
+// so a closed manifold mesh stays closed and manifold. The collapses run in passes (costs and checks
+// in parallel, then the cheapest collapses with disjoint neighbourhoods); the result depends on
+// the input and options only, not on the thread count.
 #include <cstdint>
 #include <vector>
 
 #include "core/mesh/mesh.h"
 
 namespace pleno {
+
+class ThreadPool;
 
 struct SimplifyOptions {
   int64_t target_triangles = 100000;  // stop at or below this many
@@ -22,12 +26,14 @@ struct SimplifyOptions {
   // the weights are large (the bake gives triangles no photograph sees a small weight). Must be
   // positive and finite.
   std::vector<float> triangle_weights;
+  ThreadPool* pool = nullptr;  // nullptr: ThreadPool::global()
 };
 
 struct SimplifyStats {
   int64_t triangles_in = 0, triangles_out = 0;
   int64_t collapses = 0, refused = 0;
   double max_error = 0;  // largest quadric error of a performed collapse, world units^2
+  int passes = 0;
   double seconds = 0;
 };
 
