@@ -63,9 +63,9 @@ int run_bake(BakeArgs a) {
   write_baked_glb(a.out, scene);
   const double seconds = now_seconds() - t0;
   const auto bytes = std::filesystem::file_size(a.out);
-  std::printf("baked %s: %lld triangles (%lld from marching cubes at density %.3g), %dx%d textures (%d texels per "
+  std::printf("baked %s: %lld triangles (%lld from marching cubes at resolution %d, density %.3g), %dx%d textures (%d texels per "
               "triangle cell), degree %d, fit RMSE %.4f\n",
-              a.out.c_str(), (long long)st.triangles, (long long)st.triangles_marched, st.threshold,
+              a.out.c_str(), (long long)st.triangles, (long long)st.triangles_marched, st.resolution, st.threshold,
               a.o.texture_size, a.o.texture_size, st.cell, a.o.degree, st.fit_rmse);
   std::printf("times: surface %.1f s, simplify %.1f s, texels %.1f s, write %.1f s, total %.1f s; file %.1f MB\n",
               st.seconds_surface, st.seconds_simplify, st.seconds_texels, now_seconds() - t_write, seconds,
@@ -81,7 +81,7 @@ int run_bake(BakeArgs a) {
   if (a.json) {
     nlohmann::json j = {{"triangles", st.triangles}, {"seconds", seconds},    {"bytes", bytes},
                         {"degree", a.o.degree},       {"texture_size", a.o.texture_size}, {"fit_rmse", st.fit_rmse},
-                        {"cell", st.cell}, {"refine_pixels", st.refine_pixels},
+                        {"cell", st.cell}, {"resolution", st.resolution}, {"refine_pixels", st.refine_pixels},
                         {"refine_rmse_before", st.refine_rmse_before}, {"refine_rmse_after", st.refine_rmse_after},
                         {"triangles_unseen", st.triangles_unseen}, {"triangles_unseen_marched", st.triangles_unseen_marched}};
     std::printf("%s\n", j.dump().c_str());

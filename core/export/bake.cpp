@@ -430,44 +430,56 @@ BakedScene bake(const BakeSource& src, const BakeOptions& o, BakeStats* stats) {
     if (o.progress) o.progress(stage, f);
   };
 
-  // 1. Surface.
-  report("surface", 0.0);
+  // 1. Surface, and 2. simplification; with photographs, the triangles none of them sees weigh
+  // little. The simplification keeps the surface's topology, and a finer grid resolves more of a
+  // noisy field's tiny tunnels and handles, each of which costs triangles: a briefly trained
+  // built-in scene marched at 512 had ~7,700 handles and could not go below ~92k triangles. When
+  // the budget cannot be met, the surface is marched again at half the resolution (down to 32).
   st.threshold = o.threshold > 0 ? o.threshold : src.default_threshold();
-  Mesh mesh = src.surface(o.resolution, st.threshold);
-  remove_small_components(&mesh, o.min_component_triangles);
-  st.triangles_marched = mesh.triangle_count();
-  st.seconds_surface = now_seconds() - t0;
-  if (mesh.triangle_count() == 0)
-    throw Error("nothing to bake: no surface where the density exceeds " + std::to_string(st.threshold) +
-                " (the field is empty space here; train longer or lower the threshold)");
-  report("simplify", 0.2);
+  Mesh mesh;
+  int resolution = o.resolution;
+  for (;;) {
+    report("surface", 0.0);
+    const double t_surface = now_seconds();
+    mesh = src.surface(resolution, st.threshold);
+    remove_small_components(&mesh, o.min_component_triangles);
+    st.triangles_marched = mesh.triangle_count();
+    st.seconds_surface += now_seconds() - t_surface;
+    if (mesh.triangle_count() == 0)
+      throw Error("nothing to bake: no surface where the density exceeds " + std::to_string(st.threshold) +
+                  " (the field is empty space here; train longer or lower the threshold)");
+    report("simplify", 0.2);
 
-  // 2. Simplification; with photographs, the triangles none of them sees weigh little.
-  const double t1 = now_seconds();
-  const float h_cell = float(src.box().sizes().maxCoeff() / o.resolution);  // one marching-cubes cell
-  if (mesh.triangle_count() > o.triangles) {
-    SimplifyOptions so;
-    so.target_triangles = o.triangles;
-    if (!o.refine_views.empty() && o.unseen_weight < 1) {
-      report("visibility", 0.2);
-      if (mesh.normals.empty()) compute_vertex_normals(&mesh);
-      const std::vector<uint8_t> seen = seen_vertices(mesh, o.refine_views, 2 * h_cell);
-      so.triangle_weights.assign(size_t(mesh.triangle_count()), 1.0f);
-      for (int64_t t = 0; t < mesh.triangle_count(); ++t) {
-        const uint32_t* f = &mesh.indices[size_t(t) * 3];
-        if (!seen[f[0]] && !seen[f[1]] && !seen[f[2]]) {
-          so.triangle_weights[size_t(t)] = std::max(1e-6f, o.unseen_weight);
-          ++st.triangles_unseen_marched;
+    const double t1 = now_seconds();
+    const float h_cell = float(src.box().sizes().maxCoeff() / resolution);  // one marching-cubes cell
+    st.triangles_unseen_marched = 0;
+    if (mesh.triangle_count() > o.triangles) {
+      SimplifyOptions so;
+      so.target_triangles = o.triangles;
+      if (!o.refine_views.empty() && o.unseen_weight < 1) {
+        report("visibility", 0.2);
+        if (mesh.normals.empty()) compute_vertex_normals(&mesh);
+        const std::vector<uint8_t> seen = seen_vertices(mesh, o.refine_views, 2 * h_cell);
+        so.triangle_weights.assign(size_t(mesh.triangle_count()), 1.0f);
+        for (int64_t t = 0; t < mesh.triangle_count(); ++t) {
+          const uint32_t* f = &mesh.indices[size_t(t) * 3];
+          if (!seen[f[0]] && !seen[f[1]] && !seen[f[2]]) {
+            so.triangle_weights[size_t(t)] = std::max(1e-6f, o.unseen_weight);
+            ++st.triangles_unseen_marched;
+          }
         }
+        st.seconds_visibility += now_seconds() - t1;
+        report("simplify", 0.25);
       }
-      st.seconds_visibility = now_seconds() - t1;
-      report("simplify", 0.25);
+      mesh = simplify_mesh(mesh, so);
+    } else if (mesh.normals.empty()) {
+      compute_vertex_normals(&mesh);
     }
-    mesh = simplify_mesh(mesh, so);
-  } else if (mesh.normals.empty()) {
-    compute_vertex_normals(&mesh);
+    st.seconds_simplify += now_seconds() - t1;
+    if (mesh.triangle_count() <= o.triangles || resolution / 2 < 32) break;
+    resolution /= 2;
   }
-  st.seconds_simplify = now_seconds() - t1;
+  st.resolution = resolution;
   const int64_t nt = mesh.triangle_count();
   st.triangles = nt;
   report("atlas", 0.3);
@@ -532,7 +544,7 @@ BakedScene bake(const BakeSource& src, const BakeOptions& o, BakeStats* stats) {
   const int K = int(local_dirs.size());
   const int NS = std::max(1, o.normal_samples);
   const Eigen::AlignedBox3d box = src.box();
-  const float h = float(box.sizes().maxCoeff() / o.resolution);  // one marching-cubes cell
+  const float h = float(box.sizes().maxCoeff() / resolution);  // one marching-cubes cell
   const int64_t chunk = 8192;
   std::vector<float> pos, sigma, dir, rgb, cpos, cdir, crgb, csigma;
   std::vector<Eigen::Vector3f> surf(static_cast<size_t>(chunk)), nrm(static_cast<size_t>(chunk));

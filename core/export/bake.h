@@ -94,10 +94,10 @@ std::vector<uint8_t> seen_vertices(const Mesh& mesh, const std::vector<BakeRefin
 struct BakeOptions {
   // Marching-cubes samples along the box's longest side. 512 places the surface better: on lego_half
   // (2000-step snapshot, refined, 50k triangles) 24.57 dB against 23.89 at 256, while 100k triangles
-  // at 512 gave no more (24.52) (bench/RESULTS.md). It stays 256 by default: 512 marches ~5x the
-  // triangles for the single-threaded simplification, and the viewer's bake of the built-in scene
-  // then ran past 4 minutes on this machine (the bake target is 2); --resolution 512 asks for it.
-  int resolution = 256;
+  // at 512 gave no more (24.52) (bench/RESULTS.md). 512 marches ~4x the triangles (2.5M on lego);
+  // the simplification's parallel passes take them down to the budget in ~7 s (the priority-queue
+  // simplification before them needed ~25 s of CPU, 450 s under load, for the same mesh).
+  int resolution = 512;
   float threshold = 0;           // iso-density; <= 0: the source's default
   // Budget after simplification. 50k measured as good as 200k and 570k (unsimplified) on lego_half at
   // 400x400 (20.99, 20.93, 20.78 dB, bench/RESULTS.md) and draws in half the time.
@@ -142,6 +142,9 @@ struct BakeStats {
   // baked triangles.
   int64_t triangles_unseen_marched = 0, triangles_unseen = 0;
   double seconds_visibility = 0;
+  // The marching-cubes resolution used: BakeOptions::resolution, or a coarser one when the
+  // simplification could not meet the triangle budget at it (bake()).
+  int resolution = 0;
   int cell = 0;  // texels per atlas cell side
   float threshold = 0;
   double seconds_surface = 0, seconds_simplify = 0, seconds_texels = 0, seconds_total = 0;

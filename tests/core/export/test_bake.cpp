@@ -256,6 +256,43 @@ TEST(Bake, CompositedTexelsFollowTheFieldsRenderOfASoftSurface) {
   EXPECT_GT(err_point, 2 * err_composite);
 }
 
+// The ball pierced along z by thin tunnels on a square lattice: a handle each, which a fine grid
+// resolves and a coarse one mostly misses.
+class PiercedBallSource : public BallSource {
+ public:
+  PiercedBallSource() : BallSource([](const Eigen::Vector3f&) { return Eigen::Vector3f(0.5f, 0.5f, 0.5f); }) {}
+  void density(const float* pos, int64_t n, float* sigma) const override {
+    BallSource::density(pos, n, sigma);
+    const float spacing = 0.125f, radius = 0.03f;  // density 10 (the iso) at 0.023 from the axis
+    for (int64_t i = 0; i < n; ++i) {
+      const float dx = pos[i * 3] - spacing * std::round(pos[i * 3] / spacing);
+      const float dy = pos[i * 3 + 1] - spacing * std::round(pos[i * 3 + 1] / spacing);
+      sigma[i] /= 1 + std::exp(-(std::sqrt(dx * dx + dy * dy) - radius) / 0.002f);
+    }
+  }
+};
+
+TEST(Bake, ABudgetTheTopologyCannotMeetMarchesCoarser) {
+  // ~45 tunnels, each a handle the simplification keeps: a closed mesh of genus g has 2V + 4g - 4
+  // triangles, so at 128 samples (all resolved) 150 cannot hold them and the bake marches again
+  // coarser until the budget is met; the plain ball meets it at 128.
+  BakeOptions o = small_options(0);
+  o.resolution = 128;
+  o.triangles = 150;
+  o.directions = 4;
+  BakeStats st;
+  const BakedScene pierced = bake(PiercedBallSource(), o, &st);
+  std::printf("pierced ball: resolution %d, %lld triangles (%lld marched)\n", st.resolution, (long long)st.triangles,
+              (long long)st.triangles_marched);
+  EXPECT_LT(st.resolution, 128);
+  EXPECT_GE(st.resolution, 32);
+  EXPECT_LE(st.triangles, 150);
+  EXPECT_EQ(pierced.triangle_count(), st.triangles);
+  bake(BallSource([](const Eigen::Vector3f&) { return Eigen::Vector3f(0.5f, 0.5f, 0.5f); }), o, &st);
+  EXPECT_EQ(st.resolution, 128);
+  EXPECT_LE(st.triangles, 150);
+}
+
 TEST(Bake, EmptySpaceIsAClearError) {
   BallSource src([](const Eigen::Vector3f&) { return Eigen::Vector3f(1, 1, 1); }, 0.0f);
   try {
