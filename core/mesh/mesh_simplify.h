@@ -3,8 +3,10 @@
 // the sum of the squared distances to the planes of its original triangles (area weighted); the
 // edge whose collapse to its quadric-optimal point adds the least error goes first. Collapses
 // that would flip a triangle, make a sliver, or join two sheets (the link condition) are refused,
-// so a closed manifold mesh stays closed and manifold. The collapses run in passes (costs and checks
-// in parallel, then the cheapest collapses with disjoint neighbourhoods); the result depends on
+// so a closed manifold mesh stays closed and manifold (its genus too: a surface with many handles
+// may stop above the target). The collapses run in passes: every edge's cost in parallel, then the
+// cheapest collapses in cost order, each checked against the current mesh, at most one per vertex
+// a pass (mesh_simplify.cpp says why that matches one global queue closely); the result depends on
 // the input and options only, not on the thread count.
 #include <cstdint>
 #include <vector>
