@@ -262,12 +262,15 @@ Mesh simplify_mesh(const Mesh& in, const SimplifyOptions& o, SimplifyStats* stat
       return std::pair<const uint32_t*, const uint32_t*>(faces.data() + first[x], faces.data() + first[x + 1]);
     };
     // Each edge once: from the triangle that has it as a -> b with a < b, or from its only triangle
-    // (a boundary edge). Per-thread lists concatenated in thread order keep triangle order.
+    // (a boundary edge). Per-thread lists concatenated in thread order keep triangle order. They
+    // are emptied here, not in the workers: parallel_for calls no worker whose share is empty
+    // (fewer triangles than a share of 256 for each thread), and its list of the last pass would
+    // otherwise come back.
+    for (std::vector<Edge>& e : edges_of_thread) e.clear();
     pool.parallel_for(
         nt,
         [&](int64_t t0, int64_t t1, int th) {
           std::vector<Edge>& out = edges_of_thread[size_t(th)];
-          out.clear();
           for (int64_t t = t0; t < t1; ++t) {
             const uint32_t* f = &tri[size_t(t) * 3];
             for (int c = 0; c < 3; ++c) {

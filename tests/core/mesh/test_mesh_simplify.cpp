@@ -78,23 +78,32 @@ TEST(MeshSimplify, TorusStaysClosedFacingOutwardsOnTheSurface) {
 
 TEST(MeshSimplify, TheThreadCountDoesNotChangeTheResult) {
   const Mesh m = marched_torus(64);
-  SimplifyOptions o;
-  o.target_triangles = 2000;
-  // Weights make the costs uneven, so that ties and orderings are exercised as well.
-  o.triangle_weights.resize(size_t(m.triangle_count()));
-  for (int64_t t = 0; t < m.triangle_count(); ++t) o.triangle_weights[size_t(t)] = t % 3 == 0 ? 0.1f : 1.0f;
-  Mesh first;
-  for (int threads : {1, 2, 3, 5}) {
-    ThreadPool pool(threads);
-    o.pool = &pool;
-    const Mesh s = simplify_mesh(m, o);
-    if (threads == 1) {
-      first = s;
-      EXPECT_LE(first.triangle_count(), 2000);
-      continue;
+  // 400: the last passes run on fewer triangles than two threads' shares of the edge listing
+  // (256 each), so some threads get no share of a pass after having had one.
+  for (const int64_t target : {int64_t(2000), int64_t(400)}) {
+    SimplifyOptions o;
+    o.target_triangles = target;
+    // Weights make the costs uneven, so that ties and orderings are exercised as well.
+    o.triangle_weights.resize(size_t(m.triangle_count()));
+    for (int64_t t = 0; t < m.triangle_count(); ++t) o.triangle_weights[size_t(t)] = t % 3 == 0 ? 0.1f : 1.0f;
+    Mesh first;
+    SimplifyStats first_st;
+    for (int threads : {1, 2, 3, 5}) {
+      ThreadPool pool(threads);
+      o.pool = &pool;
+      SimplifyStats st;
+      const Mesh s = simplify_mesh(m, o, &st);
+      if (threads == 1) {
+        first = s;
+        first_st = st;
+        EXPECT_LE(first.triangle_count(), target);
+        continue;
+      }
+      EXPECT_EQ(s.indices, first.indices) << threads << " threads, target " << target;
+      EXPECT_EQ(s.positions, first.positions) << threads << " threads, target " << target;
+      EXPECT_EQ(st.refused, first_st.refused) << threads << " threads, target " << target;
+      EXPECT_EQ(st.passes, first_st.passes) << threads << " threads, target " << target;
     }
-    EXPECT_EQ(s.indices, first.indices) << threads << " threads";
-    EXPECT_EQ(s.positions, first.positions) << threads << " threads";
   }
 }
 
