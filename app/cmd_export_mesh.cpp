@@ -19,6 +19,7 @@
 #include "core/util/log.h"
 #include "core/mesh/mesh.h"
 #include "core/export/mesh_export.h"
+#include "core/nerf/evaluate.h"
 #include "core/nerf/snapshot.h"
 #include "core/util/thread_pool.h"
 #include "core/nerf/trainer.h"
@@ -132,9 +133,8 @@ std::vector<GltfCamera> path_cameras(const CameraPath& path, const Dataset* data
 
 // Evenly spaced subset of at most max_views views (0: all).
 std::vector<View> pick_views(const std::vector<View>& views, int max_views) {
-  if (max_views <= 0 || int(views.size()) <= max_views) return views;
   std::vector<View> out;
-  for (int i = 0; i < max_views; ++i) out.push_back(views[size_t(int64_t(i) * int64_t(views.size()) / max_views)]);
+  for (size_t i : spread_selection(views.size(), size_t(std::max(0, max_views)))) out.push_back(views[i]);
   return out;
 }
 

@@ -35,14 +35,22 @@ EvalResult evaluate(const NerfModel& model, const Dataset& data, const std::vect
   });
 }
 
+std::vector<size_t> spread_selection(size_t count, size_t n) {
+  if (n == 0 || n > count) n = count;
+  std::vector<size_t> out(n);
+  for (size_t i = 0; i < n; ++i) out[i] = size_t(uint64_t(i) * uint64_t(count) / uint64_t(n));
+  return out;
+}
+
 EvalResult evaluate_views(const Dataset& data, const std::vector<View>& views, const EvalOptions& opts,
                           const std::function<EvalRender(const View&)>& render) {
   EvalResult result;
-  const size_t n = opts.max_views > 0 ? std::min(views.size(), size_t(opts.max_views)) : views.size();
+  const std::vector<size_t> which = spread_selection(views.size(), size_t(std::max(0, opts.max_views)));
+  const size_t n = which.size();
   double samples = 0, rays = 0;
   const auto t_start = std::chrono::steady_clock::now();
   for (size_t i = 0; i < n; ++i) {
-    const View& v = views[i];
+    const View& v = views[which[i]];
     const auto t0 = std::chrono::steady_clock::now();
     const EvalRender r = render(v);
     const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

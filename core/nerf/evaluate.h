@@ -26,8 +26,14 @@ struct EvalResult {
 // The view's pixels as float RGB composited on `background`.
 ImageF ground_truth_rgb(const View& view, const Eigen::Vector3f& background);
 
+// Indices of n of `count` items spread evenly over them (i * count / n for i < n; all when n is 0
+// or at least count). The test views of a NeRF-synthetic scene follow one path around the object,
+// so its first views are one arc of it: on lego_half the first 20 of 200 score 30.66 dB where all
+// 200 score 32.05 (a 3,000-step field), and every tenth view is the fair sample.
+std::vector<size_t> spread_selection(size_t count, size_t n);
+
 struct EvalOptions {
-  int max_views = 0;                 // 0 = all
+  int max_views = 0;                 // at most this many views, spread evenly (spread_selection); 0 = all
   std::string image_dir;             // when set, writes <name>.png renders and <name>_error.png here
   // Called after each view with (views done, views in all, seconds so far), for progress lines.
   std::function<void(size_t, size_t, double)> progress;

@@ -263,6 +263,35 @@ TEST(NerfTrainer, LearnsTheBuiltinScene) {
   EXPECT_GT(er.mean_psnr, 17.0) << "test PSNR after 200 steps";
 }
 
+TEST(Evaluate, MaxViewsSpreadsTheViewsEvenly) {
+  EXPECT_EQ(spread_selection(200, 20), (std::vector<size_t>{0, 10, 20, 30, 40, 50, 60, 70, 80, 90, 100, 110, 120, 130,
+                                                            140, 150, 160, 170, 180, 190}));
+  EXPECT_EQ(spread_selection(10, 4), (std::vector<size_t>{0, 2, 5, 7}));
+  EXPECT_EQ(spread_selection(3, 0), (std::vector<size_t>{0, 1, 2}));
+  EXPECT_EQ(spread_selection(3, 7), (std::vector<size_t>{0, 1, 2}));
+  EXPECT_TRUE(spread_selection(0, 5).empty());
+  // evaluate_views scores exactly those views, in that order.
+  const Dataset& d = *small_scene();
+  ASSERT_EQ(d.train.size(), 24u);
+  EvalOptions o;
+  o.max_views = 5;
+  std::vector<std::string> rendered;
+  const EvalResult r = evaluate_views(d, d.train, o, [&](const View& v) {
+    rendered.push_back(v.name);
+    EvalRender out;
+    out.rgb = ground_truth_rgb(v, d.background);
+    return out;
+  });
+  const std::vector<size_t> want = spread_selection(24, 5);
+  ASSERT_EQ(r.views.size(), want.size());
+  for (size_t i = 0; i < want.size(); ++i) {
+    EXPECT_EQ(r.views[i].name, d.train[want[i]].name);
+    EXPECT_EQ(rendered[i], d.train[want[i]].name);
+  }
+  EXPECT_NE(d.train[want[1]].name, d.train[1].name);
+  EXPECT_DOUBLE_EQ(r.mean_psnr, 100.0);  // the ground truth itself (capped)
+}
+
 TEST(NerfTrainer, LearningRateDefaultsPerModel) {
   TrainerOptions o = small_nerf_options();
   o.lr = 0;
