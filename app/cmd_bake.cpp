@@ -125,6 +125,10 @@ Action add_bake_command(CLI::App& root) {
                   "pixels of full weight)")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
+  sub->add_option("--refine-smooth", a->o.refine_smooth,
+                  "Refinement: weight of the differences between neighbouring texels of a triangle (0: none)")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
   sub->add_option("--unseen-weight", a->o.unseen_weight,
                   "With --data: weight in the simplification of the triangles no training photograph sees (1: "
                   "the same as the others; below 1 spends the triangle budget on what the photographs see)")

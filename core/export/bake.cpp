@@ -203,9 +203,49 @@ void refine_textures(const BakedScene& out, const BakeOptions& o, const std::vec
     for (double e : sq) s2 += e;
     return s2;
   };
-  // Jacobi preconditioner: the diagonal of A^T A + lambda (the same for the three channels).
+  // Jacobi preconditioner: the diagonal of A^T A + lambda + mu L (the same for the three channels).
   const float lambda = std::max(1e-6f, o.refine_prior);
   std::vector<float> diag(n_tex * size_t(U), lambda);
+  // Smoothness: mu sum over neighbouring texel pairs of one cell (one triangle) of |x_i - x_j|^2,
+  // i.e. mu L with L the pairs' graph Laplacian.
+  const float mu = o.refine_smooth;
+  std::vector<std::pair<int32_t, int32_t>> pairs;
+  if (mu > 0) {
+    const int c = std::max(1, out.atlas_cell);
+    for (int y = 0; y < S; ++y)
+      for (int x = 0; x < S; ++x) {
+        const int32_t i = texel_at[size_t(y) * size_t(S) + size_t(x)];
+        if (i < 0) continue;
+        if (x + 1 < S && (x + 1) % c != 0) {
+          const int32_t j = texel_at[size_t(y) * size_t(S) + size_t(x + 1)];
+          if (j >= 0) pairs.emplace_back(i, j);
+        }
+        if (y + 1 < S && (y + 1) % c != 0) {
+          const int32_t j = texel_at[size_t(y + 1) * size_t(S) + size_t(x)];
+          if (j >= 0) pairs.emplace_back(i, j);
+        }
+      }
+    for (const auto& [i, j] : pairs)
+      for (int u = 0; u < U; ++u) {
+        diag[size_t(i) * size_t(U) + size_t(u)] += mu;
+        diag[size_t(j) * size_t(U) + size_t(u)] += mu;
+      }
+  }
+  // outv += mu L v.
+  auto add_smooth = [&](const std::vector<float>& v, std::vector<float>& outv, float scale) {
+    const size_t w = size_t(U) * 3;
+    for (const auto& [i, j] : pairs) {
+      const float* a = &v[size_t(i) * w];
+      const float* b = &v[size_t(j) * w];
+      float* oa = &outv[size_t(i) * w];
+      float* ob = &outv[size_t(j) * w];
+      for (size_t k = 0; k < w; ++k) {
+        const float d = scale * (a[k] - b[k]);
+        oa[k] += d;
+        ob[k] -= d;
+      }
+    }
+  };
   for (int64_t i = 0; i < np; ++i) {
     const Pixel& q = px[size_t(i)];
     for (int j = 0; j < 4; ++j)
@@ -217,6 +257,7 @@ void refine_textures(const BakedScene& out, const BakeOptions& o, const std::vec
   std::vector<float> r, z(n_unk), p, Ap, delta(n_unk, 0.0f);
   const double sq0 = apply(x0, r, 1);
   st.refine_rmse_before = std::sqrt(sq0 / double(np * 3));
+  add_smooth(x0, r, -mu);  // the gradient of the smoothness term at x0
   auto precondition = [&](const std::vector<float>& in, std::vector<float>& o2) {
     for (size_t j = 0; j < n_unk; ++j) o2[j] = in[j] / diag[j / 3];
   };
@@ -232,6 +273,7 @@ void refine_textures(const BakedScene& out, const BakeOptions& o, const std::vec
     report(double(it) / double(std::max(1, o.refine_iterations)));
     apply(p, Ap, 0);
     for (size_t j = 0; j < n_unk; ++j) Ap[j] += lambda * p[j];
+    add_smooth(p, Ap, mu);
     const double pAp = dot(p, Ap);
     if (!(pAp > 0)) break;
     const float alpha = float(rz / pAp);

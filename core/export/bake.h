@@ -1,6 +1,7 @@
 #pragma once
 // Baking a field into a BakedScene (core/export/baked_scene.h) for real-time rasterisation:
-//  1. surface: marching cubes over the density at the iso-density of mesh export (closed mesh);
+//  1. surface: marching cubes over the density at the iso-density of mesh export (closed mesh;
+//     each vertex bisected onto the field's iso-surface, MeshExportOptions::refine_steps);
 //     components smaller than min_component_triangles dropped (floaters);
 //  2. simplification to the triangle budget by quadric edge collapse (core/mesh/mesh_simplify.h);
 //     optionally, with photographs, the triangles none of their cameras sees weigh little in the
@@ -22,9 +23,11 @@
 //  5. refinement (when photographs are given): the textures fitted by least squares to the
 //     training images as the rasteriser shows them (each pixel centre's bilinear texels and view
 //     weights, from rasterise_mesh below), pulled towards step 4's values by a ridge prior, by
-//     preconditioned conjugate gradients. The mesh stays; its colours move to where the mesh
-//     shows them, which absorbs part of its geometric error (a slightly misplaced surface, an
-//     edge the field renders soft) and fits the view terms to the directions really seen.
+//     preconditioned conjugate gradients, with a smoothness term between neighbouring texels of
+//     a triangle (refine_smooth) so that the few pixels that see a texel do not set it alone.
+//     The mesh stays; its colours move to where the mesh shows them, which absorbs part of its
+//     geometric error (a slightly misplaced surface, an edge the field renders soft) and fits
+//     the view terms to the directions really seen.
 #include <atomic>
 #include <functional>
 #include <string>
@@ -123,6 +126,10 @@ struct BakeOptions {
   // Weight of step 4's value of each texel, in units of one pixel seeing it with full weight.
   // Small: a texel that photographs see is theirs; one that none sees keeps its value.
   float refine_prior = 0.05f;
+  // Weight of the differences between neighbouring texels of one triangle (all terms), in the same
+  // units: a texel only a few pixels see follows its neighbours rather than those pixels' noise.
+  // 0.4: +0.58 dB on lego_half (27.86 against 27.28 dB; 1: 27.80, 4: 27.47; bench/RESULTS.md).
+  float refine_smooth = 0.4f;
   // With refine_views and a weight below 1: before simplification, the triangles none of their
   // cameras sees (no corner in seen_vertices: hidden cavities, the underside of an object
   // photographed from above) carry this weight in the simplification's quadrics, so the triangle

@@ -135,6 +135,7 @@ Mesh export_mesh(const NerfModel& model, const MeshExportOptions& o, MeshExportS
   mo.outside_value = 0.0f;
   mo.close_boundary = true;
   mo.normals = true;
+  mo.refine_steps = o.refine_steps;
   std::unique_ptr<DilatedOccupancy> occ;
   if (o.skip_empty && model.grid().updates() > 0) {
     occ = std::make_unique<DilatedOccupancy>(model.grid());

@@ -24,6 +24,11 @@ float default_mesh_threshold(const NerfModel& model);
 struct MeshExportOptions {
   int resolution = 256;     // samples along the longest side of the box
   float threshold = 0;      // iso-density sigma, per world unit; <= 0: default_mesh_threshold
+  // Bisection steps on the field per vertex (MarchingCubesOptions::refine_steps): the density
+  // grows exponentially into a surface, so the two samples' linear interpolation puts vertices
+  // outside it. 4 halvings: +0.33 dB for a lego_half bake (27.28 against 26.95 dB, 3,000-step
+  // field, bench/RESULTS.md) for one density query per vertex and step.
+  int refine_steps = 4;
   Eigen::AlignedBox3d box;  // world box to mesh; empty: the model's scene box
   // Evaluate the field only near cells the occupancy grid marks occupied (dilated by one cell);
   // elsewhere the density is taken as 0.

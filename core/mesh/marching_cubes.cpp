@@ -346,20 +346,85 @@ class Extractor {
     g[2] = float((at(slice(ez + 1), ex, ey) - at(slice(ez - 1), ex, ey)) / (2 * m_g.spacing[2]));
   }
 
-  // One vertex on the edge from effective sample a to a + unit(axis).
+  // One vertex on the edge from effective sample a to a + unit(axis), placed where the samples'
+  // linear interpolation crosses iso.
   void emit_vertex(int ex, int ey, int ez, int axis, uint32_t index) {
     int b[3] = {ex, ey, ez};
     b[axis] += 1;
     const float va = at(slice(ez), ex, ey), vb = at(slice(b[2]), b[0], b[1]);
-    float t = (m_o.iso - va) / (vb - va);
-    t = std::clamp(std::isfinite(t) ? t : 0.5f, 0.0f, 1.0f);
+    place_vertex(ex, ey, ez, axis, crossing(va, vb), index);
+    if (m_o.refine_steps > 0) m_refs[index - m_refs_base] = EdgeRef{ex, ey, ez, axis};
+  }
+
+  float crossing(float va, float vb) const {
+    const float t = (m_o.iso - va) / (vb - va);
+    return std::clamp(std::isfinite(t) ? t : 0.5f, 0.0f, 1.0f);
+  }
+
+  // World position at fraction t of the edge from effective sample (ex, ey, ez) along axis.
+  void edge_point(int ex, int ey, int ez, int axis, double t, float* p) const {
     const int ia[3] = {ex, ey, ez};
-    float* p = &m_mesh.positions[size_t(index) * 3];
     for (int c = 0; c < 3; ++c) {
       const double xa = m_g.origin[c] + (ia[c] + m_lo) * m_g.spacing[c];
-      const double xb = m_g.origin[c] + (b[c] + m_lo) * m_g.spacing[c];
-      p[c] = float(xa + t * (xb - xa));
+      p[c] = float(xa + (c == axis ? t * m_g.spacing[c] : 0.0));
     }
+  }
+
+  // Bisection of the vertices [base, end) on the field itself (refine_steps halvings of the
+  // bracket around the crossing, then linear interpolation inside it), for edges between two
+  // real samples (the boundary layer's outside_value is not the field's).
+  void refine_vertices(uint32_t base, uint32_t end) {
+    const size_t n = size_t(end - base);
+    std::vector<uint32_t> which;
+    std::vector<float> lo, hi, vlo, vhi;
+    for (size_t i = 0; i < n; ++i) {
+      const EdgeRef& r = m_refs[i];
+      int a[3] = {r.ex, r.ey, r.ez}, b[3] = {r.ex, r.ey, r.ez};
+      b[r.axis] += 1;
+      bool real = true;
+      for (int c = 0; c < 3; ++c) real = real && a[c] + m_lo >= 0 && b[c] + m_lo < m_g.n[c];
+      if (!real) continue;
+      which.push_back(uint32_t(i));
+      lo.push_back(0.0f);
+      hi.push_back(1.0f);
+      vlo.push_back(at(slice(a[2]), a[0], a[1]));
+      vhi.push_back(at(slice(b[2]), b[0], b[1]));
+    }
+    const size_t m = which.size();
+    if (m == 0) return;
+    std::vector<float> pos(m * 3), val(m);
+    for (int step = 0; step < m_o.refine_steps; ++step) {
+      for (size_t q = 0; q < m; ++q) {
+        const EdgeRef& r = m_refs[which[q]];
+        edge_point(r.ex, r.ey, r.ez, r.axis, 0.5 * (double(lo[q]) + hi[q]), &pos[q * 3]);
+      }
+      const double t = now_seconds();
+      m_field(pos.data(), int64_t(m), val.data());
+      m_field_seconds += now_seconds() - t;
+      m_evaluated += int64_t(m);
+      for (size_t q = 0; q < m; ++q) {
+        const float mid = 0.5f * (lo[q] + hi[q]);
+        const float v = std::isnan(val[q]) ? m_o.outside_value : val[q];
+        if (in(v) == in(vlo[q])) {
+          lo[q] = mid;
+          vlo[q] = v;
+        } else {
+          hi[q] = mid;
+          vhi[q] = v;
+        }
+      }
+    }
+    for (size_t q = 0; q < m; ++q) {
+      const EdgeRef& r = m_refs[which[q]];
+      const float t = lo[q] + crossing(vlo[q], vhi[q]) * (hi[q] - lo[q]);
+      place_vertex(r.ex, r.ey, r.ez, r.axis, t, base + which[q]);
+    }
+  }
+
+  void place_vertex(int ex, int ey, int ez, int axis, float t, uint32_t index) {
+    int b[3] = {ex, ey, ez};
+    b[axis] += 1;
+    edge_point(ex, ey, ez, axis, t, &m_mesh.positions[size_t(index) * 3]);
     if (!m_o.normals) return;
     float ga[3], gb[3];
     gradient(ex, ey, ez, ga);
@@ -418,12 +483,17 @@ class Extractor {
     if (total >= uint64_t(kNone)) throw_error("", "marching cubes", "more than 2^32 - 1 vertices");
     m_mesh.positions.resize(size_t(total) * 3);
     if (m_o.normals) m_mesh.normals.resize(size_t(total) * 3);
+    if (m_o.refine_steps > 0) {
+      m_refs.resize(size_t(total - base));
+      m_refs_base = uint32_t(base);
+    }
     pool.parallel_for(
         Ey,
         [&](int64_t b, int64_t e, int) {
           for (int64_t ey = b; ey < e; ++ey) row(int(ey), true, uint32_t(base + row_count[size_t(ey)]));
         },
         8);
+    if (m_o.refine_steps > 0) refine_vertices(uint32_t(base), uint32_t(total));
   }
 
   // Triangles of the cubes between slices ez and ez + 1.
@@ -516,6 +586,11 @@ class Extractor {
   std::vector<uint8_t> m_mask;
   std::vector<float> m_pos, m_val;
   std::vector<uint32_t> m_idx;
+  struct EdgeRef {
+    int ex, ey, ez, axis;
+  };
+  std::vector<EdgeRef> m_refs;  // the edge of each vertex make_vertices created last (refine_steps > 0)
+  uint32_t m_refs_base = 0;
   Mesh m_mesh;
   int64_t m_evaluated = 0;
   double m_field_seconds = 0;

@@ -43,6 +43,11 @@ struct MarchingCubesOptions {
   // smaller values), interpolated along the cut edge; where the gradient vanishes, the area-weighted
   // triangle normal.
   bool normals = true;
+  // Bisection steps on the field itself per vertex: the crossing is bracketed on the grid edge and
+  // the bracket halved this many times (one field evaluation per vertex each) before the linear
+  // interpolation inside it. 0: linear interpolation of the two grid samples, which for a sharply
+  // varying field (an exponential density) can miss the iso-surface by most of a cell.
+  int refine_steps = 0;
   // Optional: which samples of slice k need the field (mask [ny * nx], x fastest, 1 = evaluate).
   // Samples left out get outside_value: the caller promises they are not inside.
   std::function<void(int k, uint8_t* mask)> slice_mask;

@@ -555,6 +555,48 @@ TEST(BakeRefine, PhotographsCorrectAWrongFieldColour) {
   EXPECT_LT(e_refined, 0.01);
 }
 
+TEST(BakeRefine, SmoothnessKeepsPhotographNoiseOutOfTheTexture) {
+  // Few noisy photographs of a smoothly coloured ball and many texels a triangle: fitted texel by
+  // texel, each texel takes the noise of the few pixels that see it; with the smoothness term it
+  // follows its neighbours, so a held-out view (drawn against its noiseless truth) is closer.
+  // Noiseless photographs of the same colour are still fitted as closely with it.
+  auto truth = [](const Eigen::Vector3f& p, const Eigen::Vector3f&) {
+    return Eigen::Vector3f(0.5f + 0.8f * p.x(), 0.5f + 0.8f * p.y(), 0.5f - 0.8f * p.z());
+  };
+  pleno::test::BallSource src([](const Eigen::Vector3f&) { return Eigen::Vector3f(0.5f, 0.5f, 0.5f); });
+  const Intrinsics in = small_pinhole(128, 300);
+  BakeOptions o = small_options(0);
+  o.texture_size = 512;  // 8 x 8 texels a triangle, ~3 pixels of a photograph
+  const BakedScene plain = bake(src, o);
+  std::mt19937 rng(5);
+  std::uniform_int_distribution<int> noise(-40, 40);
+  std::vector<BakeRefineView> clean, noisy;
+  for (const Pose& c2w : cameras_around(12)) {
+    clean.push_back({in, c2w, photograph(plain, in, c2w, truth)});
+    noisy.push_back(clean.back());
+    for (uint8_t& v : noisy.back().rgb.data)
+      if (v != 255) v = uint8_t(std::clamp(int(v) + noise(rng), 0, 254));
+  }
+  const Pose held_out = look_at_origin(Eigen::Vector3d(1.3, -2.2, 1.1));
+  const ImageU8 want = photograph(plain, in, held_out, truth);
+  auto held_out_error = [&](const std::vector<BakeRefineView>& views, float smooth, BakeStats* st) {
+    BakeOptions r = o;
+    r.refine_views = views;
+    r.refine_smooth = smooth;
+    return rmse(photograph(bake(src, r, st), in, held_out, truth, true), want);
+  };
+  BakeStats st0, st1, sc;
+  const double e_rough = held_out_error(noisy, 0.0f, &st0);
+  const double e_smooth = held_out_error(noisy, 1.0f, &st1);
+  const double e_clean = held_out_error(clean, 1.0f, &sc);
+  std::printf("held-out RMSE from noisy photographs: %.4f without, %.4f with smoothness (training %.4f, %.4f); "
+              "clean %.4f\n", e_rough, e_smooth, st0.refine_rmse_after, st1.refine_rmse_after, e_clean);
+  EXPECT_LT(e_smooth, 0.7 * e_rough);
+  EXPECT_GT(st1.refine_rmse_after, st0.refine_rmse_after);  // it fits the noise less
+  EXPECT_LT(e_clean, 0.02);
+  EXPECT_LT(sc.refine_rmse_after, 0.1 * sc.refine_rmse_before);
+}
+
 TEST(BakeRefine, PhotographsFitTheViewTermsOfADirectionalColour) {
   // A colour of the view direction only, which degree 1 holds exactly, and a field that has no
   // view dependence: refinement must put it into the view terms (the basis and its hemisphere

@@ -266,6 +266,58 @@ TEST(MarchingCubes, SameMeshForAnyThreadCount) {
   EXPECT_EQ(one.indices, three.indices);
 }
 
+// An exponential density (as a NeRF's) around a sphere: sigma = exp(k (r - |p|)), iso 1 on |p| = r.
+// Linear interpolation of the grid samples puts vertices well outside the sphere (a sample inside
+// is much larger than iso, one outside barely smaller); bisection on the field puts them on it.
+TEST(MarchingCubes, BisectionPutsVerticesOnTheIsoSurfaceOfASteepField) {
+  const float r = 0.6f, k = 60.0f;
+  int64_t calls = 0;
+  auto field = [&](const float* p, int64_t n, float* v) {
+    calls += n;
+    for (int64_t i = 0; i < n; ++i)
+      v[i] = std::exp(k * (r - std::sqrt(p[i * 3] * p[i * 3] + p[i * 3 + 1] * p[i * 3 + 1] + p[i * 3 + 2] * p[i * 3 + 2])));
+  };
+  const GridSpec g = cube_grid(1.0, 24);
+  const double h = g.spacing[0];
+  auto worst = [&](const Mesh& m) {
+    double e = 0;
+    for (int64_t i = 0; i < m.vertex_count(); ++i)
+      e = std::max(e, std::abs(double(Eigen::Map<const Eigen::Vector3f>(&m.positions[size_t(i) * 3]).norm()) - r));
+    return e;
+  };
+  MarchingCubesOptions o;
+  o.iso = 1.0f;
+  o.outside_value = 0.0f;
+  const Mesh linear = marching_cubes(field, g, o);
+  calls = 0;
+  MarchingCubesStats st0;
+  marching_cubes(field, g, o, &st0);
+  const int64_t grid_calls = calls;
+  o.refine_steps = 6;
+  calls = 0;
+  MarchingCubesStats st;
+  const Mesh refined = marching_cubes(field, g, o, &st);
+  EXPECT_GT(worst(linear), 0.2 * h);
+  EXPECT_LT(worst(refined), 0.01 * h);
+  // The same topology, one field evaluation per vertex and step beyond the grid's.
+  EXPECT_EQ(refined.indices, linear.indices);
+  EXPECT_EQ(calls - grid_calls, 6 * refined.vertex_count());
+  EXPECT_EQ(st.samples_evaluated, calls);
+  for (int64_t i = 0; i < refined.vertex_count(); ++i) {
+    const Eigen::Vector3f p = Eigen::Map<const Eigen::Vector3f>(&refined.positions[size_t(i) * 3]);
+    const Eigen::Vector3f n = Eigen::Map<const Eigen::Vector3f>(&refined.normals[size_t(i) * 3]);
+    ASSERT_GT(n.dot(p.normalized()), 0.7f) << "vertex " << i;  // outward (central differences of a steep field are rough)
+  }
+  // Deterministic across thread counts.
+  ThreadPool::set_global_threads(1);
+  const Mesh one = marching_cubes(field, g, o);
+  ThreadPool::set_global_threads(3);
+  const Mesh three = marching_cubes(field, g, o);
+  ThreadPool::set_global_threads(0);
+  EXPECT_EQ(one.positions, three.positions);
+  EXPECT_EQ(one.positions, refined.positions);
+}
+
 TEST(MarchingCubes, GridCoversTheBoxWithCubicCells) {
   const double lo[3] = {0, 0, 0}, hi[3] = {2, 1, 0.5};
   GridSpec g = grid_for_box(lo, hi, 101);
