@@ -49,7 +49,7 @@ struct BenchRow {
   int64_t steps;
   double train_samples_per_ray;  // marched per training ray (the trainer's running mean)
   double space_skipped;          // share of the scene box the occupancy grid marks empty
-  double train_psnr;             // of the first --train-views training views (NaN without)
+  double train_psnr;             // of --train-views training views, spread over the split (NaN without)
 };
 
 double peak_memory_mb() {
@@ -280,9 +280,9 @@ Action add_bench_command(CLI::App& root) {
                   "training image (ngp)")
       ->check(CLI::Range(-1, 256))
       ->capture_default_str();
-  sub->add_option("--max-views", a->max_views, "Evaluate at most this many test views (0: all)");
+  sub->add_option("--max-views", a->max_views, "Evaluate at most this many test views, spread evenly over the split (0: all)");
   sub->add_option("--train-views", a->train_views,
-                  "Also evaluate the first N training views at each checkpoint (the gap to the test views shows over-fitting)")
+                  "Also evaluate N training views, spread over the split, at each checkpoint (the gap to the test views shows over-fitting)")
       ->check(CLI::NonNegativeNumber);
   sub->add_flag("--save", a->save, "Write the final snapshot to OUT/snapshot.pleno");
   sub->add_option("--downscale", a->downscale, "Downscale images by this factor")->check(CLI::Range(1, 64));

@@ -74,7 +74,7 @@ Action add_eval_command(CLI::App& root) {
   sub->add_option("DATA", a->data, "Dataset folder or builtin:default")->required();
   sub->add_option("--split", a->split, "Split to evaluate")->check(CLI::IsMember({"test", "val", "train"}))->capture_default_str();
   sub->add_option("--out", a->out, "Folder for renders and error images");
-  sub->add_option("--max-views", a->max_views, "Evaluate at most this many views (0: all)");
+  sub->add_option("--max-views", a->max_views, "Evaluate at most this many views, spread evenly over the split (0: all)");
   sub->add_option("--downscale", a->downscale, "Downscale images by this factor")->check(CLI::Range(1, 64));
   sub->add_flag("--json", a->json, "Last stdout line: {\"psnr\", \"ssim\", \"views\"}");
   sub->add_option("--msaa", a->msaa, "Baked scenes: multisampled render with this many samples a pixel (0: none)")

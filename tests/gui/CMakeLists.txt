@@ -82,6 +82,10 @@ add_custom_target(gui_screenshots
           ${PLENO_XVFB_RUN} ${PLENO_XVFB_ARGS} $<TARGET_FILE:pleno> view screenshots_pretrain/snapshot.pleno
           --script ${CMAKE_CURRENT_SOURCE_DIR}/path_screenshot.script --width 1280 --height 800
           --screenshot-dir ${CMAKE_SOURCE_DIR}/screenshots
+  COMMAND ${CMAKE_COMMAND} -E env ${PLENO_GUI_ENV}
+          ${PLENO_XVFB_RUN} ${PLENO_XVFB_ARGS} $<TARGET_FILE:pleno> view screenshots_pretrain/snapshot.pleno
+          --script ${CMAKE_CURRENT_SOURCE_DIR}/baked_screenshot.script --width 1280 --height 800
+          --screenshot-dir ${CMAKE_SOURCE_DIR}/screenshots
   WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}
   DEPENDS pleno VERBATIM USES_TERMINAL)
 
