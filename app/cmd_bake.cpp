@@ -34,13 +34,29 @@ int run_bake(BakeArgs a) {
   Snapshot snap = load_snapshot(a.snapshot);
   std::unique_ptr<NerfModel> model = model_from_snapshot(snap);
   ModelBakeSource source(*model);
-  if (!a.data.empty()) {
-    // The training cameras' centres: the view terms are fitted to the directions they saw.
+  // The training photographs: given, or the dataset the snapshot was trained on when it still
+  // loads (a bake without them is ~2 dB worse on lego_half, bench/RESULTS.md); "none": without.
+  std::string data_spec = a.data;
+  const bool from_snapshot = data_spec.empty();
+  if (from_snapshot && snap.config.contains("dataset") && snap.config["dataset"].is_string())
+    data_spec = snap.config["dataset"].get<std::string>();
+  if (data_spec == "none") data_spec.clear();
+  if (!data_spec.empty()) {
     DatasetOptions dopts;
     dopts.skip_missing_images = true;
-    const Dataset data = load_dataset(a.data, dopts);
-    add_training_views(data, &a.o);
-    if (a.o.cameras.empty()) throw Error(error_text(a.data, "train", "the dataset has no training cameras"));
+    try {
+      const Dataset data = load_dataset(data_spec, dopts);
+      add_training_views(data, &a.o);
+      if (a.o.cameras.empty()) throw Error(error_text(data_spec, "train", "the dataset has no training cameras"));
+      if (from_snapshot)
+        std::fprintf(stderr, "bake: fitting to the snapshot's training photographs, %s (--data none: without)\n",
+                     data_spec.c_str());
+    } catch (const Error& e) {
+      if (!from_snapshot) throw;
+      a.o.cameras.clear();
+      a.o.refine_views.clear();
+      std::fprintf(stderr, "bake: the snapshot's dataset does not load (%s); baking from the field alone\n", e.what());
+    }
   }
   std::string last_stage;
   a.o.progress = [&](const std::string& stage, double f) {
@@ -113,10 +129,11 @@ Action add_bake_command(CLI::App& root) {
       ->capture_default_str()
       ->check(CLI::Range(1, 256));
   sub->add_option("--data", a->data,
-                  "The snapshot's dataset: view terms fitted to the directions its training cameras saw "
-                  "(default: the whole visible hemisphere)");
+                  "The training dataset: view terms fitted to the directions its cameras saw and textures refined "
+                  "against its photographs (default: the dataset the snapshot names, when it loads; none: the field "
+                  "alone, view terms over the whole visible hemisphere)");
   sub->add_option("--refine", a->o.refine_iterations,
-                  "With --data: conjugate-gradient iterations fitting the textures to the training photographs "
+                  "With photographs: conjugate-gradient iterations fitting the textures to the training photographs "
                   "as the mesh shows them (0: no refinement)")
       ->capture_default_str()
       ->check(CLI::Range(0, 1000));
@@ -130,7 +147,7 @@ Action add_bake_command(CLI::App& root) {
       ->capture_default_str()
       ->check(CLI::NonNegativeNumber);
   sub->add_option("--unseen-weight", a->o.unseen_weight,
-                  "With --data: weight in the simplification of the triangles no training photograph sees (1: "
+                  "With photographs: weight in the simplification of the triangles no training photograph sees (1: "
                   "the same as the others; below 1 spends the triangle budget on what the photographs see)")
       ->capture_default_str()
       ->check(CLI::Range(1e-6, 1.0));

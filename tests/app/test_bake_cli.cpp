@@ -61,6 +61,24 @@ TEST(BakeCli, BuiltinSceneBakesAndScoresNearItsField) {
   EXPECT_LE(b["triangles"].get<int64_t>(), 30000);
   EXPECT_GT(b["triangles"].get<int64_t>(), 1000);
   EXPECT_LT(b["bytes"].get<int64_t>(), 50 * 1000 * 1000);
+  // Without --data the bake refines against the dataset the snapshot names; --data none does not.
+  EXPECT_GT(b["refine_pixels"].get<int64_t>(), 1000) << r.out;
+  const auto plain = run_pleno("bake " + snap + " --out " + dir.str() + "/plain.glb --triangles 30000 --texture-size 512 "
+                               "--resolution 160 --data none --json", false);
+  ASSERT_EQ(plain.code, 0) << plain.out;
+  EXPECT_EQ(last_json_line(plain.out)["refine_pixels"].get<int64_t>(), 0) << plain.out;
+  {
+    // A snapshot whose dataset has moved still bakes, from the field alone, and says so.
+    pleno::Snapshot moved = pleno::load_snapshot(snap);
+    moved.config["dataset"] = dir.str() + "/moved-away";
+    pleno::save_snapshot(dir.str() + "/moved.pleno", moved);
+    const auto m = run_pleno("bake " + dir.str() + "/moved.pleno --out " + dir.str() + "/moved.glb --triangles 30000 "
+                             "--texture-size 512 --resolution 160 --json");
+    ASSERT_EQ(m.code, 0) << m.out;
+    EXPECT_NE(m.out.find("moved-away"), std::string::npos) << m.out;
+    EXPECT_NE(m.out.find("baking from the field alone"), std::string::npos) << m.out;
+    EXPECT_EQ(last_json_line(m.out)["refine_pixels"].get<int64_t>(), 0) << m.out;
+  }
   if (!have_xvfb()) GTEST_SKIP() << "xvfb-run is not installed: the GL evaluation and the bench are not run";
 
   const auto field = run_pleno("eval " + snap + " builtin:default --max-views 2 --json", false);
