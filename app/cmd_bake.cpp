@@ -125,9 +125,9 @@ Action add_bake_command(CLI::App& root) {
   sub->add_option("--resolution", a->o.resolution, "Marching-cubes samples along the box's longest side")
       ->capture_default_str()
       ->check(CLI::Range(8, 2048));
-  sub->add_option("--directions", a->o.directions, "View directions evaluated per texel")
+  sub->add_option("--directions", a->o.directions, "View directions evaluated per texel (0: 12, or 24 for degree 2)")
       ->capture_default_str()
-      ->check(CLI::Range(1, 256));
+      ->check(CLI::Range(0, 256));
   sub->add_option("--data", a->data,
                   "The training dataset: view terms fitted to the directions its cameras saw and textures refined "
                   "against its photographs (default: the dataset the snapshot names, when it loads; none: the field "

@@ -12,7 +12,7 @@ struct BakePanelState {
   std::string out_path = "runs/baked.glb";
   int triangles = 50000;
   int texture_size = 2048;
-  int degree = 1;
+  int degree = BakeOptions{}.degree;
   int draw_degree = 2;  // view-dependent terms drawn (<= the scene's)
 };
 

@@ -452,15 +452,18 @@ void ModelBakeSource::radiance(const float* pos, const float* dir, int64_t n, fl
   }
 }
 
+int default_bake_directions(int degree) { return degree >= 2 ? 24 : 12; }
+
 BakedScene bake(const BakeSource& src, const BakeOptions& o, BakeStats* stats) {
   if (o.resolution < 8 || o.resolution > 2048) throw_error("", "resolution", "expected 8..2048 samples");
   if (o.triangles < 1) throw_error("", "triangles", "expected at least 1");
   if (o.texture_size < 16 || o.texture_size > 8192) throw_error("", "texture size", "expected 16..8192 texels");
   if (o.degree < 0 || o.degree > 2) throw_error("", "degree", "expected 0, 1 or 2");
   const int nb = view_basis_count(o.degree);
-  if (o.directions < 1 || o.directions > 256) throw_error("", "directions", "expected 1..256");
+  if (o.directions < 0 || o.directions > 256) throw_error("", "directions", "expected 1..256 (0: by degree)");
+  const int directions = o.directions > 0 ? o.directions : default_bake_directions(o.degree);
   if (o.composite_samples < 0 || o.composite_samples > 64) throw_error("", "composite samples", "expected 0..64");
-  if (o.degree > 0 && o.directions < 2 * (nb + 1))
+  if (o.degree > 0 && directions < 2 * (nb + 1))
     throw_error("", "directions", "expected at least " + std::to_string(2 * (nb + 1)) + " for degree " +
                                       std::to_string(o.degree));
   BakeStats local;
@@ -582,7 +585,7 @@ BakedScene bake(const BakeSource& src, const BakeOptions& o, BakeStats* stats) {
   std::vector<float> diffuse(texels.size() * 3, 0.0f);              // [texels * 3]
   std::vector<std::vector<float>> coeff(static_cast<size_t>(nb));  // [nb][texels * 3]
   for (auto& v : coeff) v.assign(texels.size() * 3, 0.0f);
-  const std::vector<Eigen::Vector3f> local_dirs = hemisphere_directions(o.degree == 0 ? std::max(1, o.directions) : o.directions);
+  const std::vector<Eigen::Vector3f> local_dirs = hemisphere_directions(directions);
   const int K = int(local_dirs.size());
   const int NS = std::max(1, o.normal_samples);
   const Eigen::AlignedBox3d box = src.box();

@@ -94,6 +94,9 @@ MeshRaster rasterise_mesh(const Mesh& mesh, const Intrinsics& intrinsics, const 
 // count, although no pixel centre falls inside them). Returns [vertices], 1 = seen.
 std::vector<uint8_t> seen_vertices(const Mesh& mesh, const std::vector<BakeRefineView>& views, float tolerance);
 
+// 12 view directions a texel for degrees 0 and 1, 24 for degree 2 (at least twice its 9 unknowns).
+int default_bake_directions(int degree);
+
 struct BakeOptions {
   // Marching-cubes samples along the box's longest side. 512 places the surface better: on lego_half
   // (2000-step snapshot, refined, 50k triangles) 24.57 dB against 23.89 at 256, while 100k triangles
@@ -106,8 +109,13 @@ struct BakeOptions {
   // 400x400 (20.99, 20.93, 20.78 dB, bench/RESULTS.md) and draws in half the time.
   int64_t triangles = 50000;
   int texture_size = 2048;       // S: the textures are S x S
-  int degree = 1;                // view-dependent term: 0 (diffuse only), 1 or 2
-  int directions = 12;           // view directions evaluated per texel (>= 1; >= 2x the unknowns for degree > 0)
+  // View-dependent term: 0 (diffuse only), 1 or 2. 2: 28.52 against 27.86 dB on lego_half (3,000-step
+  // field, 32.27 dB), drawn at 37-45 fps against 48-57 at 1280x800 under llvmpipe, a 105 s bake
+  // against 60 s, 37.9 MB against 20.1 (bench/RESULTS.md).
+  int degree = 2;
+  // View directions evaluated per texel (>= 2x the unknowns for degree > 0); 0:
+  // default_bake_directions(degree).
+  int directions = 0;
   int normal_samples = 8;        // density samples of the short ray along the normal
   // 0: each direction's colour is the field's radiance at the texel's surface point. N > 0: the
   // colour the field composites along that direction's ray through the surface point, N samples
