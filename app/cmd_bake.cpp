@@ -21,6 +21,7 @@ namespace {
 
 struct BakeArgs {
   std::string snapshot, out, data;
+  int downscale = 0;  // 0: the snapshot's own (with its dataset), else 1
   BakeOptions o;
   bool json = false;
 };
@@ -35,23 +36,39 @@ int run_bake(BakeArgs a) {
   std::unique_ptr<NerfModel> model = model_from_snapshot(snap);
   ModelBakeSource source(*model);
   // The training photographs: given, or the dataset the snapshot was trained on when it still
-  // loads (a bake without them is ~2 dB worse on lego_half, bench/RESULTS.md); "none": without.
+  // loads, with the options it was trained with (a bake without them is ~2 dB worse on
+  // lego_half, bench/RESULTS.md); "none": without.
   std::string data_spec = a.data;
   const bool from_snapshot = data_spec.empty();
-  if (from_snapshot && snap.config.contains("dataset") && snap.config["dataset"].is_string())
-    data_spec = snap.config["dataset"].get<std::string>();
+  DatasetOptions dopts;
+  if (from_snapshot) {
+    if (snap.config.contains("dataset") && snap.config["dataset"].is_string())
+      data_spec = snap.config["dataset"].get<std::string>();
+    if (data_spec.empty())
+      std::fprintf(stderr, "bake: the snapshot does not name its dataset; baking from the field alone (--data DATASET: "
+                           "fitted to its photographs)\n");
+    else
+      dopts = dataset_options_from_json(snap.config.value("dataset_options", nlohmann::json()), a.snapshot);
+  }
   if (data_spec == "none") data_spec.clear();
+  if (a.downscale > 0) dopts.downscale = a.downscale;
+  dopts.skip_missing_images = true;
   if (!data_spec.empty()) {
-    DatasetOptions dopts;
-    dopts.skip_missing_images = true;
     try {
       const Dataset data = load_dataset(data_spec, dopts);
       add_training_views(data, &a.o);
       if (a.o.cameras.empty()) throw Error(error_text(data_spec, "train", "the dataset has no training cameras"));
-      if (from_snapshot)
-        std::fprintf(stderr, "bake: fitting to the snapshot's training photographs, %s (--data none: without)\n",
-                     data_spec.c_str());
-    } catch (const Error& e) {
+      if (from_snapshot && !a.o.refine_views.empty())
+        std::fprintf(stderr, "bake: fitting to the snapshot's training photographs, %s (%zu views at downscale %d; --data "
+                             "none: without)\n",
+                     data_spec.c_str(), a.o.refine_views.size(), dopts.downscale);
+      else if (from_snapshot)
+        std::fprintf(stderr, "bake: view terms from the cameras of %s (%zu); no photograph refined against (%s)\n",
+                     data_spec.c_str(), a.o.cameras.size(),
+                     a.o.refine_iterations <= 0 ? "--refine 0" : "none is a pinhole view");
+    } catch (const std::exception& e) {
+      // A dataset named by the snapshot that does not load any more (moved, changed, too large)
+      // is a note: the bake still has the field. One given with --data must load.
       if (!from_snapshot) throw;
       a.o.cameras.clear();
       a.o.refine_views.clear();
@@ -73,7 +90,7 @@ int run_bake(BakeArgs a) {
   } catch (const BakeCancelled&) {
     throw;
   } catch (const Error& e) {
-    throw Error(error_text(a.snapshot, "density", e.what()));
+    throw Error(error_text(a.snapshot, "", e.what()));
   }
   const double t_write = now_seconds();
   write_baked_glb(a.out, scene);
@@ -132,6 +149,10 @@ Action add_bake_command(CLI::App& root) {
                   "The training dataset: view terms fitted to the directions its cameras saw and textures refined "
                   "against its photographs (default: the dataset the snapshot names, when it loads; none: the field "
                   "alone, view terms over the whole visible hemisphere)");
+  sub->add_option("--downscale", a->downscale,
+                  "Load the dataset's photographs downscaled by this factor (default: as the snapshot was trained, "
+                  "with its own dataset; else 1)")
+      ->check(CLI::Range(1, 64));
   sub->add_option("--refine", a->o.refine_iterations,
                   "With photographs: conjugate-gradient iterations fitting the textures to the training photographs "
                   "as the mesh shows them (0: no refinement)")

@@ -31,6 +31,7 @@ namespace {
 struct ExportMeshArgs {
   std::string snapshot, out, crop, cameras, path;
   int resolution = 256;
+  int refine_steps = MeshExportOptions{}.refine_steps;
   float threshold = 0;
   bool points = false;
   int max_points = 1000000;
@@ -204,6 +205,7 @@ int run_export_mesh(const ExportMeshArgs& a) {
 
   MeshExportOptions mo;
   mo.resolution = a.resolution;
+  mo.refine_steps = a.refine_steps;
   mo.threshold = a.threshold;
   mo.box = crop;
   mo.skip_empty = !a.no_skip_empty;
@@ -231,10 +233,12 @@ int run_export_mesh(const ExportMeshArgs& a) {
   std::printf("mesh: %lld vertices, %lld triangles, %s\n", (long long)mesh.vertex_count(),
               (long long)mesh.triangle_count(), status.c_str());
   std::printf(
-      "time: %.2f s (density %.2f s for %.1f%% of %lld samples, colours %.2f s), total %.2f s, peak RSS %.0f MB\n",
+      "time: %.2f s (density %.2f s for %.1f%% of %lld samples and %lld vertex bisections, colours %.2f s), total "
+      "%.2f s, peak RSS %.0f MB\n",
       t_mesh, st.mc.seconds_field,
       100.0 * double(st.mc.samples_evaluated) / (double(st.grid[0]) * st.grid[1] * st.grid[2]),
-      (long long)(int64_t(st.grid[0]) * st.grid[1] * st.grid[2]), st.seconds_colour, now_seconds() - t0, peak_rss_mb());
+      (long long)(int64_t(st.grid[0]) * st.grid[1] * st.grid[2]), (long long)st.mc.samples_refined, st.seconds_colour,
+      now_seconds() - t0, peak_rss_mb());
   if (!mesh.empty())
     std::printf("components: %zu (largest %lld triangles)%s\n", comps.triangles.size(), (long long)comps.triangles[0],
                 a.min_component > 1 ? strprintf(", %lld smaller than %lld triangles removed", (long long)removed,
@@ -265,6 +269,11 @@ Action add_export_mesh_command(CLI::App& root) {
           "FILE.glb|FILE.ply"));
   sub->add_option("--resolution", a->resolution, "Marching-cubes samples along the longest side of the box")
       ->check(CLI::Range(2, 4096))
+      ->capture_default_str();
+  sub->add_option("--refine-steps", a->refine_steps,
+                  "Bisection steps on the field per vertex, onto the iso-surface (0: linear interpolation between "
+                  "grid samples)")
+      ->check(CLI::Range(0, 16))
       ->capture_default_str();
   sub->add_option("--threshold", a->threshold,
                   "Iso-density sigma (per world unit); default: optical depth 0.05 per marching step, i.e. 0.05 / "

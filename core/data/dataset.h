@@ -2,6 +2,7 @@
 // The one in-memory form every dataset becomes, whether loaded from disk (Blender, instant-ngp,
 // nerfstudio, COLMAP) or generated (builtin:default).
 #include <Eigen/Geometry>
+#include <cstdint>
 #include <limits>
 #include <string>
 #include <vector>
@@ -32,6 +33,37 @@ struct View {
   }
 };
 
+// How a dataset is loaded (load_dataset, core/data/dataset_io.h).
+struct DatasetOptions {
+  // Integer image downscale (1 = as stored). Images shrink by box filtering (RGBA: colour
+  // averaged with alpha weights so it stays straight), focal lengths and principal points
+  // scale by 1 / downscale, and a remainder of fewer than `downscale` pixels at the right/bottom
+  // edge is dropped. The built-in scene renders directly at size / downscale instead.
+  int downscale = 1;
+  // Read ground-truth depth files when the dataset names them.
+  bool load_depth = true;
+  // Colour RGBA images are composited on (Dataset::background), linear RGB in [0, 1].
+  Eigen::Vector3f background{1.0f, 1.0f, 1.0f};
+  // Formats without a test split (instant-ngp, nerfstudio, COLMAP) move every holdout_every-th
+  // frame (indices 0, 8, 16, ... in file order, COLMAP: image-name order) to the test split.
+  // 0 keeps every frame for training. Blender datasets keep their own splits.
+  int holdout_every = 8;
+  // instant-ngp / nerfstudio: skip frames whose image file does not exist (captures pruned by
+  // deleting blurry images but not their frames, as the instant-ngp fox), with one warning giving
+  // the count and the first missing file; still an error when no frame's image exists. false
+  // (the default, `--skip-missing` on the CLI sets it): a missing image is an error naming the
+  // first one and the count. Blender and COLMAP always treat a missing image as an error.
+  bool skip_missing_images = false;
+  // Refuse a dataset whose decoded images (after downscale; 1 byte per channel for 8-bit sources,
+  // 4 for float) would exceed this, checked from the image headers before any pixel is decoded.
+  // Decoding briefly needs one more full-size image per worker thread on top.
+  uint64_t max_image_bytes = uint64_t(8) << 30;
+  // Scene box growth factor. 0: the dataset's own (instant-ngp "aabb_scale", default 1; COLMAP and
+  // nerfstudio: kCaptureDefaultAabbScale in core/data/dataset_common.h). Ignored by Blender and
+  // builtin scenes.
+  double aabb_scale = 0.0;
+};
+
 struct Dataset {
   std::string source;  // path or "builtin:default"
   std::vector<View> train, val, test;
@@ -45,6 +77,8 @@ struct Dataset {
   double aabb_scale = 1.0;
   // Near bound of rays, world units (rays start at max(near, entry into aabb)).
   double near = 0.0;
+  // What load_dataset was given (snapshots record it, so a bake or the viewer reloads the same views).
+  DatasetOptions options;
 
   bool empty() const { return train.empty(); }
 };

@@ -186,17 +186,69 @@ void downscale_view(View& view, int f) {
 
 Dataset load_dataset(const std::string& spec, const DatasetOptions& options) {
   if (spec.empty()) throw_error("", "dataset", std::string("empty dataset name; ") + kAcceptedForms);
+  auto remember = [&](Dataset ds) {
+    ds.options = options;
+    return ds;
+  };
   for (const Loader& l : kLoaders)
-    if (l.detect(spec)) return l.load(spec, options);
+    if (l.detect(spec)) return remember(l.load(spec, options));
   // A path to transforms_train.json itself names its folder.
   const fs::path p(spec);
   if (p.filename() == "transforms_train.json") {
     const std::string dir = p.has_parent_path() ? p.parent_path().string() : std::string(".");
-    if (is_blender_dataset(dir)) return load_blender_dataset(dir, options);
+    if (is_blender_dataset(dir)) return remember(load_blender_dataset(dir, options));
   }
   std::error_code ec;
   if (!fs::exists(p, ec)) throw_error(spec, "", std::string("no such file or folder; ") + kAcceptedForms);
   throw_error(spec, "", std::string("unrecognised dataset; ") + kAcceptedForms);
+}
+
+nlohmann::json dataset_options_json(const DatasetOptions& o) {
+  return {{"downscale", o.downscale},
+          {"holdout_every", o.holdout_every},
+          {"skip_missing_images", o.skip_missing_images},
+          {"aabb_scale", o.aabb_scale}};
+}
+
+DatasetOptions dataset_options_from_json(const nlohmann::json& j, const std::string& file) {
+  DatasetOptions o;
+  if (j.is_null()) return o;
+  if (!j.is_object()) throw_error(file, "dataset_options", "expected an object");
+  auto integer = [&](const char* key, int lo, int* out) {
+    if (!j.contains(key)) return;
+    const nlohmann::json& v = j[key];
+    if (!v.is_number_integer() || v.get<int64_t>() < lo || v.get<int64_t>() > 1000000)
+      throw_error(file, std::string("dataset_options.") + key, "expected an integer >= " + std::to_string(lo));
+    *out = v.get<int>();
+  };
+  integer("downscale", 1, &o.downscale);
+  integer("holdout_every", 0, &o.holdout_every);
+  if (j.contains("skip_missing_images")) {
+    if (!j["skip_missing_images"].is_boolean())
+      throw_error(file, "dataset_options.skip_missing_images", "expected true or false");
+    o.skip_missing_images = j["skip_missing_images"].get<bool>();
+  }
+  if (j.contains("aabb_scale")) {
+    const nlohmann::json& v = j["aabb_scale"];
+    if (!v.is_number() || !(v.get<double>() >= 0) || !std::isfinite(v.get<double>()))
+      throw_error(file, "dataset_options.aabb_scale", "expected a number >= 0");
+    o.aabb_scale = v.get<double>();
+  }
+  return o;
+}
+
+std::string snapshot_dataset_source(const std::string& source) {
+  if (source.empty() || source.rfind("builtin:", 0) == 0) return source;
+  std::error_code ec;
+  const fs::path abs = fs::absolute(fs::path(source), ec);
+  return ec ? source : abs.lexically_normal().string();
+}
+
+bool same_dataset_source(const std::string& a, const std::string& b) {
+  if (a == b) return true;
+  if (a.rfind("builtin:", 0) == 0 || b.rfind("builtin:", 0) == 0) return false;
+  std::error_code ec;
+  return fs::equivalent(fs::path(a), fs::path(b), ec) && !ec;
 }
 
 }  // namespace pleno

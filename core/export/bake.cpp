@@ -463,6 +463,10 @@ BakedScene bake(const BakeSource& src, const BakeOptions& o, BakeStats* stats) {
   if (o.directions < 0 || o.directions > 256) throw_error("", "directions", "expected 1..256 (0: by degree)");
   const int directions = o.directions > 0 ? o.directions : default_bake_directions(o.degree);
   if (o.composite_samples < 0 || o.composite_samples > 64) throw_error("", "composite samples", "expected 0..64");
+  if (!(o.refine_smooth >= 0) || !std::isfinite(o.refine_smooth))
+    throw_error("", "refine smooth", "expected a finite number >= 0");
+  if (!(o.refine_prior >= 0) || !std::isfinite(o.refine_prior))
+    throw_error("", "refine prior", "expected a finite number >= 0");
   if (o.degree > 0 && directions < 2 * (nb + 1))
     throw_error("", "directions", "expected at least " + std::to_string(2 * (nb + 1)) + " for degree " +
                                       std::to_string(o.degree));

@@ -259,6 +259,7 @@ class Extractor {
     if (m_stats) {
       m_stats->cells = int64_t(m_E[0] - 1) * (m_E[1] - 1) * (m_E[2] - 1);
       m_stats->samples_evaluated = m_evaluated;
+      m_stats->samples_refined = m_refined;
       m_stats->max_value = m_max;
       m_stats->seconds_field = m_field_seconds;
       m_stats->seconds_total = now_seconds() - t0;
@@ -401,7 +402,7 @@ class Extractor {
       const double t = now_seconds();
       m_field(pos.data(), int64_t(m), val.data());
       m_field_seconds += now_seconds() - t;
-      m_evaluated += int64_t(m);
+      m_refined += int64_t(m);
       for (size_t q = 0; q < m; ++q) {
         const float mid = 0.5f * (lo[q] + hi[q]);
         const float v = std::isnan(val[q]) ? m_o.outside_value : val[q];
@@ -592,7 +593,7 @@ class Extractor {
   std::vector<EdgeRef> m_refs;  // the edge of each vertex make_vertices created last (refine_steps > 0)
   uint32_t m_refs_base = 0;
   Mesh m_mesh;
-  int64_t m_evaluated = 0;
+  int64_t m_evaluated = 0, m_refined = 0;
   double m_field_seconds = 0;
   float m_max = -INFINITY;
 };

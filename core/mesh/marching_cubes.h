@@ -17,7 +17,8 @@
 namespace pleno {
 
 // Values at world points: pos [n, 3] -> value [n]. Called from the calling thread only (it may
-// use ThreadPool::global() itself), one z-slice of samples per call.
+// use ThreadPool::global() itself): one z-slice of grid samples per call, and with refine_steps
+// one call per bisection step of a slice's vertices.
 using ScalarFn = std::function<void(const float* pos, int64_t n, float* value)>;
 
 // Samples at origin + (i, j, k) * spacing for i < nx, j < ny, k < nz (at least 2 per axis).
@@ -55,7 +56,8 @@ struct MarchingCubesOptions {
 
 struct MarchingCubesStats {
   int64_t cells = 0;              // cubes marched (including the boundary layer)
-  int64_t samples_evaluated = 0;  // values the field computed (after the mask)
+  int64_t samples_evaluated = 0;  // grid values the field computed (after the mask)
+  int64_t samples_refined = 0;    // values the vertex bisection computed (refine_steps a vertex)
   float max_value = -INFINITY;    // largest of them (e.g. to suggest an iso-value when the mesh is empty)
   double seconds_field = 0;       // in the ScalarFn
   double seconds_total = 0;

@@ -89,9 +89,13 @@ void Session::load_snapshot(const std::string& path, const std::string& dataset_
   post([this, path, dataset_spec] {
     Snapshot snap = pleno::load_snapshot(path);
     std::shared_ptr<const Dataset> data = m_dataset;
-    const std::string spec = dataset_spec.empty() ? snap.config.value("dataset", std::string()) : dataset_spec;
-    if (!data || (!spec.empty() && spec != data->source))
-      data = std::make_shared<const Dataset>(pleno::load_dataset(spec, DatasetOptions{}));
+    // Its own dataset is reloaded as it was trained (downscale, holdout); one given is loaded plainly.
+    const bool own = dataset_spec.empty();
+    const std::string spec = own ? snap.config.value("dataset", std::string()) : dataset_spec;
+    if (!data || (!spec.empty() && !same_dataset_source(spec, data->source)))
+      data = std::make_shared<const Dataset>(pleno::load_dataset(
+          spec, own ? dataset_options_from_json(snap.config.value("dataset_options", nlohmann::json()), path)
+                    : DatasetOptions{}));
     auto trainer = std::make_unique<Trainer>(data, snap);
     m_dataset = data;
     m_trainer = std::move(trainer);

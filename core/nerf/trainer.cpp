@@ -6,6 +6,7 @@
 #include <cstring>
 #include <random>
 
+#include "core/data/dataset_io.h"
 #include "core/util/error.h"
 #include "core/util/log.h"
 #include "core/image/metrics.h"
@@ -313,7 +314,8 @@ Snapshot Trainer::snapshot() const {
               {"step", m_step},
               {"train_seconds", m_seconds},
               {"samples_per_ray", m_samples_per_ray},
-              {"dataset", m_dataset->source}};
+              {"dataset", snapshot_dataset_source(m_dataset->source)},
+              {"dataset_options", dataset_options_json(m_dataset->options)}};
   s.params = m_model->params();
   s.optimizer_state = pack_adam_state(*m_adam);
   s.occupancy_resolution = m_model->grid().resolution();

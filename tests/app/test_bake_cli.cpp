@@ -104,6 +104,31 @@ TEST(BakeCli, BuiltinSceneBakesAndScoresNearItsField) {
   EXPECT_EQ(j["triangles"].get<int64_t>(), b["triangles"].get<int64_t>());
 }
 
+TEST(BakeCli, TheSnapshotsDatasetLoadsAsItWasTrained) {
+  // Trained at --downscale 2: a plain bake refines against the photographs at that size (the
+  // snapshot records it), not at full size; --downscale overrides it.
+  TempDir dir("bake_downscale");
+  const std::string snap = dir.str() + "/run/snapshot.pleno";
+  auto r = run_pleno("train 'builtin:default?size=64&views=30' --downscale 2 --steps 80 --final-views 1 --out " +
+                     dir.str() + "/run");
+  ASSERT_EQ(r.code, 0) << r.out;
+  const pleno::Snapshot s = pleno::load_snapshot(snap);
+  EXPECT_EQ(s.config["dataset"], "builtin:default?size=64&views=30");
+  ASSERT_TRUE(s.config.contains("dataset_options")) << s.config.dump();
+  EXPECT_EQ(s.config["dataset_options"]["downscale"], 2);
+  const std::string common = " --triangles 5000 --texture-size 256 --resolution 64 --json";
+  r = run_pleno("bake " + snap + " --out " + dir.str() + "/a.glb" + common);
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("at downscale 2"), std::string::npos) << r.out;
+  const int64_t small = last_json_line(r.out)["refine_pixels"].get<int64_t>();
+  r = run_pleno("bake " + snap + " --out " + dir.str() + "/b.glb --downscale 1" + common);
+  ASSERT_EQ(r.code, 0) << r.out;
+  const int64_t full = last_json_line(r.out)["refine_pixels"].get<int64_t>();
+  EXPECT_GT(small, 0);
+  EXPECT_LE(small, 30 * 32 * 32);
+  EXPECT_GT(full, 3 * small) << "downscale 2: " << small << " pixels, 1: " << full;
+}
+
 TEST(BakeCli, EmptySpaceSnapshotIsAClearErrorNamingTheFile) {
   TempDir dir("bake_empty");
   // A model whose occupancy grid says every cell is empty: nothing can be meshed.

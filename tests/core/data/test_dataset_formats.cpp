@@ -761,5 +761,56 @@ TEST(InstantNgpFox, Loads) {
               ds.test.size(), k.width, k.height, ds.aabb.min().x(), ds.aabb.max().x(), secs);
 }
 
+TEST(DatasetOptionsRecord, RoundTripsAndRefusesBadValuesNamingTheKey) {
+  DatasetOptions o;
+  o.downscale = 4;
+  o.holdout_every = 0;
+  o.skip_missing_images = true;
+  o.aabb_scale = 16;
+  const DatasetOptions back = dataset_options_from_json(dataset_options_json(o), "snap.pleno");
+  EXPECT_EQ(back.downscale, 4);
+  EXPECT_EQ(back.holdout_every, 0);
+  EXPECT_TRUE(back.skip_missing_images);
+  EXPECT_EQ(back.aabb_scale, 16);
+  // A snapshot without the record (written before it existed) loads with the defaults.
+  EXPECT_EQ(dataset_options_from_json(json(), "snap.pleno").downscale, 1);
+  for (const auto& [bad, key] : std::vector<std::pair<json, std::string>>{
+           {json{{"downscale", "2"}}, "dataset_options.downscale"},
+           {json{{"downscale", 0}}, "dataset_options.downscale"},
+           {json{{"holdout_every", -1}}, "dataset_options.holdout_every"},
+           {json{{"skip_missing_images", 1}}, "dataset_options.skip_missing_images"},
+           {json{{"aabb_scale", -2.0}}, "dataset_options.aabb_scale"},
+           {json::array(), "dataset_options"}}) {
+    try {
+      dataset_options_from_json(bad, "snap.pleno");
+      ADD_FAILURE() << "accepted " << bad.dump();
+    } catch (const Error& e) {
+      const std::string m = e.what();
+      EXPECT_NE(m.find("snap.pleno"), std::string::npos) << m;
+      EXPECT_NE(m.find(key), std::string::npos) << m;
+    }
+  }
+}
+
+TEST(DatasetOptionsRecord, LoadedDatasetsRememberTheirOptionsAndSnapshotsGetAbsolutePaths) {
+  DatasetOptions o;
+  o.downscale = 2;
+  EXPECT_EQ(load_dataset("builtin:default?size=32&views=2&test_views=1", o).options.downscale, 2);
+  EXPECT_EQ(snapshot_dataset_source("builtin:default?size=32"), "builtin:default?size=32");
+  const TempDir dir("dataset_source");
+  const fs::path sub = fs::path(dir.str()) / "scene";
+  fs::create_directories(sub);
+  const fs::path old = fs::current_path();
+  fs::current_path(dir.str());
+  const std::string abs = snapshot_dataset_source("scene");
+  EXPECT_TRUE(same_dataset_source("scene", abs));
+  EXPECT_TRUE(same_dataset_source("./scene/", abs));
+  fs::current_path(old);
+  EXPECT_TRUE(fs::path(abs).is_absolute()) << abs;
+  EXPECT_TRUE(fs::equivalent(abs, sub)) << abs;
+  EXPECT_FALSE(same_dataset_source("builtin:default", abs));
+  EXPECT_FALSE(same_dataset_source(abs, abs + "-missing"));
+}
+
 }  // namespace
 }  // namespace pleno

@@ -597,6 +597,45 @@ TEST(BakeRefine, SmoothnessKeepsPhotographNoiseOutOfTheTexture) {
   EXPECT_LT(sc.refine_rmse_after, 0.1 * sc.refine_rmse_before);
 }
 
+TEST(BakeRefine, SmoothnessActsOnTheTextureNotOnTheCorrection) {
+  // The field's colour is rough at the texel scale (a fine 3D checker) and the photographs show
+  // a plain colour. The smoothness term is on the refined texture x0 + delta, so it pulls the
+  // same way as the photographs and the held-out view improves; had it been put on the
+  // correction delta alone (or with its sign flipped) it would resist the rough correction the
+  // photographs ask for, and the held-out view would get worse than without it.
+  class RoughBall : public pleno::test::BallSource {
+   public:
+    RoughBall() : BallSource([](const Eigen::Vector3f&) { return Eigen::Vector3f(0.5f, 0.5f, 0.5f); }) {}
+    void radiance(const float* pos, const float*, int64_t n, float* rgb) const override {
+      for (int64_t i = 0; i < n; ++i) {
+        const float* p = pos + i * 3;
+        const float s = std::sin(160 * p[0]) * std::sin(160 * p[1]) * std::sin(160 * p[2]);
+        for (int a = 0; a < 3; ++a) rgb[i * 3 + a] = s > 0 ? 0.75f : 0.25f;
+      }
+    }
+  };
+  auto truth = [](const Eigen::Vector3f&, const Eigen::Vector3f&) { return Eigen::Vector3f(0.5f, 0.5f, 0.5f); };
+  const RoughBall src;
+  const Intrinsics in = small_pinhole(128, 300);
+  BakeOptions o = small_options(0);
+  o.texture_size = 512;
+  o.refine_smooth = 0.0f;
+  const BakedScene plain = bake(src, o);
+  for (const Pose& c2w : cameras_around(12)) o.refine_views.push_back({in, c2w, photograph(plain, in, c2w, truth)});
+  const Pose held_out = look_at_origin(Eigen::Vector3d(1.3, -2.2, 1.1));
+  const ImageU8 want = photograph(plain, in, held_out, truth);
+  auto held_out_error = [&](float smooth) {
+    BakeOptions r = o;
+    r.refine_smooth = smooth;
+    return rmse(photograph(bake(src, r), in, held_out, truth, true), want);
+  };
+  const double e_plain = rmse(photograph(plain, in, held_out, truth, true), want);
+  const double e_rough = held_out_error(0.0f), e_smooth = held_out_error(1.0f);
+  std::printf("held-out RMSE: unrefined %.4f, refined %.4f without smoothness, %.4f with\n", e_plain, e_rough, e_smooth);
+  EXPECT_GT(e_plain, 0.1);
+  EXPECT_LT(e_smooth, 0.8 * e_rough);
+}
+
 TEST(BakeRefine, PhotographsFitTheViewTermsOfADirectionalColour) {
   // A colour of the view direction only, which degree 1 holds exactly, and a field that has no
   // view dependence: refinement must put it into the view terms (the basis and its hemisphere

@@ -302,7 +302,8 @@ TEST(MarchingCubes, BisectionPutsVerticesOnTheIsoSurfaceOfASteepField) {
   // The same topology, one field evaluation per vertex and step beyond the grid's.
   EXPECT_EQ(refined.indices, linear.indices);
   EXPECT_EQ(calls - grid_calls, 6 * refined.vertex_count());
-  EXPECT_EQ(st.samples_evaluated, calls);
+  EXPECT_EQ(st.samples_evaluated, grid_calls);
+  EXPECT_EQ(st.samples_refined, calls - grid_calls);
   for (int64_t i = 0; i < refined.vertex_count(); ++i) {
     const Eigen::Vector3f p = Eigen::Map<const Eigen::Vector3f>(&refined.positions[size_t(i) * 3]);
     const Eigen::Vector3f n = Eigen::Map<const Eigen::Vector3f>(&refined.normals[size_t(i) * 3]);
