@@ -447,37 +447,73 @@ ImportResult run_import(const ImportOptions& o) {
       fs::create_directories(mapper_dir);
       // The growing model every few registered images, for on_model (the viewer draws it).
       const fs::path snapshot_dir = out / "colmap" / "snapshots";
-      fs::remove_all(snapshot_dir, ec);
-      fs::create_directories(snapshot_dir);
-      MapperSnapshots snapshots(snapshot_dir.string());
-      Clock::time_point last_poll = Clock::now();
       static const std::regex reg(R"(Registering image #(\d+) \((\d+)\))");
       const double total = double(all_images.size());
-      std::vector<std::string> args = {"mapper", "--database_path", db, "--image_path", images_dir,
-                                       "--output_path", mapper_dir.string(), "--Mapper.num_threads",
-                                       std::to_string(o.threads)};
-      if (o.on_model) {
-        args.insert(args.end(), {"--Mapper.snapshot_path", snapshot_dir.string(), "--Mapper.snapshot_images_freq",
-                                 std::to_string(mapper_snapshot_interval(all_images.size()))});
-      }
-      run_colmap(sr, args,
-                 [&](const std::string& l) {
-                   // A snapshot is complete some lines after COLMAP announces it; look at most
-                   // every 0.3 s (the mapper prints thousands of lines).
-                   if (o.on_model && Clock::now() - last_poll > std::chrono::milliseconds(300)) {
-                     last_poll = Clock::now();
-                     ImportedScene snap;
-                     if (snapshots.poll(all_images, &snap)) o.on_model(snap);
-                   }
-                   std::smatch m;
-                   if (std::regex_search(l, m, reg)) {
-                     const double k = std::stod(m[2]);
-                     // The last 10% is the final global bundle adjustment after the last registration.
-                     sr.report(std::min(0.9, 0.9 * k / total), strprintf("%d/%d images registered", int(k), int(total)));
-                   }
-                 });
+      // One mapper run into `dir` (emptied first), with `extra` options; progress runs from
+      // `from` to `to` of the stage.
+      auto map_into = [&](const fs::path& dir, const std::vector<std::string>& extra, double from, double to) {
+        fs::remove_all(dir, ec);
+        fs::create_directories(dir);
+        fs::remove_all(snapshot_dir, ec);
+        fs::create_directories(snapshot_dir);
+        MapperSnapshots snapshots(snapshot_dir.string());
+        Clock::time_point last_poll = Clock::now();
+        std::vector<std::string> args = {"mapper", "--database_path", db, "--image_path", images_dir,
+                                         "--output_path", dir.string(), "--Mapper.num_threads",
+                                         std::to_string(o.threads)};
+        args.insert(args.end(), extra.begin(), extra.end());
+        if (o.on_model) {
+          args.insert(args.end(), {"--Mapper.snapshot_path", snapshot_dir.string(), "--Mapper.snapshot_images_freq",
+                                   std::to_string(mapper_snapshot_interval(all_images.size()))});
+        }
+        run_colmap(sr, args,
+                   [&](const std::string& l) {
+                     // A snapshot is complete some lines after COLMAP announces it; look at most
+                     // every 0.3 s (the mapper prints thousands of lines).
+                     if (o.on_model && Clock::now() - last_poll > std::chrono::milliseconds(300)) {
+                       last_poll = Clock::now();
+                       ImportedScene snap;
+                       if (snapshots.poll(all_images, &snap)) o.on_model(snap);
+                     }
+                     std::smatch m;
+                     if (std::regex_search(l, m, reg)) {
+                       const double k = std::stod(m[2]);
+                       // The last 10% is the final global bundle adjustment after the last registration.
+                       sr.report(from + (to - from) * std::min(0.9, 0.9 * k / total),
+                                 strprintf("%d/%d images registered", int(k), int(total)));
+                     }
+                   });
+        fs::remove_all(snapshot_dir, ec);  // only the viewer's preview needed them
+      };
+      map_into(mapper_dir, {}, 0.0, 1.0);
       mapped = largest_model(mapper_dir, &n_reg);
-      fs::remove_all(snapshot_dir, ec);  // only the viewer's preview needed them
+      if (n_reg < all_images.size()) {
+        // COLMAP's incremental mapper is not deterministic with several threads, and now and
+        // then it stalls partway around a capture that registers whole in other runs (the GUI
+        // import test under load: 17 of its 36 photos). One more run with relaxed registration
+        // thresholds; the larger model is kept.
+        const size_t first = n_reg;
+        sr.report(0.5, strprintf("%zu/%zu images registered; mapping again with relaxed thresholds", first,
+                                 all_images.size()));
+        log_warn(strprintf("import: COLMAP registered %zu of %zu images; mapping again with relaxed thresholds", first,
+                           all_images.size()));
+        const fs::path retry_dir = out / "colmap" / "mapper_retry";
+        map_into(retry_dir,
+                 {"--Mapper.abs_pose_min_num_inliers", "15", "--Mapper.abs_pose_min_inlier_ratio", "0.15",
+                  "--Mapper.max_reg_trials", "6", "--Mapper.init_min_tri_angle", "8"},
+                 0.5, 1.0);
+        size_t n_retry = 0;
+        largest_model(retry_dir, &n_retry);
+        if (n_retry > first) {
+          fs::remove_all(mapper_dir, ec);
+          fs::rename(retry_dir, mapper_dir);
+          mapped = largest_model(mapper_dir, &n_reg);
+        } else {
+          fs::remove_all(retry_dir, ec);
+        }
+        log_info(strprintf("import: the second mapping registered %zu of %zu images (the first %zu); kept %zu", n_retry,
+                           all_images.size(), first, n_reg));
+      }
       if (mapped.empty())
         throw_error(log_path, "mapping",
                     strprintf("COLMAP reconstructed nothing from the %zu images (no initial image pair with enough "

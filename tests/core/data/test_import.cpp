@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Geometry>
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <filesystem>
@@ -669,6 +670,52 @@ TEST(ImportEndToEnd, BuiltinPhotosRecoverTheTrueCameras) {
   std::printf("focal %.2f px (true %.2f), k1 %.4f\n", ds.train[0].intrinsics.fx, truth.train[0].intrinsics.fx,
               ds.train[0].intrinsics.distortion.k1);
   EXPECT_NEAR(ds.train[0].intrinsics.fx, truth.train[0].intrinsics.fx, 0.1 * truth.train[0].intrinsics.fx);
+}
+
+TEST(ImportEndToEnd, AMappingThatStallsPartwayIsMappedAgain) {
+  // COLMAP's mapper now and then stops partway around a capture that registers whole in other
+  // runs. A wrapper around the real COLMAP makes the first mapper run see only 12 of the 36
+  // photos (--image_list_path); the import must map again and keep the complete model.
+  std::string why;
+  const std::string colmap = colmap_or_reason(&why);
+  if (colmap.empty()) GTEST_SKIP() << why;
+  TempDir tmp(test_name());
+  BuiltinSceneOptions so;
+  so.train_views = 1;
+  so.test_views = 35;
+  so.size = 320;
+  so.supersample = 2;
+  so.surround = 5.5;
+  ASSERT_EQ(write_photo_capture(make_builtin_scene(so), (tmp.path / "cap").string()), 36u);
+  const fs::path wrapper = tmp.path / "colmap_stalls_once.sh";
+  {
+    std::ofstream w(wrapper);
+    w << "#!/bin/sh\n"
+         "if [ \"$1\" = mapper ] && [ ! -e '" << (tmp.path / "mapped_once").string() << "' ]; then\n"
+         "  touch '" << (tmp.path / "mapped_once").string() << "'\n"
+         "  ls '" << (tmp.path / "cap" / "images").string() << "' | sort | head -n 12 > '" << (tmp.path / "list.txt").string() << "'\n"
+         "  exec '" << colmap << "' \"$@\" --image_list_path '" << (tmp.path / "list.txt").string() << "'\n"
+         "fi\n"
+         "exec '" << colmap << "' \"$@\"\n";
+  }
+  fs::permissions(wrapper, fs::perms::owner_all);
+  ImportOptions o;
+  o.input = (tmp.path / "cap" / "images").string();
+  o.out_dir = (tmp.path / "ds").string();
+  o.matcher = ImportMatcher::kSequential;
+  o.sift_max_image_size = 320;
+  o.sift_max_features = 1024;
+  o.colmap = wrapper.string();
+  std::vector<std::string> details;
+  o.progress = [&](const ImportProgress& p) { details.push_back(p.detail); };
+  const ImportResult r = run_import(o);
+  EXPECT_TRUE(fs::exists(tmp.path / "mapped_once"));  // the wrapper did cut the first run short
+  EXPECT_EQ(r.scene.registered.size(), 36u) << "dropped: " << r.scene.dropped.size();
+  EXPECT_TRUE(std::any_of(details.begin(), details.end(), [](const std::string& d) {
+    return d.find("12/36 images registered; mapping again") != std::string::npos;
+  }));
+  EXPECT_FALSE(fs::exists(tmp.path / "ds" / "colmap" / "mapper_retry"));
+  EXPECT_EQ(load_dataset(o.out_dir).train.size() + load_dataset(o.out_dir).test.size(), 36u);
 }
 
 TEST(ImportEndToEnd, DozenFoxPhotos) {
