@@ -134,9 +134,14 @@ void draw_training_panel(TrainingPanelState& s, const SessionState& st, UiAction
   ImGui::TextColored(kDimText, "[space]");
 
   ImGui::Text("step %lld   %.1f s", (long long)st.step, st.train_seconds);
-  ImGui::Text("loss %.5f   PSNR %.2f dB", st.last_loss, st.last_psnr);
-  if (st.last_test_psnr > 0) ImGui::Text("test PSNR %.2f dB", st.last_test_psnr);
-  ImGui::Text("%.2f M samples/s   %.1f samples/ray", st.samples_per_second * 1e-6, st.samples_per_ray);
+  if (st.history.empty()) {
+    // A fresh or loaded model: nothing measured yet, rather than zeros that read as results.
+    ImGui::TextColored(kDimText, "loss -   PSNR -   (no step yet this session)");
+  } else {
+    ImGui::Text("loss %.5f   PSNR %.2f dB", st.last_loss, st.last_psnr);
+    if (st.last_test_psnr > 0) ImGui::Text("test PSNR %.2f dB", st.last_test_psnr);
+    ImGui::Text("%.2f M samples/s   %.1f samples/ray", st.samples_per_second * 1e-6, st.samples_per_ray);
+  }
   if (st.skipped_steps > 0) ImGui::TextColored(kErrorText, "%lld steps skipped (non-finite)", (long long)st.skipped_steps);
   if (!st.error.empty()) {
     ImGui::PushStyleColor(ImGuiCol_Text, kErrorText);

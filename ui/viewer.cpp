@@ -1071,8 +1071,10 @@ void Viewer::draw_viewport_hud(const Rect& vp) {
                     IM_COL32(0, 0, 0, 150), 3);
   dl->AddText(ImVec2(vp.x + 12, vp.y + 11), IM_COL32(230, 230, 235, 255), buf);
   if (m_state) {
-    std::snprintf(buf, sizeof(buf), "%s step %lld  %.1f s  PSNR %.2f dB%s", m_state->training ? "training" : "paused",
-                  (long long)m_state->step, m_state->train_seconds, m_state->last_psnr,
+    // Before this session's first step there is no PSNR to show (a loaded snapshot's step count is).
+    const std::string psnr = m_state->history.empty() ? std::string() : strprintf("  PSNR %.2f dB", m_state->last_psnr);
+    std::snprintf(buf, sizeof(buf), "%s step %lld  %.1f s%s%s", m_state->training ? "training" : "paused",
+                  (long long)m_state->step, m_state->train_seconds, psnr.c_str(),
                   m_camera.state().fly ? "  |  FLY: WASD QE, drag to look" : "");
     dl->AddRectFilled(ImVec2(vp.x + 8, vp.y + 34), ImVec2(vp.x + 16 + ImGui::CalcTextSize(buf).x, vp.y + 56),
                       IM_COL32(0, 0, 0, 150), 3);
