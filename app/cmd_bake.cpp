@@ -42,13 +42,12 @@ int run_bake(BakeArgs a) {
   const bool from_snapshot = data_spec.empty();
   DatasetOptions dopts;
   if (from_snapshot) {
-    if (snap.config.contains("dataset") && snap.config["dataset"].is_string())
-      data_spec = snap.config["dataset"].get<std::string>();
+    const RecordedDataset rec = recorded_dataset(snap.config, a.snapshot);
+    data_spec = rec.spec;
+    dopts = rec.options;
     if (data_spec.empty())
       std::fprintf(stderr, "bake: the snapshot does not name its dataset; baking from the field alone (--data DATASET: "
                            "fitted to its photographs)\n");
-    else
-      dopts = dataset_options_from_json(snap.config.value("dataset_options", nlohmann::json()), a.snapshot);
   }
   if (data_spec == "none") data_spec.clear();
   if (a.downscale > 0) dopts.downscale = a.downscale;

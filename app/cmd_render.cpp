@@ -144,7 +144,7 @@ CameraPath make_path(const RenderArgs& a, const Snapshot& snap, const NerfModel&
                        centre.x(), centre.y(), centre.z(), o.radius, o.elevation_deg, a.orbit, seconds));
     return orbit_path(o);
   }
-  const std::string spec = a.cameras.empty() ? snap.config.value("dataset", std::string()) : a.cameras;
+  const std::string spec = a.cameras.empty() ? recorded_dataset(snap.config, a.snapshot).spec : a.cameras;
   if (spec.empty())
     throw Error(a.snapshot +
                 ": the snapshot does not name its dataset; pass --cameras DATASET for its training cameras");

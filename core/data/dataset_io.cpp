@@ -244,6 +244,20 @@ std::string snapshot_dataset_source(const std::string& source) {
   return ec ? source : abs.lexically_normal().string();
 }
 
+void record_dataset(const Dataset& data, nlohmann::json* config) {
+  (*config)["dataset"] = snapshot_dataset_source(data.source);
+  (*config)["dataset_options"] = dataset_options_json(data.options);
+}
+
+RecordedDataset recorded_dataset(const nlohmann::json& config, const std::string& file) {
+  RecordedDataset r;
+  if (!config.is_object() || !config.contains("dataset")) return r;
+  if (!config["dataset"].is_string()) throw_error(file, "dataset", "expected the dataset's name as a string");
+  r.spec = config["dataset"].get<std::string>();
+  r.options = dataset_options_from_json(config.value("dataset_options", nlohmann::json()), file);
+  return r;
+}
+
 bool same_dataset_source(const std::string& a, const std::string& b) {
   if (a == b) return true;
   if (a.rfind("builtin:", 0) == 0 || b.rfind("builtin:", 0) == 0) return false;

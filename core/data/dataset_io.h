@@ -36,6 +36,17 @@ DatasetOptions dataset_options_from_json(const nlohmann::json& j, const std::str
 // A dataset's source as a snapshot records it: paths absolute (a relative one would name another
 // folder from another working directory), builtin specs as they are.
 std::string snapshot_dataset_source(const std::string& source);
+
+// The dataset a snapshot was trained on, in its config: "dataset" (snapshot_dataset_source) and
+// "dataset_options" (dataset_options_json). record_dataset writes both keys; recorded_dataset
+// reads them back (spec "" when the config names none; a key of the wrong type is an error naming
+// `file`).
+struct RecordedDataset {
+  std::string spec;
+  DatasetOptions options;
+};
+void record_dataset(const Dataset& data, nlohmann::json* config);
+RecordedDataset recorded_dataset(const nlohmann::json& config, const std::string& file);
 // Whether two specs name the same dataset: equal, or paths to the same existing folder or file.
 bool same_dataset_source(const std::string& a, const std::string& b);
 

@@ -90,12 +90,10 @@ void Session::load_snapshot(const std::string& path, const std::string& dataset_
     Snapshot snap = pleno::load_snapshot(path);
     std::shared_ptr<const Dataset> data = m_dataset;
     // Its own dataset is reloaded as it was trained (downscale, holdout); one given is loaded plainly.
-    const bool own = dataset_spec.empty();
-    const std::string spec = own ? snap.config.value("dataset", std::string()) : dataset_spec;
-    if (!data || (!spec.empty() && !same_dataset_source(spec, data->source)))
-      data = std::make_shared<const Dataset>(pleno::load_dataset(
-          spec, own ? dataset_options_from_json(snap.config.value("dataset_options", nlohmann::json()), path)
-                    : DatasetOptions{}));
+    const RecordedDataset own =
+        dataset_spec.empty() ? recorded_dataset(snap.config, path) : RecordedDataset{dataset_spec, DatasetOptions{}};
+    if (!data || (!own.spec.empty() && !same_dataset_source(own.spec, data->source)))
+      data = std::make_shared<const Dataset>(pleno::load_dataset(own.spec, own.options));
     auto trainer = std::make_unique<Trainer>(data, snap);
     m_dataset = data;
     m_trainer = std::move(trainer);

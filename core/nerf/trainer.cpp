@@ -313,9 +313,8 @@ Snapshot Trainer::snapshot() const {
               {"scene", m_model->space().to_json()},
               {"step", m_step},
               {"train_seconds", m_seconds},
-              {"samples_per_ray", m_samples_per_ray},
-              {"dataset", snapshot_dataset_source(m_dataset->source)},
-              {"dataset_options", dataset_options_json(m_dataset->options)}};
+              {"samples_per_ray", m_samples_per_ray}};
+  record_dataset(*m_dataset, &s.config);
   s.params = m_model->params();
   s.optimizer_state = pack_adam_state(*m_adam);
   s.occupancy_resolution = m_model->grid().resolution();

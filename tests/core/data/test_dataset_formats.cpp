@@ -792,6 +792,24 @@ TEST(DatasetOptionsRecord, RoundTripsAndRefusesBadValuesNamingTheKey) {
   }
 }
 
+TEST(DatasetOptionsRecord, ASnapshotConfigReadsBackWhatWasRecorded) {
+  DatasetOptions o;
+  o.downscale = 2;
+  const Dataset ds = load_dataset("builtin:default?size=32&views=2&test_views=1", o);
+  json config = {{"step", 5}};
+  record_dataset(ds, &config);
+  const RecordedDataset r = recorded_dataset(config, "snap.pleno");
+  EXPECT_EQ(r.spec, "builtin:default?size=32&views=2&test_views=1");
+  EXPECT_EQ(r.options.downscale, 2);
+  EXPECT_EQ(recorded_dataset(json{{"step", 5}}, "snap.pleno").spec, "");  // names none
+  try {
+    recorded_dataset(json{{"dataset", 3}}, "snap.pleno");
+    ADD_FAILURE() << "accepted a number as the dataset";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("snap.pleno: dataset"), std::string::npos) << e.what();
+  }
+}
+
 TEST(DatasetOptionsRecord, LoadedDatasetsRememberTheirOptionsAndSnapshotsGetAbsolutePaths) {
   DatasetOptions o;
   o.downscale = 2;

@@ -611,30 +611,43 @@ std::string colmap_or_reason(std::string* why) {
   }
 }
 
-// Photos of the built-in scene with its unbounded surround (a textured sphere close around the
-// cameras: parallax everywhere, and random mosaics a matcher can tell apart) from a turntable
-// orbit, imported by COLMAP and aligned to the true cameras by a similarity. Also checks the
-// viewer's live model (on_model, fed by the mapper's snapshots) against the real mapper.
-TEST(ImportEndToEnd, BuiltinPhotosRecoverTheTrueCameras) {
-  std::string why;
-  const std::string colmap = colmap_or_reason(&why);
-  if (colmap.empty()) GTEST_SKIP() << why;
-  TempDir tmp(test_name());
+// 36 photos of the built-in scene with its unbounded surround (a textured sphere close around
+// the cameras: parallax everywhere, and random mosaics a matcher can tell apart) from a turntable
+// orbit, in DIR/cap/images; returns the true scene.
+Dataset write_turntable_capture(const fs::path& dir) {
   BuiltinSceneOptions so;
   so.train_views = 1;  // one view from the spiral (30 degrees up), the rest an orbit at 15-35 degrees
   so.test_views = 35;
   so.size = 320;
   so.supersample = 2;
   so.surround = 5.5;
-  const Dataset truth = make_builtin_scene(so);
-  ASSERT_EQ(write_photo_capture(truth, (tmp.path / "cap").string()), 36u);
+  Dataset truth = make_builtin_scene(so);
+  EXPECT_EQ(write_photo_capture(truth, (dir / "cap").string()), 36u);
+  return truth;
+}
+
+// The import of write_turntable_capture's photos into DIR/ds.
+ImportOptions turntable_import(const fs::path& dir, const std::string& colmap) {
   ImportOptions o;
-  o.input = (tmp.path / "cap" / "images").string();
-  o.out_dir = (tmp.path / "ds").string();
+  o.input = (dir / "cap" / "images").string();
+  o.out_dir = (dir / "ds").string();
   o.matcher = ImportMatcher::kSequential;  // the orbit's order, as a video's
   o.sift_max_image_size = 320;
   o.sift_max_features = 1024;
   o.colmap = colmap;
+  return o;
+}
+
+// The turntable photos imported by COLMAP and aligned to the true cameras by a similarity. Also
+// checks the viewer's live model (on_model, fed by the mapper's snapshots) against the real mapper.
+TEST(ImportEndToEnd, BuiltinPhotosRecoverTheTrueCameras) {
+  std::string why;
+  const std::string colmap = colmap_or_reason(&why);
+  if (colmap.empty()) GTEST_SKIP() << why;
+  TempDir tmp(test_name());
+  const Dataset truth = write_turntable_capture(tmp.path);
+  ASSERT_FALSE(::testing::Test::HasFailure());
+  ImportOptions o = turntable_import(tmp.path, colmap);
   std::vector<size_t> live;  // cameras in each on_model call, in order
   o.on_model = [&](const ImportedScene& sc) {
     EXPECT_EQ(sc.cameras.size(), sc.registered.size());
@@ -680,13 +693,8 @@ TEST(ImportEndToEnd, AMappingThatStallsPartwayIsMappedAgain) {
   const std::string colmap = colmap_or_reason(&why);
   if (colmap.empty()) GTEST_SKIP() << why;
   TempDir tmp(test_name());
-  BuiltinSceneOptions so;
-  so.train_views = 1;
-  so.test_views = 35;
-  so.size = 320;
-  so.supersample = 2;
-  so.surround = 5.5;
-  ASSERT_EQ(write_photo_capture(make_builtin_scene(so), (tmp.path / "cap").string()), 36u);
+  write_turntable_capture(tmp.path);
+  ASSERT_FALSE(::testing::Test::HasFailure());
   const fs::path wrapper = tmp.path / "colmap_stalls_once.sh";
   {
     std::ofstream w(wrapper);
@@ -699,13 +707,7 @@ TEST(ImportEndToEnd, AMappingThatStallsPartwayIsMappedAgain) {
          "exec '" << colmap << "' \"$@\"\n";
   }
   fs::permissions(wrapper, fs::perms::owner_all);
-  ImportOptions o;
-  o.input = (tmp.path / "cap" / "images").string();
-  o.out_dir = (tmp.path / "ds").string();
-  o.matcher = ImportMatcher::kSequential;
-  o.sift_max_image_size = 320;
-  o.sift_max_features = 1024;
-  o.colmap = wrapper.string();
+  ImportOptions o = turntable_import(tmp.path, wrapper.string());
   std::vector<std::string> details;
   o.progress = [&](const ImportProgress& p) { details.push_back(p.detail); };
   const ImportResult r = run_import(o);
