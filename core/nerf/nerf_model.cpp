@@ -99,21 +99,29 @@ void NerfModel::density_world(const float* pos_world, int64_t n, float* sigma) c
   m_field->density(unit.data(), n, m_params.data(), sigma);
 }
 
+// A cell's value is the optical thickness of one step of instant-ngp's length there
+// (reference_step_size(), not the march's step), so that its threshold (1% opacity) selects
+// the same cells whatever march_steps is. Measured against the march's own step, which is
+// twice as long at the default 512 march steps, the grid kept cells half as dense: scattered
+// cells of density ~1 all over the empty box (lego_half: the 2,000-step grid's occupied cells
+// spanned the whole box), which the training rays sampled and the march could not jump over.
+// Per step on lego_half (1,000 steps, 20 test views): 29.99 dB against 29.76, 4.5 trained
+// samples a ray against 5.4 (bench/RESULTS.md).
 void NerfModel::update_grid(uint64_t seed, float decay, float fraction) {
   if (hierarchical()) return;
+  const float step = reference_step_size();
   if (m_space.contracted()) {
-    // A cell's value is a step's optical thickness: outside the inner region the step there is
-    // longer than m_step (the radial one, SceneSpace::max_world_step_at).
+    // Outside the inner region the step is longer (the radial one, SceneSpace::max_world_step_at).
     m_grid.update(
         [&](const float* pos, int64_t n, float* sigma) {
           m_field->density(pos, n, m_params.data(), sigma);
           for (int64_t i = 0; i < n; ++i) sigma[i] *= m_space.max_world_step_at(pos + 3 * i, m_step) / m_step;
         },
-        m_step, seed, decay, fraction);
+        step, seed, decay, fraction);
     return;
   }
   m_grid.update([&](const float* pos, int64_t n, float* sigma) { m_field->density(pos, n, m_params.data(), sigma); },
-                m_step, seed, decay, fraction);
+                step, seed, decay, fraction);
 }
 
 SampleBuffer NerfModel::march_rays(const Eigen::Vector3f* origins, const Eigen::Vector3f* dirs, const float* jitter,
@@ -236,9 +244,9 @@ SampleBuffer NerfModel::march_to_opacity(const Eigen::Vector3f* origins, const E
         // Each sample's own step (they grow outside the inner region) as its optical thickness.
         std::vector<float> thick(static_cast<size_t>(ns));
         for (int64_t k = 0; k < ns; ++k) thick[size_t(k)] = sigma[size_t(k)] * ((m.t1[size_t(k)] - m.t0[size_t(k)]) / m_step);
-        m_grid.accumulate(round.pos.data(), thick.data(), ns, m_step);
+        m_grid.accumulate(round.pos.data(), thick.data(), ns, reference_step_size());
       } else if (feed_grid) {
-        m_grid.accumulate(round.pos.data(), sigma.data(), ns, m_step);
+        m_grid.accumulate(round.pos.data(), sigma.data(), ns, reference_step_size());
       }
     }
     n_evaluated += ns;

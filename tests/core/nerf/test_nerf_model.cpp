@@ -101,6 +101,27 @@ TEST(NerfModel, HoldsCoarseAndFineNetworksAndNoGrid) {
   EXPECT_EQ(ngp.grid().resolution(), 32);
 }
 
+// The grid's cells hold the optical thickness of instant-ngp's step (sqrt(3)/1024 of the box),
+// whatever the march's step: the same field gives the same values, and so the same occupied
+// cells, at 512 and at 1,024 march steps. (Measured with the march's own step, 512 steps kept
+// cells half as dense as instant-ngp's threshold: scattered density-1 cells all over lego's box.)
+TEST(NerfModel, OccupancyValuesDoNotDependOnTheMarchStep) {
+  nlohmann::json cfg = default_field_config("ngp");
+  cfg["grid"]["log2_hashmap_size"] = 12;
+  NerfModel fine(cfg, kBox, 16, 1, SceneSpace{}, NerfModel::kInstantNgpMarchSteps);
+  NerfModel coarse(cfg, kBox, 16, 1, SceneSpace{}, 512);
+  ASSERT_FLOAT_EQ(coarse.step_size(), 2 * fine.step_size());
+  EXPECT_FLOAT_EQ(coarse.reference_step_size(), fine.step_size());
+  fine.init_params(3);
+  coarse.init_params(3);
+  ASSERT_EQ(fine.params(), coarse.params());
+  fine.update_grid(7, 0.95f, 1.0f);
+  coarse.update_grid(7, 0.95f, 1.0f);
+  EXPECT_EQ(fine.grid().values(), coarse.grid().values());
+  const float* v = coarse.grid().values().data();
+  EXPECT_TRUE(std::any_of(v, v + coarse.grid().cell_count(), [](float x) { return x > 0; }));
+}
+
 // Rays through the box from random origins outside it.
 void random_rays(int n, uint64_t seed, std::vector<Eigen::Vector3f>* o, std::vector<Eigen::Vector3f>* d) {
   o->resize(size_t(n));

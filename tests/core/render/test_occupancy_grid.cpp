@@ -172,6 +172,28 @@ void balls(const float* p, int64_t n, float* sigma) { three_balls(kBallCentres, 
 constexpr float kSpeckCentres[3][3] = {{0.21f, 0.33f, 0.4f}, {0.7f, 0.52f, 0.61f}, {0.45f, 0.8f, 0.18f}};
 void specks(const float* p, int64_t n, float* sigma) { three_balls(kSpeckCentres, 0.0003f, p, n, sigma); }
 
+// The lattice points t0 + (jitter + k) dt < t1 whose segment midpoint lies in an occupied cell,
+// found one step at a time: what the fixed-step march must emit.
+std::vector<float> lattice_walk(const OccupancyGrid& g, const float o[3], const float d[3], float t0, float t1,
+                                float dt, float jitter) {
+  std::vector<float> ref;
+  for (int k = 0;; ++k) {
+    const float tk = t0 + (jitter + float(k)) * dt;
+    if (!(tk < t1)) break;
+    const float tm = tk + 0.5f * dt;
+    float p[3];
+    for (int a = 0; a < 3; ++a) p[a] = std::clamp(o[a] + tm * d[a], 0.0f, 0.99999f);
+    if (g.occupied(p[0], p[1], p[2])) ref.push_back(tk);
+  }
+  return ref;
+}
+
+bool same_samples(const std::vector<float>& t, int n, const std::vector<float>& ref) {
+  bool same = n == int(ref.size());
+  for (int i = 0; same && i < n; ++i) same = std::fabs(t[2 * size_t(i)] - ref[size_t(i)]) < 1e-4f;
+  return same;
+}
+
 // The fixed-step march (empty cells and cubes of empty blocks jumped over) emits exactly the lattice
 // points t0 + (jitter + k) dt whose segment midpoint lies in an occupied cell, as walking the
 // lattice one step at a time finds them.
@@ -206,25 +228,67 @@ TEST(OccupancyGrid, MarchEqualsAStepByStepWalkOfTheLattice) {
         if (d[a] != 0) t1 = std::min(t1, ((d[a] > 0 ? 1.0f : 0.0f) - o[a]) / d[a]);
       const float jitter = axis ? 0.5f : u(rng);
       const int n = g.march(o, d, 0.0f, t1, dt, jitter, 4096, t.data());
-      std::vector<float> ref;
-      for (int k = 0;; ++k) {
-        const float tk = (jitter + float(k)) * dt;
-        if (!(tk < t1)) break;
-        const float tm = tk + 0.5f * dt;
-        float p[3];
-        for (int a = 0; a < 3; ++a) p[a] = std::clamp(o[a] + tm * d[a], 0.0f, 0.99999f);
-        if (g.occupied(p[0], p[1], p[2])) ref.push_back(tk);
-      }
+      const std::vector<float> ref = lattice_walk(g, o, d, 0.0f, t1, dt, jitter);
       total += int64_t(ref.size());
-      bool same = n == int(ref.size());
-      for (int i = 0; same && i < n; ++i) same = std::fabs(t[2 * i] - ref[size_t(i)]) < 1e-4f;
-      mismatched_rays += !same;
+      mismatched_rays += !same_samples(t, n, ref);
     }
     EXPECT_GT(total, sparse ? 1000 : 3000) << "the rays should cross the balls";
     // Rounding can move a midpoint within ~1e-6 of a cell face to the other cell (the march
     // adds whole steps, the walk multiplies): allow that for a ray in a thousand.
     EXPECT_LE(mismatched_rays, 3);
   }
+}
+
+// Camera rays enter the box from outside and most of their path lies far from anything
+// occupied: the march walks only the stretch inside the occupied cells' box, and still emits
+// exactly the lattice walk's samples (the lattice anchored where the ray enters the box); rays
+// that pass beside that box get none, without a walk.
+TEST(OccupancyGrid, CameraRaysFromOutsideTheBoxGiveTheLatticeWalksSamples) {
+  OccupancyGrid g(64, 1);
+  g.update(specks, 0.01f, 3);
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<float> u(0.0f, 1.0f);
+  const float dt = 1.0f / 1024;
+  std::vector<float> t(2 * 4096);
+  int64_t total = 0, mismatched_rays = 0, empty_rays = 0;
+  for (int ray = 0; ray < 3000; ++ray) {
+    // From a sphere of radius 1.3 around the box's centre, aimed at a speck or anywhere in the box.
+    float o[3], d[3];
+    float s[3] = {u(rng) - 0.5f, u(rng) - 0.5f, u(rng) - 0.5f};
+    const float ls = std::sqrt(s[0] * s[0] + s[1] * s[1] + s[2] * s[2]) + 1e-6f;
+    const float* c = kSpeckCentres[ray % 3];
+    for (int a = 0; a < 3; ++a) {
+      o[a] = 0.5f + 1.3f * s[a] / ls;
+      const float target = ray % 2 == 0 ? c[a] + 0.03f * (u(rng) - 0.5f) : u(rng);
+      d[a] = target - o[a];
+    }
+    const float len = std::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+    for (float& v : d) v /= len;
+    float t0 = 0, t1 = 1e9f;
+    for (int a = 0; a < 3; ++a) {
+      const float ta = (0.0f - o[a]) / d[a], tb = (1.0f - o[a]) / d[a];
+      t0 = std::max(t0, std::min(ta, tb));
+      t1 = std::min(t1, std::max(ta, tb));
+    }
+    if (!(t1 > t0)) continue;
+    const float jitter = u(rng);
+    const int n = g.march(o, d, t0, t1, dt, jitter, 4096, t.data());
+    const std::vector<float> ref = lattice_walk(g, o, d, t0, t1, dt, jitter);
+    total += int64_t(ref.size());
+    empty_rays += ref.empty();
+    mismatched_rays += !same_samples(t, n, ref);
+    // A march resumed at the end of its first sample (the training march's next round) repeats
+    // the rest exactly.
+    if (n > 1) {
+      std::vector<float> rest(2 * 4096);
+      const int m = g.march(o, d, t[1], t1, dt, 0.0f, 4096, rest.data());
+      ASSERT_EQ(m, n - 1);
+      for (int i = 0; i < m; ++i) ASSERT_EQ(rest[2 * size_t(i)], t[2 * size_t(i + 1)]);
+    }
+  }
+  EXPECT_GT(total, 1000) << "the rays aimed at the specks should find them";
+  EXPECT_GT(empty_rays, 500) << "most rays aimed anywhere should miss the specks";
+  EXPECT_LE(mismatched_rays, 3);
 }
 
 TEST(OccupancyGrid, StateSizeMustMatchCascades) {
