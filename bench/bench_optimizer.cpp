@@ -25,6 +25,7 @@ void BM_AdamStep(benchmark::State& state) {
   groups[0].offset = 0;
   groups[0].size = n_sparse;
   groups[0].sparse = true;
+  groups[0].row = 4;  // the hash grid's rows of 4 features
   groups[1].name = "mlp";
   groups[1].offset = n_sparse;
   groups[1].size = n_dense;

@@ -148,15 +148,17 @@ std::vector<float> pack_adam_state(const Adam& adam) {
   put_u32(uint32_t(adam.skipped_steps() >> 32));
   out.insert(out.end(), adam.first_moment().begin(), adam.first_moment().end());
   out.insert(out.end(), adam.second_moment().begin(), adam.second_moment().end());
-  for (uint32_t e : adam.sparse_entry_steps()) put_u32(e);
+  for (uint32_t e : adam.sparse_row_steps()) put_u32(e);
   return out;
 }
 
 void unpack_adam_state(const std::vector<float>& in, Adam* adam) {
-  const size_t n = adam->n_params(), ne = adam->sparse_entry_steps().size();
-  if (in.size() != 4 + 2 * n + ne)
+  // The counters: one a sparse row, or (snapshots written before row counters) one a sparse entry.
+  const size_t n = adam->n_params(), rows = adam->sparse_row_steps().size(), entries = adam->sparse_entry_count();
+  if (in.size() != 4 + 2 * n + rows && in.size() != 4 + 2 * n + entries)
     throw Error(error_text("snapshot", "optimizer_state", "size " + std::to_string(in.size()) + " does not match the model (expected " +
-                                                               std::to_string(4 + 2 * n + ne) + ")"));
+                                                               std::to_string(4 + 2 * n + rows) + ")"));
+  const size_t ne = in.size() - 4 - 2 * n;
   auto get_u32 = [&](size_t i) {
     uint32_t v;
     std::memcpy(&v, &in[i], 4);
@@ -292,6 +294,7 @@ Trainer::Trainer(std::shared_ptr<const Dataset> dataset, const Snapshot& snap) :
 void Trainer::init() {
   m_adam = std::make_unique<Adam>(m_model->params().size(), m_model->param_groups(), adam_options(m_options));
   m_grads.assign(m_model->params().size(), 0.0f);
+  m_grads_dirty = false;
 }
 
 const NerfModel& Trainer::eval_model() const {
@@ -391,6 +394,12 @@ void Trainer::train_chunk(const PackedSamples& s, const float* pos, const float*
   }
 }
 
+void Trainer::clear_stale_gradient() {
+  // A step that threw before its update (a fault, a bad batch) left its partial sums behind.
+  if (m_grads_dirty) std::fill(m_grads.begin(), m_grads.end(), 0.0f);
+  m_grads_dirty = true;
+}
+
 void Trainer::finish_step(StepStats* stats, bool has_samples, double loss, double sq_err, int64_t n_rays,
                           std::chrono::steady_clock::time_point t_start) {
   const double mse_batch = sq_err / (3.0 * double(std::max<int64_t>(1, n_rays)));
@@ -405,8 +414,13 @@ void Trainer::finish_step(StepStats* stats, bool has_samples, double loss, doubl
   m_adam->set_config(a);
   bool applied = false;
   const auto t_opt = std::chrono::steady_clock::now();
+  // The update clears the gradient for the next step's accumulation, as does the fill when no
+  // update is tried.
   if (has_samples && std::isfinite(loss) && std::isfinite(sq_err))
-    applied = m_adam->step(m_model->params().data(), m_grads.data());
+    applied = m_adam->step_and_clear(m_model->params().data(), m_grads.data());
+  else
+    std::fill(m_grads.begin(), m_grads.end(), 0.0f);
+  m_grads_dirty = false;
   stats->seconds_optimizer = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_opt).count();
   if (!applied) {
     ++m_skipped;
@@ -487,12 +501,8 @@ StepStats Trainer::step() {
   // 4. In chunks of whole rays (about kChunkSamples samples each, which bounds the memory of the
   //    forward contexts and keeps them in cache): the chunks' sum is the whole batch's gradient.
   constexpr int64_t kChunkSamples = int64_t(1) << 16;
-  if (ns > 0) {
-    float* g = m_grads.data();
-    ThreadPool::global().parallel_for(int64_t(m_grads.size()), [&](int64_t b, int64_t e, int) {
-      std::fill(g + b, g + e, 0.0f);
-    }, 1 << 16);
-  }
+  // m_grads is all zero here: the previous step's optimiser update cleared it (finish_step).
+  clear_stale_gradient();
   double loss = 0, sq_err = 0;
   std::vector<int64_t> chunk_offsets;
   for (int r0 = 0; r0 < n_rays;) {
@@ -560,7 +570,7 @@ StepStats Trainer::step_hierarchical() {
   // backward into the field's gradient.
   constexpr int kChunkEvaluations = 1 << 13;
   const int chunk_rays = std::max(1, kChunkEvaluations / fs.evaluations_per_ray());
-  std::fill(m_grads.begin(), m_grads.end(), 0.0f);
+  clear_stale_gradient();
   float* grads_fine = m_grads.data();
   float* grads_coarse = m_grads.data() + field.n_params();
   double loss_coarse = 0, loss_fine = 0, sq_coarse = 0, sq_fine = 0;

@@ -366,7 +366,8 @@ double HashGridEncoding::flops_per_point_forward() const {
 }
 
 std::vector<ParamGroup> HashGridEncoding::param_groups() const {
-  return {ParamGroup{0, m_n_params, /*weight_decay=*/false, /*sparse=*/true, "hash_table"}};
+  // One step counter a row: a point's backward writes all F features of each corner it touches.
+  return {ParamGroup{0, m_n_params, /*weight_decay=*/false, /*sparse=*/true, "hash_table", m_n_features}};
 }
 
 void HashGridEncoding::init_params(float* params, uint64_t seed) const {

@@ -26,6 +26,9 @@ struct ParamGroup {
   bool weight_decay = false;   // L2 decay applies (MLP weights only)
   bool sparse = false;         // entries with exactly zero gradient this step are skipped (hash tables)
   std::string name;
+  // Sparse groups: entries per optimiser step counter (a hash table row's features, which a
+  // step touches together); size is a multiple of it.
+  int row = 1;
 };
 
 // Appends `groups` to `out` with their offsets shifted by `offset` and names prefixed "prefix." —

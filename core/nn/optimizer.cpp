@@ -83,19 +83,26 @@ nlohmann::json to_json(const AdamConfig& c) {
 Adam::Adam(size_t n_params, std::vector<ParamGroup> groups, const AdamConfig& config)
     : m_n(n_params), m_cfg(config), m_m(n_params, 0.0f), m_v(n_params, 0.0f) {
   std::sort(groups.begin(), groups.end(), [](const ParamGroup& a, const ParamGroup& b) { return a.offset < b.offset; });
-  size_t pos = 0, sparse_entries = 0;
+  size_t pos = 0, sparse_rows = 0;
   for (const auto& g : groups) {
     if (g.size == 0) continue;
     if (g.offset < pos || g.offset + g.size > n_params)
       throw Error(error_text("", "param_groups", "group \"" + g.name + "\" overlaps another or lies outside the " +
                                                      std::to_string(n_params) + " parameters"));
-    if (g.offset > pos) m_segments.push_back({pos, g.offset - pos, false, false, 0});
-    m_segments.push_back({g.offset, g.size, g.weight_decay, g.sparse, sparse_entries});
-    if (g.sparse) sparse_entries += g.size;
+    if (g.sparse && (g.row < 1 || g.size % size_t(g.row) != 0))
+      throw Error(error_text("", "param_groups", "group \"" + g.name + "\" of " + std::to_string(g.size) +
+                                                     " entries is not a whole number of rows of " +
+                                                     std::to_string(g.row)));
+    if (g.offset > pos) m_segments.push_back({pos, g.offset - pos, false, false, 0, 1});
+    m_segments.push_back({g.offset, g.size, g.weight_decay, g.sparse, sparse_rows, g.sparse ? g.row : 1});
+    if (g.sparse) {
+      sparse_rows += g.size / size_t(g.row);
+      m_sparse_entries += g.size;
+    }
     pos = g.offset + g.size;
   }
-  if (pos < n_params) m_segments.push_back({pos, n_params - pos, false, false, 0});
-  m_entry_steps.assign(sparse_entries, 0);
+  if (pos < n_params) m_segments.push_back({pos, n_params - pos, false, false, 0, 1});
+  m_row_steps.assign(sparse_rows, 0);
 }
 
 double Adam::learning_rate() const { return double(m_cfg.lr) * m_cfg.schedule.factor(m_steps); }
@@ -123,7 +130,11 @@ inline float sqrt_nonneg(float x) { return _mm_cvtss_f32(_mm_sqrt_ss(_mm_set_ss(
 
 }  // namespace
 
-bool Adam::step(float* params, const float* grads) {
+bool Adam::step(float* params, const float* grads) { return update(params, grads, nullptr); }
+
+bool Adam::step_and_clear(float* params, float* grads) { return update(params, grads, grads); }
+
+bool Adam::update(float* params, const float* grads, float* clear) {
   ThreadPool& pool = ThreadPool::global();
   std::vector<char> bad(size_t(pool.size()), 0);
   pool.parallel_for(
@@ -136,11 +147,13 @@ bool Adam::step(float* params, const float* grads) {
       kGrain);
   if (std::any_of(bad.begin(), bad.end(), [](char c) { return c != 0; })) {
     ++m_skipped;
+    if (clear)
+      pool.parallel_for(int64_t(m_n), [&](int64_t b, int64_t e, int) { std::fill(clear + b, clear + e, 0.0f); }, kGrain);
     return false;
   }
   const int64_t t = m_steps + 1;
   ensure_bias_tables(t);
-  // A sparse entry's own counter never exceeds the global step, so the tables cover it.
+  // A row's own counter never exceeds the global step, so the tables cover it.
   const float lr = float(learning_rate());
   const float b1 = m_cfg.beta1, b2 = m_cfg.beta2, eps = m_cfg.eps, wd = m_cfg.weight_decay;
   const float c1 = m_bias1[t], c2 = m_bias2[t];
@@ -150,7 +163,8 @@ bool Adam::step(float* params, const float* grads) {
       int64_t(m_n),
       [&](int64_t b, int64_t e, int) {
         for (const Segment& s : m_segments) {
-          const int64_t lo = std::max<int64_t>(b, int64_t(s.offset)), hi = std::min<int64_t>(e, int64_t(s.offset + s.size));
+          const int64_t first = int64_t(s.offset);
+          const int64_t lo = std::max<int64_t>(b, first), hi = std::min<int64_t>(e, first + int64_t(s.size));
           if (lo >= hi) continue;
           const float decay = s.decay ? wd : 0.0f;
           if (!s.sparse) {
@@ -160,26 +174,82 @@ bool Adam::step(float* params, const float* grads) {
               v[i] = b2 * v[i] + (1.0f - b2) * g * g;
               params[i] -= lr * (m[i] * c1) / (std::sqrt(v[i] * c2) + eps);
             }
-          } else {
-            // Local restrict pointers: the stores below cannot alias the bias tables, and
-            // sqrt_nonneg skips libm's errno path (v >= 0): 1.05-1.2x on bench_optimizer (under load).
-            uint32_t* __restrict steps = m_entry_steps.data() + s.entry_step_offset;  // [s.size]
-            const int64_t first = int64_t(s.offset);
-            const float* __restrict bias1 = m_bias1.data();
-            const float* __restrict bias2 = m_bias2.data();
-            float* __restrict pp = params;
-            float* __restrict mm = m;
-            float* __restrict vv = v;
-            for (int64_t i = lo; i < hi; ++i) {
+            if (clear) std::fill(clear + lo, clear + hi, 0.0f);
+            continue;
+          }
+          // Whole rows, each in the chunk that holds its first entry (a row may end past hi).
+          // Local restrict pointers: the stores below cannot alias the bias tables, and
+          // sqrt_nonneg skips libm's errno path (v >= 0): 1.05-1.2x on bench_optimizer (under load).
+          const int64_t row = s.row;
+          uint32_t* __restrict steps = m_row_steps.data() + s.row_step_offset;  // [s.size / row]
+          const float* __restrict bias1 = m_bias1.data();
+          const float* __restrict bias2 = m_bias2.data();
+          float* __restrict pp = params;
+          float* __restrict mm = m;
+          float* __restrict vv = v;
+          int64_t r = (lo - first + row - 1) / row;
+          const int64_t r_end = (hi - first + row - 1) / row;
+#if defined(__AVX512F__)
+          if (row == 4) {
+            // Four rows (16 entries) a vector, the counters and bias factors per row, masked
+            // loads and stores: an untouched entry is neither changed nor cleared. Every lane
+            // computes the same operations, so a row's update does not depend on which block
+            // (and so which thread chunk) it falls in. Measured: the scalar loop was bound by
+            // its sqrt and division (bench_optimizer).
+            const __m512 vb1 = _mm512_set1_ps(b1), vb1c = _mm512_set1_ps(1.0f - b1), vb2 = _mm512_set1_ps(b2),
+                         vb2c = _mm512_set1_ps(1.0f - b2), vlr = _mm512_set1_ps(lr), veps = _mm512_set1_ps(eps),
+                         vdecay = _mm512_set1_ps(decay);
+            for (; r < r_end; r += 4) {
+              const int64_t i0 = first + r * 4;
+              const int rows_here = int(std::min<int64_t>(4, r_end - r));
+              const __mmask16 in_range = __mmask16((1u << (4 * rows_here)) - 1u);
+              const __m512 g = _mm512_maskz_loadu_ps(in_range, grads + i0);
+              const __mmask16 nz = _mm512_mask_cmp_ps_mask(in_range, g, _mm512_setzero_ps(), _CMP_NEQ_UQ);
+              if (nz == 0) continue;
+              alignas(64) float f1[16], f2[16];
+              for (int k = 0; k < 4; ++k) {
+                float c1k = 0.0f, c2k = 0.0f;
+                if ((nz >> (4 * k)) & 0xF) {
+                  const uint32_t tr = ++steps[r + k];
+                  c1k = bias1[tr];
+                  c2k = bias2[tr];
+                }
+                for (int j = 0; j < 4; ++j) {
+                  f1[4 * k + j] = c1k;
+                  f2[4 * k + j] = c2k;
+                }
+              }
+              const __m512 p0 = _mm512_maskz_loadu_ps(nz, pp + i0), m0 = _mm512_maskz_loadu_ps(nz, mm + i0),
+                           v0 = _mm512_maskz_loadu_ps(nz, vv + i0);
+              const __m512 gd = _mm512_fmadd_ps(vdecay, p0, g);
+              const __m512 m1 = _mm512_fmadd_ps(vb1, m0, _mm512_mul_ps(vb1c, gd));
+              const __m512 v1 = _mm512_fmadd_ps(vb2, v0, _mm512_mul_ps(_mm512_mul_ps(vb2c, gd), gd));
+              const __m512 den = _mm512_add_ps(_mm512_sqrt_ps(_mm512_mul_ps(v1, _mm512_load_ps(f2))), veps);
+              const __m512 p1 = _mm512_sub_ps(p0, _mm512_div_ps(_mm512_mul_ps(vlr, _mm512_mul_ps(m1, _mm512_load_ps(f1))), den));
+              _mm512_mask_storeu_ps(mm + i0, nz, m1);
+              _mm512_mask_storeu_ps(vv + i0, nz, v1);
+              _mm512_mask_storeu_ps(pp + i0, nz, p1);
+              if (clear) _mm512_mask_storeu_ps(clear + i0, nz, _mm512_setzero_ps());
+            }
+          }
+#endif
+          for (; r < r_end; ++r) {
+            const int64_t i0 = first + r * row;
+            bool touched = false;
+            for (int64_t i = i0; i < i0 + row; ++i) touched |= grads[i] != 0.0f;
+            if (!touched) continue;  // untouched this step: nothing changes
+            const uint32_t tr = ++steps[r];
+            const float bc1 = bias1[tr], bc2 = bias2[tr];
+            for (int64_t i = i0; i < i0 + row; ++i) {
               const float gi = grads[i];
-              if (gi == 0.0f) continue;  // untouched this step: nothing changes
-              const uint32_t ti = ++steps[i - first];
+              if (gi == 0.0f) continue;
               const float g = gi + decay * pp[i];
               const float mi = b1 * mm[i] + (1.0f - b1) * g;
               const float vi = b2 * vv[i] + (1.0f - b2) * g * g;
               mm[i] = mi;
               vv[i] = vi;
-              pp[i] -= lr * (mi * bias1[ti]) / (sqrt_nonneg(vi * bias2[ti]) + eps);
+              pp[i] -= lr * (mi * bc1) / (sqrt_nonneg(vi * bc2) + eps);
+              if (clear) clear[i] = 0.0f;
             }
           }
         }
@@ -190,16 +260,28 @@ bool Adam::step(float* params, const float* grads) {
 }
 
 void Adam::set_state(int64_t steps, int64_t skipped, std::vector<float> m, std::vector<float> v,
-                     std::vector<uint32_t> entry_steps) {
-  if (m.size() != m_n || v.size() != m_n || entry_steps.size() != m_entry_steps.size() || steps < 0)
+                     std::vector<uint32_t> row_steps) {
+  if (row_steps.size() != m_row_steps.size() && row_steps.size() == m_sparse_entries) {
+    // One counter an entry: each row keeps its entries' largest.
+    std::vector<uint32_t> rows(m_row_steps.size(), 0);
+    size_t entry = 0;
+    for (const Segment& s : m_segments) {
+      if (!s.sparse) continue;
+      for (size_t r = 0; r < s.size / size_t(s.row); ++r)
+        for (int k = 0; k < s.row; ++k, ++entry)
+          rows[s.row_step_offset + r] = std::max(rows[s.row_step_offset + r], row_steps[entry]);
+    }
+    row_steps = std::move(rows);
+  }
+  if (m.size() != m_n || v.size() != m_n || row_steps.size() != m_row_steps.size() || steps < 0)
     throw Error(error_text("", "optimizer state", "sizes do not match the parameter layout"));
-  for (uint32_t s : entry_steps)
-    if (int64_t(s) > steps) throw Error(error_text("", "optimizer state", "an entry step count exceeds the step count"));
+  for (uint32_t s : row_steps)
+    if (int64_t(s) > steps) throw Error(error_text("", "optimizer state", "a row's step count exceeds the step count"));
   m_steps = steps;
   m_skipped = skipped;
   m_m = std::move(m);
   m_v = std::move(v);
-  m_entry_steps = std::move(entry_steps);
+  m_row_steps = std::move(row_steps);
 }
 
 }  // namespace pleno

@@ -7,10 +7,12 @@
 //   m_i = beta1 m_i + (1 - beta1) g_i;   v_i = beta2 v_i + (1 - beta2) g_i^2
 //   p_i -= lr(t) * (m_i / (1 - beta1^t)) / (sqrt(v_i / (1 - beta2^t)) + eps)
 // Sparse groups (hash tables): an entry whose raw gradient is exactly 0 this step is skipped
-// entirely - its m, v, p and its own step counter are unchanged. Each sparse entry keeps its own
-// step counter t_i for the bias correction, so an entry first touched at step 5000 gets the same
-// first update as at step 1 (instant-ngp uses the global step; per-entry counts keep Adam's
-// intended correction at the price of 4 bytes per sparse entry). Dense groups use the global t.
+// entirely - its m, v and p are unchanged. Each row of a sparse group (ParamGroup::row entries:
+// a hash table row's features) keeps its own step counter t_r, counting the steps that touched
+// any of its entries, for the bias correction: a row first touched at step 5000 gets the same
+// first update as at step 1 (tiny-cuda-nn keeps a counter per parameter; a row's features are
+// touched together, so one counter a row gives the same updates for a quarter of the counters'
+// memory traffic). Dense groups use the global t.
 // Parameters outside every group are trained as a dense group without decay.
 // Non-finite gradients: if any gradient entry is NaN or inf the whole step is skipped (nothing
 // changes, not even the step counter or the schedule) and skipped_steps() counts it.
@@ -60,6 +62,10 @@ class Adam {
 
   // params, grads: [n_params]. Returns false when the step was skipped for a non-finite gradient.
   bool step(float* params, const float* grads);
+  // step(), and grads is all zero afterwards (whether the step was applied or skipped): the
+  // update clears each gradient as it reads it, instead of the caller's separate pass over the
+  // whole array before the next accumulation.
+  bool step_and_clear(float* params, float* grads);
 
   int64_t steps() const { return m_steps; }                 // applied steps
   int64_t skipped_steps() const { return m_skipped; }       // steps refused for NaN/inf
@@ -69,26 +75,33 @@ class Adam {
   void set_config(const AdamConfig& config) { m_cfg = config; }
   size_t n_params() const { return m_n; }
 
-  // State for snapshots: moments [n_params], per-entry steps of the sparse entries in group order.
+  // State for snapshots: moments [n_params], the step counters of the sparse groups' rows in
+  // group order.
   const std::vector<float>& first_moment() const { return m_m; }
   const std::vector<float>& second_moment() const { return m_v; }
-  const std::vector<uint32_t>& sparse_entry_steps() const { return m_entry_steps; }
+  const std::vector<uint32_t>& sparse_row_steps() const { return m_row_steps; }
+  // Counters one per sparse entry (how snapshots before row counters stored them) have the length
+  // sparse_entry_count() and become one per row, the row's largest.
+  size_t sparse_entry_count() const { return m_sparse_entries; }
   void set_state(int64_t steps, int64_t skipped, std::vector<float> m, std::vector<float> v,
-                 std::vector<uint32_t> entry_steps);
+                 std::vector<uint32_t> row_steps);
 
  private:
   struct Segment {
     size_t offset, size;
     bool decay, sparse;
-    size_t entry_step_offset;  // into m_entry_steps (sparse only)
+    size_t row_step_offset;  // into m_row_steps (sparse only)
+    int row;                 // entries per row (sparse only)
   };
   void ensure_bias_tables(int64_t t);
+  bool update(float* params, const float* grads, float* clear);
 
   size_t m_n;
   AdamConfig m_cfg;
   std::vector<Segment> m_segments;  // sorted, covering [0, n) without gaps
   std::vector<float> m_m, m_v;
-  std::vector<uint32_t> m_entry_steps;
+  std::vector<uint32_t> m_row_steps;
+  size_t m_sparse_entries = 0;
   // 1 / (1 - beta^t) for t = 0..: per-entry step counters look them up instead of calling pow.
   std::vector<float> m_bias1, m_bias2;
   float m_bias_beta1 = -1, m_bias_beta2 = -1;

@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <limits>
@@ -63,8 +64,8 @@ TEST(Adam, SparseGroupSkipsZeroGradientEntriesAndKeepsOwnStepCount) {
   EXPECT_EQ(p[1], 0.0f);  // never touched: unchanged
   EXPECT_EQ(adam.first_moment()[1], 0.0f);
   EXPECT_EQ(adam.second_moment()[1], 0.0f);
-  EXPECT_EQ(adam.sparse_entry_steps()[0], 5u);
-  EXPECT_EQ(adam.sparse_entry_steps()[1], 0u);
+  EXPECT_EQ(adam.sparse_row_steps()[0], 5u);
+  EXPECT_EQ(adam.sparse_row_steps()[1], 0u);
   // Dense entry 2 with zero gradient keeps decaying its moments and moving.
   std::vector<float> g_b = {0.0f, 1.0f, 0.0f};
   const float p0 = p[0], m0 = adam.first_moment()[0], v0 = adam.second_moment()[0];
@@ -77,7 +78,89 @@ TEST(Adam, SparseGroupSkipsZeroGradientEntriesAndKeepsOwnStepCount) {
   EXPECT_NEAR(adam.first_moment()[2], 0.9f * m2, 1e-7);
   // Entry 1's first update uses ITS step 1: exactly lr * sign(g).
   EXPECT_NEAR(p[1], -0.1f, 1e-6);
-  EXPECT_EQ(adam.sparse_entry_steps()[1], 1u);
+  EXPECT_EQ(adam.sparse_row_steps()[1], 1u);
+}
+
+// Rows of a sparse group share a step counter: it counts the steps that touched any entry of
+// the row, an entry with zero gradient is still left alone, and a row first touched late gets
+// its first update as at step 1.
+TEST(Adam, SparseRowsShareOneStepCounter) {
+  AdamConfig c;
+  c.lr = 0.1f;
+  c.eps = 1e-12f;
+  ParamGroup table{0, 6, false, true, "table", 3};  // two rows of three
+  Adam adam(6, {table}, c);
+  ASSERT_EQ(adam.sparse_row_steps().size(), 2u);
+  EXPECT_EQ(adam.sparse_entry_count(), 6u);
+  std::vector<float> p(6, 0.0f);
+  const std::vector<float> g_a = {1.0f, 0.0f, -2.0f, 0.0f, 0.0f, 0.0f};
+  for (int k = 0; k < 4; ++k) ASSERT_TRUE(adam.step(p.data(), g_a.data()));
+  EXPECT_EQ(adam.sparse_row_steps()[0], 4u);
+  EXPECT_EQ(adam.sparse_row_steps()[1], 0u);
+  EXPECT_EQ(p[1], 0.0f);  // zero gradient in a touched row: unchanged
+  EXPECT_EQ(adam.first_moment()[1], 0.0f);
+  for (int i = 3; i < 6; ++i) EXPECT_EQ(p[i], 0.0f);
+  // Row 1's first step, at global step 5: exactly lr * sign(g) for its touched entries.
+  const std::vector<float> g_b = {0.0f, 0.0f, 0.0f, 0.5f, 0.0f, -3.0f};
+  ASSERT_TRUE(adam.step(p.data(), g_b.data()));
+  EXPECT_NEAR(p[3], -0.1f, 1e-6);
+  EXPECT_EQ(p[4], 0.0f);
+  EXPECT_NEAR(p[5], 0.1f, 1e-6);
+  EXPECT_EQ(adam.sparse_row_steps()[0], 4u);
+  EXPECT_EQ(adam.sparse_row_steps()[1], 1u);
+  // A group that is not whole rows is refused, naming the group.
+  try {
+    Adam bad(5, {ParamGroup{0, 5, false, true, "odd", 2}}, c);
+    FAIL() << "5 entries in rows of 2 accepted";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("odd"), std::string::npos) << e.what();
+  }
+}
+
+// step_and_clear makes the same update as step and leaves the gradient all zero, also when it
+// refuses a non-finite gradient.
+TEST(Adam, StepAndClearUpdatesAsStepAndClearsTheGradient) {
+  const size_t n = 100000;
+  std::vector<ParamGroup> groups = {ParamGroup{0, n / 2, true, false, "w"}, ParamGroup{n / 2, n / 2, false, true, "t", 4}};
+  AdamConfig c;
+  c.weight_decay = 1e-3f;
+  Adam a(n, groups, c), b(n, groups, c);
+  std::vector<float> pa(n, 0.5f), pb(n, 0.5f), g(n);
+  std::mt19937 rng(9);
+  std::uniform_real_distribution<float> u(-1, 1);
+  for (int s = 0; s < 3; ++s) {
+    for (size_t i = 0; i < n; ++i) g[i] = (i / 4) % 3 == 0 ? 0.0f : u(rng);
+    std::vector<float> gb = g;
+    ASSERT_TRUE(a.step(pa.data(), g.data()));
+    ASSERT_TRUE(b.step_and_clear(pb.data(), gb.data()));
+    EXPECT_EQ(0, std::memcmp(pa.data(), pb.data(), n * sizeof(float)));
+    EXPECT_TRUE(std::all_of(gb.begin(), gb.end(), [](float x) { return x == 0.0f; }));
+    if (s == 0) {
+      // A row's first update moves each touched entry by exactly lr against its gradient's sign;
+      // untouched rows keep 0.5.
+      for (size_t i = n / 2; i < n; ++i)
+        ASSERT_NEAR(pa[i], g[i] == 0.0f ? 0.5f : 0.5f - 0.01f * (g[i] > 0 ? 1.0f : -1.0f), 1e-6f) << i;
+    }
+  }
+  EXPECT_EQ(a.sparse_row_steps(), b.sparse_row_steps());
+  std::vector<float> bad(n, 1.0f);
+  bad[n - 3] = std::numeric_limits<float>::quiet_NaN();
+  const std::vector<float> before = pb;
+  EXPECT_FALSE(b.step_and_clear(pb.data(), bad.data()));
+  EXPECT_EQ(pb, before);
+  EXPECT_TRUE(std::all_of(bad.begin(), bad.end(), [](float x) { return x == 0.0f; }));
+}
+
+// Snapshots written before row counters hold one counter an entry: each row takes its largest.
+TEST(Adam, EntryCountersFromOlderSnapshotsBecomeRowCounters) {
+  Adam adam(8, {ParamGroup{0, 2, true, false, "w"}, ParamGroup{2, 6, false, true, "t", 2}}, AdamConfig{});
+  std::vector<float> m(8, 0.0f), v(8, 0.0f);
+  adam.set_state(9, 0, m, v, {3, 0, 0, 0, 7, 9});
+  EXPECT_EQ(adam.sparse_row_steps(), (std::vector<uint32_t>{3, 0, 9}));
+  adam.set_state(9, 0, m, v, {1, 2, 3});
+  EXPECT_EQ(adam.sparse_row_steps(), (std::vector<uint32_t>{1, 2, 3}));
+  EXPECT_THROW(adam.set_state(9, 0, m, v, {1, 2}), Error);
+  EXPECT_THROW(adam.set_state(2, 0, m, v, {1, 2, 3}), Error);  // a row counted more steps than were taken
 }
 
 TEST(Adam, NonFiniteGradientSkipsTheWholeStep) {
@@ -106,7 +189,7 @@ TEST(Adam, BitIdenticalForAnyThreadCountOnLargeVectors) {
   int k = 0;
   for (int threads : {1, 2, 3}) {
     ThreadPool::set_global_threads(threads);
-    Adam adam(n, {ParamGroup{0, n / 2, true, false, "w"}, ParamGroup{n / 2, n / 2, false, true, "t"}},
+    Adam adam(n, {ParamGroup{0, n / 2, true, false, "w"}, ParamGroup{n / 2, n / 2, false, true, "t", 4}},
               AdamConfig{});
     std::vector<float> p(n, 0.5f), g(n);
     std::mt19937 rng(4);
