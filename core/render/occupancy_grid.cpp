@@ -27,36 +27,7 @@ void OccupancyGrid::fill(bool occupied) {
   rebuild_blocks();
 }
 
-void OccupancyGrid::rebuild_extent() {
-  int lo[3] = {m_res, m_res, m_res}, hi[3] = {0, 0, 0};
-  const int64_t per = cells_per_cascade();
-  for (int64_t w = 0; w < (per + 63) / 64; ++w) {
-    uint64_t bits = m_bits[size_t(w)];
-    if (w == (per - 1) / 64 && per % 64 != 0) bits &= (uint64_t(1) << (per % 64)) - 1;  // cascade 0 only
-    auto add = [&](int64_t i) {
-      const int c[3] = {int(i % m_res), int((i / m_res) % m_res), int(i / (int64_t(m_res) * m_res))};
-      for (int a = 0; a < 3; ++a) {
-        lo[a] = std::min(lo[a], c[a]);
-        hi[a] = std::max(hi[a], c[a] + 1);
-      }
-    };
-    if (bits == 0) continue;
-    if (m_res % 64 == 0) {
-      // The word is one stretch of a row along x: its first and last cell bound it.
-      add(w * 64 + __builtin_ctzll(bits));
-      add(w * 64 + 63 - __builtin_clzll(bits));
-      continue;
-    }
-    for (; bits != 0; bits &= bits - 1) add(w * 64 + __builtin_ctzll(bits));
-  }
-  for (int a = 0; a < 3; ++a) {
-    m_extent_lo[a] = lo[a];
-    m_extent_hi[a] = hi[a];
-  }
-}
-
 void OccupancyGrid::rebuild_blocks() {
-  rebuild_extent();
   if (!blocks_align()) return;
   const int r = m_res / kBlock;
   const size_t per = size_t(r) * r * r;
@@ -370,30 +341,14 @@ int OccupancyGrid::march_single(const float o[3], const float d[3], float t0, fl
   // end of each emitted sample and the walk re-enters from there, so a march resumed at that end
   // (the training march's next round: t0 = the end, jitter 0) repeats this one exactly.
   float anchor = t0 + jitter * dt;
-  // Only the part of the ray inside the occupied cells' box (widened by a cell, so rounding
-  // cannot cut a sample it holds) is walked: before it and past it every cell is empty. The
-  // walk starts at the last lattice midpoint before that part, t_end ends it; the samples are
-  // those the whole ray's walk gives (the lattice stays anchored at t0).
-  float t_begin = t0, t_end = t1;
-  for (int a = 0; a < 3; ++a) {
-    const float lo = float(m_extent_lo[a] - 1) * inv_res, hi = float(m_extent_hi[a] + 1) * inv_res;
-    if (step[a] == 0) {
-      if (!(o[a] >= lo && o[a] <= hi)) return 0;
-      continue;
-    }
-    const float ta = (lo - o[a]) * inv_d[a], tb = (hi - o[a]) * inv_d[a];
-    t_begin = std::max(t_begin, std::min(ta, tb));
-    t_end = std::min(t_end, std::max(ta, tb));
-  }
-  if (!(t_begin < t_end)) return 0;
-  int64_t k = std::max<int64_t>(0, int64_t(std::floor((t_begin - anchor) * inv_dt - 0.5f)));  // the next lattice sample after the anchor
+  int64_t k = 0;           // the next lattice sample after the anchor
   int64_t last_jump = -1;  // the sample the last block jump resumed at
   bool entering = false;   // k is the first sample of an occupied cell the walk reached
   int count = 0;
   while (count < max_samples) {
     // (Re-)enter the walk at sample k's midpoint.
     const float tk = anchor + float(k) * dt;
-    if (!(tk < t_end)) break;
+    if (!(tk < t1)) break;
     const float tm = tk + 0.5f * dt;
     int c[3];
     float t_next[3];  // where the walk crosses the next face along each axis
@@ -421,7 +376,7 @@ int OccupancyGrid::march_single(const float o[3], const float d[3], float t0, fl
         // Every block less than `dist` blocks away (chessboard) is empty: leave that cube of
         // blocks whole and resume at the first midpoint past its exit.
         const float tb = exit_cube(c, dist - 1);
-        if (!(tb < t_end)) return count;
+        if (!(tb < t1)) return count;
         // Each jump moves strictly forward, even when rounding re-enters the same block.
         last_jump = std::max(last_jump + 1, int64_t(std::ceil((tb - anchor) * inv_dt - 0.5f)));
         k = std::max(k, last_jump);
@@ -430,7 +385,7 @@ int OccupancyGrid::march_single(const float o[3], const float d[3], float t0, fl
       // The next cell along the ray; an occupied one is entered at the first sample whose
       // midpoint lies in it (at or after its entry t_exit), never one already passed.
       c[axis] += step[axis];
-      if (c[axis] < 0 || c[axis] >= m_res || !(t_exit < t_end)) return count;
+      if (c[axis] < 0 || c[axis] >= m_res || !(t_exit < t1)) return count;
       t_next[axis] = (float(step[axis] > 0 ? c[axis] + 1 : c[axis]) * inv_res - o[axis]) * inv_d[axis];
       if (occupied_cell(c[0], c[1], c[2])) {
         int64_t first = int64_t(std::ceil((t_exit - anchor) * inv_dt - 0.5f));

@@ -102,9 +102,7 @@ class OccupancyGrid {
   }
   void cell_of(float x, float y, float z, int c, int* cell) const;
   void rebuild_bits();
-  // The extent and the block distances follow the bits (fill, rebuild_bits).
   void rebuild_blocks();
-  void rebuild_extent();
   // Chessboard distance in blocks of kBlock^3 cells from the block holding cell (x, y, z) of
   // cascade c to the nearest block that has an occupied cell or lies under cascade c + 1 (0:
   // this block is one; at most 255): every block nearer than that is empty, so a ray may leave
@@ -124,9 +122,6 @@ class OccupancyGrid {
   std::vector<float> m_seen;    // accumulate()d candidates since the last update, or empty
   std::vector<uint64_t> m_bits;
   std::vector<uint8_t> m_block_dist;  // [cascades][(res / kBlock)^3]: block_distance()
-  // Cells [lo, hi) per axis of cascade 0 hold all its occupied cells (lo >= hi: none). A ray of
-  // march_single() walks only the part of it inside this box: outside it every cell is empty.
-  int m_extent_lo[3] = {0, 0, 0}, m_extent_hi[3] = {0, 0, 0};
   float m_threshold = kMaxThreshold;
   int m_updates = 0;
 };

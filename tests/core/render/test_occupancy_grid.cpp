@@ -240,9 +240,9 @@ TEST(OccupancyGrid, MarchEqualsAStepByStepWalkOfTheLattice) {
 }
 
 // Camera rays enter the box from outside and most of their path lies far from anything
-// occupied: the march walks only the stretch inside the occupied cells' box, and still emits
-// exactly the lattice walk's samples (the lattice anchored where the ray enters the box); rays
-// that pass beside that box get none, without a walk.
+// occupied: the march (its jumps over empty blocks) emits exactly the lattice walk's samples,
+// the lattice anchored where the ray enters the box, and a march resumed at a sample's end
+// repeats the rest.
 TEST(OccupancyGrid, CameraRaysFromOutsideTheBoxGiveTheLatticeWalksSamples) {
   OccupancyGrid g(64, 1);
   g.update(specks, 0.01f, 3);
