@@ -13,6 +13,7 @@
 #include <random>
 #include <vector>
 
+#include "core/camera/rays.h"
 #include "core/nerf/snapshot.h"
 #include "core/nerf/trainer.h"
 #include "core/render/occupancy_grid.h"
@@ -62,19 +63,15 @@ const Scene& scene() {
       for (int a = 0; a < 3; ++a) d[a] = 0.5f + 0.4f * (2.0f * u(rng) - 1.0f) - o[a];
       const float ld = std::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
       for (float& v : d) v /= ld * box_side;  // box units per world unit
-      float tn = 0, tf = 1e30f;
-      for (int a = 0; a < 3; ++a) {
-        const float ta = (0.0f - o[a]) / d[a], tb = (1.0f - o[a]) / d[a];
-        tn = std::max(tn, std::min(ta, tb));
-        tf = std::min(tf, std::max(ta, tb));
-      }
-      if (!(tf > tn)) continue;
+      const RayInterval box = intersect_aabb(Eigen::Vector3f(o[0], o[1], o[2]), Eigen::Vector3f(d[0], d[1], d[2]),
+                                             Eigen::AlignedBox3f(Eigen::Vector3f::Zero(), Eigen::Vector3f::Ones()));
+      if (box.empty()) continue;
       for (int a = 0; a < 3; ++a) {
         sc.o.push_back(o[a]);
         sc.d.push_back(d[a]);
       }
-      sc.t0.push_back(tn);
-      sc.t1.push_back(tf);
+      sc.t0.push_back(box.t_near);
+      sc.t1.push_back(box.t_far);
       sc.jitter.push_back(u(rng));
     }
     return sc;

@@ -395,7 +395,8 @@ void Trainer::train_chunk(const PackedSamples& s, const float* pos, const float*
 }
 
 void Trainer::clear_stale_gradient() {
-  // A step that threw before its update (a fault, a bad batch) left its partial sums behind.
+  // The optimiser's update leaves m_grads zero; a step without one (no samples, a non-finite
+  // loss) or one that threw before it left its partial sums behind.
   if (m_grads_dirty) std::fill(m_grads.begin(), m_grads.end(), 0.0f);
   m_grads_dirty = true;
 }
@@ -414,13 +415,12 @@ void Trainer::finish_step(StepStats* stats, bool has_samples, double loss, doubl
   m_adam->set_config(a);
   bool applied = false;
   const auto t_opt = std::chrono::steady_clock::now();
-  // The update clears the gradient for the next step's accumulation, as does the fill when no
-  // update is tried.
-  if (has_samples && std::isfinite(loss) && std::isfinite(sq_err))
+  // The update clears the gradient for the next step's accumulation (also when it refuses it);
+  // without one, the next step's clear_stale_gradient() does.
+  if (has_samples && std::isfinite(loss) && std::isfinite(sq_err)) {
     applied = m_adam->step_and_clear(m_model->params().data(), m_grads.data());
-  else
-    std::fill(m_grads.begin(), m_grads.end(), 0.0f);
-  m_grads_dirty = false;
+    m_grads_dirty = false;
+  }
   stats->seconds_optimizer = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_opt).count();
   if (!applied) {
     ++m_skipped;
@@ -501,7 +501,6 @@ StepStats Trainer::step() {
   // 4. In chunks of whole rays (about kChunkSamples samples each, which bounds the memory of the
   //    forward contexts and keeps them in cache): the chunks' sum is the whole batch's gradient.
   constexpr int64_t kChunkSamples = int64_t(1) << 16;
-  // m_grads is all zero here: the previous step's optimiser update cleared it (finish_step).
   clear_stale_gradient();
   double loss = 0, sq_err = 0;
   std::vector<int64_t> chunk_offsets;

@@ -174,7 +174,7 @@ class Trainer {
                    const float* encoding,
                    const int64_t* encoding_rows, const float* params, float* d_params, const float* target, const float* background,
                    int64_t n_batch, double* loss, double* sq_err, float* weights_out);
-  // Clears m_grads if the last step threw before its update, and marks it in use.
+  // Clears m_grads unless the last optimiser update did, and marks it in use.
   void clear_stale_gradient();
   // Adam step (skipped for a non-finite loss or gradient, or an empty batch) and the counters.
   void finish_step(StepStats* stats, bool has_samples, double loss, double sq_err, int64_t n_rays,
@@ -187,7 +187,7 @@ class Trainer {
   std::unique_ptr<NerfModel> m_model;
   std::unique_ptr<Adam> m_adam;
   std::vector<float> m_grads;  // zero between steps: the optimiser's update clears it
-  bool m_grads_dirty = false;  // a step began accumulating into m_grads and has not cleared it
+  bool m_grads_dirty = false;  // a step accumulated into m_grads and no optimiser update cleared it
   int64_t m_step = 0, m_skipped = 0;
   double m_seconds = 0;
   double m_samples_per_ray = 256.0;  // running estimate of trained samples per ray, sizing the next batch

@@ -7,6 +7,7 @@
 #include <random>
 #include <vector>
 
+#include "core/camera/rays.h"
 #include "core/util/error.h"
 
 namespace pleno {
@@ -264,13 +265,10 @@ TEST(OccupancyGrid, CameraRaysFromOutsideTheBoxGiveTheLatticeWalksSamples) {
     }
     const float len = std::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
     for (float& v : d) v /= len;
-    float t0 = 0, t1 = 1e9f;
-    for (int a = 0; a < 3; ++a) {
-      const float ta = (0.0f - o[a]) / d[a], tb = (1.0f - o[a]) / d[a];
-      t0 = std::max(t0, std::min(ta, tb));
-      t1 = std::min(t1, std::max(ta, tb));
-    }
-    if (!(t1 > t0)) continue;
+    const RayInterval box = intersect_aabb(Eigen::Vector3f(o[0], o[1], o[2]), Eigen::Vector3f(d[0], d[1], d[2]),
+                                           Eigen::AlignedBox3f(Eigen::Vector3f::Zero(), Eigen::Vector3f::Ones()));
+    if (box.empty()) continue;
+    const float t0 = box.t_near, t1 = box.t_far;
     const float jitter = u(rng);
     const int n = g.march(o, d, t0, t1, dt, jitter, 4096, t.data());
     const std::vector<float> ref = lattice_walk(g, o, d, t0, t1, dt, jitter);
