@@ -156,6 +156,8 @@ void RenderWorker::render_band(const RenderRequest& req, const Intrinsics& level
   RenderOptions opts;
   opts.background = req.background;
   opts.max_samples_per_ray = req.max_samples_per_ray;
+  // The live view marches at the training step, not the renders' finer one: frame time.
+  opts.march_steps = req.model->march_steps();
   const RenderedImage img = req.model->render(band, req.c2w, opts);
   const int w = level.width;
   if (pass > 0) {

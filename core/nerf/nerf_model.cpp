@@ -75,8 +75,13 @@ Eigen::Vector3f NerfModel::to_unit(const Eigen::Vector3f& p) const {
 
 int NerfModel::march(const Eigen::Vector3f& origin, const Eigen::Vector3f& dir, float near, float jitter,
                      int max_samples, float* t_out) const {
+  return march_at(origin, dir, near, jitter, m_step, max_samples, t_out);
+}
+
+int NerfModel::march_at(const Eigen::Vector3f& origin, const Eigen::Vector3f& dir, float near, float jitter,
+                        float step, int max_samples, float* t_out) const {
   if (m_space.contracted())
-    return march_contracted(m_grid, m_space, origin, dir, std::max(near, 0.0f), m_space.far_t(origin, dir), m_step,
+    return march_contracted(m_grid, m_space, origin, dir, std::max(near, 0.0f), m_space.far_t(origin, dir), step,
                             jitter, max_samples, t_out);
   const RayInterval hit = intersect_aabb(origin, dir, m_box, near);
   if (hit.empty()) return 0;
@@ -84,7 +89,7 @@ int NerfModel::march(const Eigen::Vector3f& origin, const Eigen::Vector3f& dir, 
   const Eigen::Vector3f o = to_unit(origin);
   const Eigen::Vector3f d = dir.cwiseProduct(m_inv_size);
   const float t0 = hit.t_near, t1 = hit.t_far;
-  return m_grid.march(o.data(), d.data(), t0, t1, m_step, jitter, max_samples, t_out, m_cone);
+  return m_grid.march(o.data(), d.data(), t0, t1, step, jitter, max_samples, t_out, m_cone);
 }
 
 void NerfModel::density_world(const float* pos_world, int64_t n, float* sigma) const {
@@ -154,7 +159,7 @@ void NerfModel::sample_inputs(const SampleBuffer& sb, const Eigen::Vector3f* ori
 }
 
 void NerfModel::march_round(const std::vector<int32_t>& alive, const Eigen::Vector3f* origins,
-                            const Eigen::Vector3f* dirs, const float* jitter, float near,
+                            const Eigen::Vector3f* dirs, const float* jitter, float near, float step,
                             const std::vector<float>& t_resume, int steps, const std::function<int(int32_t)>& room_of,
                             SampleBuffer* m, std::vector<Eigen::Vector3f>* ro, std::vector<Eigen::Vector3f>* rd,
                             std::vector<float>* seg) const {
@@ -174,8 +179,9 @@ void NerfModel::march_round(const std::vector<int32_t>& alive, const Eigen::Vect
       // The first round starts at the box with the ray's jitter; later rounds resume exactly
       // where the last sample ended, on the same step lattice.
       const float t = t_resume[size_t(r)];
-      m->offsets[size_t(i) + 1] = t < 0.0f ? march(origins[r], dirs[r], near, jitter ? jitter[r] : 0.5f, room_of(r), slot)
-                                            : march(origins[r], dirs[r], t, 0.0f, room_of(r), slot);
+      m->offsets[size_t(i) + 1] = t < 0.0f
+                                      ? march_at(origins[r], dirs[r], near, jitter ? jitter[r] : 0.5f, step, room_of(r), slot)
+                                      : march_at(origins[r], dirs[r], t, 0.0f, step, room_of(r), slot);
     }
   }, 64);
   for (int64_t i = 0; i < na; ++i) m->offsets[size_t(i) + 1] += m->offsets[size_t(i)];
@@ -229,7 +235,7 @@ SampleBuffer NerfModel::march_to_opacity(const Eigen::Vector3f* origins, const E
     Round round;
     round.enc_base = n_evaluated;
     SampleBuffer& m = round.m;
-    march_round(alive, origins, dirs, jitter, near, t_resume, steps, room_of, &m, &ro, &rd, &seg);
+    march_round(alive, origins, dirs, jitter, near, m_step, t_resume, steps, room_of, &m, &ro, &rd, &seg);
     const int64_t ns = m.n_samples();
     sample_inputs(m, ro.data(), rd.data(), &round.pos, &round.dirs);
     sigma.resize(size_t(ns));
@@ -324,6 +330,7 @@ RenderedImage NerfModel::render(const Intrinsics& intr, const Pose& c2w, const R
   const int64_t round_samples = std::max<int64_t>(4096, int64_t(opts.rays_per_batch) * 8);
   constexpr int kMinRoundSteps = 8;
   const int max_per_ray = std::max(1, opts.max_samples_per_ray);
+  const float step = step_for(opts.march_steps > 0 ? opts.march_steps : render_march_steps());
   std::vector<float> pos, dirs, sigma, rgb, seg;
   std::vector<Eigen::Vector3f> ro, rd;  // origins and directions of the live rays
   SampleBuffer m;                       // this round's samples of the live rays
@@ -349,7 +356,8 @@ RenderedImage NerfModel::render(const Intrinsics& intr, const Pose& c2w, const R
       const int steps = int(std::clamp<int64_t>(round_samples / na, min_steps, max_per_ray));
       // Samples a live ray may take this round.
       auto room_of = [&](int32_t r) { return std::min(steps, max_per_ray - evaluated[size_t(r)]); };
-      march_round(alive, origins.data(), ray_dirs.data(), nullptr, 0.0f, t_resume, steps, room_of, &m, &ro, &rd, &seg);
+      march_round(alive, origins.data(), ray_dirs.data(), nullptr, 0.0f, step, t_resume, steps, room_of, &m, &ro, &rd,
+                  &seg);
       const int64_t ns = m.n_samples();
       sample_inputs(m, ro.data(), rd.data(), &pos, &dirs);
       sigma.resize(size_t(ns));

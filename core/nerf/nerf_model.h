@@ -31,6 +31,9 @@ struct RenderOptions {
   float transmittance_stop = 1e-4f;  // early ray termination
   int max_samples_per_ray = 1024;
   int rays_per_batch = 1 << 14;      // rays marched and evaluated together
+  // Marching steps along the inner cube's diagonal for this render; 0: the model's
+  // render_march_steps() (grid models only; hierarchical ones sample as they trained).
+  int march_steps = 0;
 };
 
 struct RenderedImage {
@@ -84,7 +87,15 @@ class NerfModel {
   int march_steps() const { return m_march_steps; }
   // instant-ngp's step for this box (sqrt(3) / 1024 of the inner cube's side, whatever
   // march_steps is): a fixed density scale for thresholds such as the mesh export's iso-level.
-  float reference_step_size() const { return m_step * float(m_march_steps) / float(kInstantNgpMarchSteps); }
+  float reference_step_size() const { return step_for(kInstantNgpMarchSteps); }
+  // The step of `steps` marching steps along the inner cube's diagonal (0: the training step).
+  float step_for(int steps) const { return steps > 0 ? m_step * float(m_march_steps) / float(steps) : m_step; }
+  // Renders march at least at instant-ngp's step: training at a coarser step samples each ray
+  // at a random offset (the jitter), so the field is fit to the mean over offsets, which one
+  // fixed offset of the coarse lattice renders with the quadrature's error and a finer step
+  // with less (lego_half, 1,000 steps trained at 512: 30.18 dB at 1,024 against 30.04;
+  // bench/RESULTS.md). Models trained at a finer step render at their own.
+  int render_march_steps() const { return std::max(m_march_steps, kInstantNgpMarchSteps); }
   // Cone-stepping angle (step / distance) outside the inner cascade: 1/256 with cascades, else 0.
   float cone() const { return m_cone; }
   // World point -> field box [0, 1]^3 (through the contraction when space() has one).
@@ -137,13 +148,16 @@ class NerfModel {
 
  private:
   RenderedImage render_hierarchical(const Intrinsics& intr, const Pose& c2w, const RenderOptions& opts) const;
+  // march() at a given step (world units) on the lattice from near + jitter * step.
+  int march_at(const Eigen::Vector3f& origin, const Eigen::Vector3f& dir, float near, float jitter, float step,
+               int max_samples, float* t_out) const;
   // One round of render's and march_to_opacity's marching: up to room_of(r) more samples of each
   // live ray r (alive: indices into origins/dirs), packed over the live rays into *m; a ray with
   // t_resume[r] < 0 starts from `near` with jitter[r] (0.5 when jitter is null), the others
   // resume at t_resume[r] on the same step lattice. ro, rd: the live rays' origins and
   // directions; seg: scratch of steps slots per ray.
   void march_round(const std::vector<int32_t>& alive, const Eigen::Vector3f* origins, const Eigen::Vector3f* dirs,
-                   const float* jitter, float near, const std::vector<float>& t_resume, int steps,
+                   const float* jitter, float near, float step, const std::vector<float>& t_resume, int steps,
                    const std::function<int(int32_t)>& room_of, SampleBuffer* m, std::vector<Eigen::Vector3f>* ro,
                    std::vector<Eigen::Vector3f>* rd, std::vector<float>* seg) const;
 

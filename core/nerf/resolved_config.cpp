@@ -144,6 +144,7 @@ ResolvedConfig resolve_training_config(const Trainer& trainer) {
                       {"decay", tidy(o.occupancy_decay)}};
     j["step_size"] = tidy(model.step_size());
     j["march_steps"] = o.march_steps;
+    j["render_march_steps"] = model.render_march_steps();
     line(strprintf("occupancy grid: %d^3, %d cascade%s%s; step %.4g world units (%d steps along the %s diagonal%s)",
                    grid.resolution(), grid.cascades(), grid.cascades() == 1 ? "" : "s",
                    grid.cascades() > 1          ? ""
@@ -152,6 +153,11 @@ ResolvedConfig resolve_training_config(const Trainer& trainer) {
                    model.step_size(), o.march_steps,
                    model.space().contracted() ? "inner region's" : grid.cascades() == 1 ? "box's" : "inner cube's",
                    o.march_steps == NerfModel::kInstantNgpMarchSteps ? ", as instant-ngp" : ""));
+    line(strprintf("rendering (evaluation, export; the viewer's live view marches at the training step): %d steps along the diagonal%s",
+                   model.render_march_steps(),
+                   model.render_march_steps() > o.march_steps
+                       ? " (instant-ngp's step: a finer quadrature of the field trained at the coarser one)"
+                       : " (the training step)"));
     line(strprintf("occupancy refresh: every %d steps, every cell for the first %d steps, then %.3g of the cells at "
                    "random%s (decay %g)",
                    o.occupancy_every, o.occupancy_warmup, o.occupancy_fraction,

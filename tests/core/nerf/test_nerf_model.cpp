@@ -15,6 +15,7 @@
 #include "core/render/sampler.h"
 #include "core/nerf/snapshot.h"
 #include "core/nerf/trainer.h"
+#include "core/camera/camera_path_generators.h"
 
 namespace pleno {
 namespace {
@@ -120,6 +121,46 @@ TEST(NerfModel, OccupancyValuesDoNotDependOnTheMarchStep) {
   EXPECT_EQ(fine.grid().values(), coarse.grid().values());
   const float* v = coarse.grid().values().data();
   EXPECT_TRUE(std::any_of(v, v + coarse.grid().cell_count(), [](float x) { return x > 0; }));
+}
+
+// A model trained at 512 steps renders at instant-ngp's 1,024 by default, on the same lattice as
+// a 1,024-step model with the same parameters and grid (so the same image), and at its own step
+// when asked; a model trained at a finer step renders at that step.
+TEST(NerfModel, RendersMarchAtLeastAtInstantNgpsStep) {
+  nlohmann::json cfg = default_field_config("ngp");
+  cfg["grid"]["log2_hashmap_size"] = 12;
+  NerfModel coarse(cfg, kBox, 16, 1, SceneSpace{}, 512);
+  NerfModel fine(cfg, kBox, 16, 1, SceneSpace{}, NerfModel::kInstantNgpMarchSteps);
+  EXPECT_EQ(coarse.render_march_steps(), NerfModel::kInstantNgpMarchSteps);
+  EXPECT_EQ(fine.render_march_steps(), NerfModel::kInstantNgpMarchSteps);
+  EXPECT_EQ(NerfModel(cfg, kBox, 16, 1, SceneSpace{}, 2048).render_march_steps(), 2048);
+  EXPECT_FLOAT_EQ(coarse.step_for(1024), fine.step_size());
+  for (NerfModel* m : {&coarse, &fine}) {
+    m->init_params(3);
+    // Denser than the initial field, so that renders have something to show.
+    m->update_grid(7, 0.95f, 1.0f);
+  }
+  ASSERT_EQ(coarse.grid().values(), fine.grid().values());
+  Intrinsics intr;
+  intr.width = intr.height = 24;
+  intr.fx = intr.fy = 30;
+  intr.cx = intr.cy = 12;
+  const Pose c2w = look_at_pose({3.0, 2.0, 2.5}, Eigen::Vector3d::Zero(), Eigen::Vector3d::UnitZ());
+  const RenderedImage a = coarse.render(intr, c2w), b = fine.render(intr, c2w);
+  RenderOptions own;
+  own.march_steps = coarse.march_steps();
+  const RenderedImage c = coarse.render(intr, c2w, own);
+  double sa = 0, sb = 0, sc = 0;
+  for (size_t p = 0; p < a.samples.size(); ++p) {
+    ASSERT_EQ(a.samples[p], b.samples[p]) << "pixel " << p;
+    for (int ch = 0; ch < 3; ++ch) ASSERT_FLOAT_EQ(a.rgb.data[p * 3 + ch], b.rgb.data[p * 3 + ch]) << "pixel " << p;
+    sa += a.samples[p];
+    sb += b.samples[p];
+    sc += c.samples[p];
+  }
+  ASSERT_GT(sc, 0);
+  // Half the step: about twice the samples (ray ends round either way).
+  EXPECT_NEAR(sa / sc, 2.0, 0.2);
 }
 
 // Rays through the box from random origins outside it.

@@ -108,6 +108,7 @@ TEST(Trainer, RenderWithEarlyTerminationEqualsWholeRays) {
     RenderOptions ro;
     ro.rays_per_batch = 97;                // many batches, and rounds of a few rays
     ro.max_samples_per_ray = max_samples;  // 3: fewer than a round's minimum steps
+    ro.march_steps = model.march_steps();  // march_rays marches at the training step
     const RenderedImage img = model.render(v.intrinsics, v.c2w, ro);
 
     const int w = v.intrinsics.width, n = w * v.intrinsics.height;
