@@ -190,33 +190,36 @@ bool Adam::update(float* params, const float* grads, float* clear) {
           int64_t r = (lo - first + row - 1) / row;
           const int64_t r_end = (hi - first + row - 1) / row;
 #if defined(__AVX512F__)
-          if (row == 4) {
-            // Four rows (16 entries) a vector, the counters and bias factors per row, masked
+          if (16 % row == 0) {
+            // 16 / row rows (16 entries) a vector, the counters and bias factors per row, masked
             // loads and stores: an untouched entry is neither changed nor cleared. Every lane
             // computes the same operations, so a row's update does not depend on which block
             // (and so which thread chunk) it falls in. Measured: the scalar loop was bound by
-            // its sqrt and division (bench_optimizer).
+            // its sqrt and division (bench_optimizer; rows of 2, the 16 x 2 grids of fit-image
+            // and the paper, 22.7 -> 17.0 ms at 60% of 2^18 x 32 entries touched once they took it).
+            const int per = int(16 / row);
+            const uint32_t row_bits = (1u << row) - 1u;
             const __m512 vb1 = _mm512_set1_ps(b1), vb1c = _mm512_set1_ps(1.0f - b1), vb2 = _mm512_set1_ps(b2),
                          vb2c = _mm512_set1_ps(1.0f - b2), vlr = _mm512_set1_ps(lr), veps = _mm512_set1_ps(eps),
                          vdecay = _mm512_set1_ps(decay);
-            for (; r < r_end; r += 4) {
-              const int64_t i0 = first + r * 4;
-              const int rows_here = int(std::min<int64_t>(4, r_end - r));
-              const __mmask16 in_range = __mmask16((1u << (4 * rows_here)) - 1u);
+            for (; r < r_end; r += per) {
+              const int64_t i0 = first + r * row;
+              const int rows_here = int(std::min<int64_t>(per, r_end - r));
+              const __mmask16 in_range = __mmask16(rows_here == per ? 0xFFFFu : (1u << (row * rows_here)) - 1u);
               const __m512 g = _mm512_maskz_loadu_ps(in_range, grads + i0);
               const __mmask16 nz = _mm512_mask_cmp_ps_mask(in_range, g, _mm512_setzero_ps(), _CMP_NEQ_UQ);
               if (nz == 0) continue;
               alignas(64) float f1[16], f2[16];
-              for (int k = 0; k < 4; ++k) {
+              for (int k = 0; k < per; ++k) {
                 float c1k = 0.0f, c2k = 0.0f;
-                if ((nz >> (4 * k)) & 0xF) {
+                if ((uint32_t(nz) >> (row * k)) & row_bits) {
                   const uint32_t tr = ++steps[r + k];
                   c1k = bias1[tr];
                   c2k = bias2[tr];
                 }
-                for (int j = 0; j < 4; ++j) {
-                  f1[4 * k + j] = c1k;
-                  f2[4 * k + j] = c2k;
+                for (int64_t j = 0; j < row; ++j) {
+                  f1[row * k + j] = c1k;
+                  f2[row * k + j] = c2k;
                 }
               }
               const __m512 p0 = _mm512_maskz_loadu_ps(nz, pp + i0), m0 = _mm512_maskz_loadu_ps(nz, mm + i0),

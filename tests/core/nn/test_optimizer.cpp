@@ -151,6 +151,47 @@ TEST(Adam, StepAndClearUpdatesAsStepAndClearsTheGradient) {
   EXPECT_TRUE(std::all_of(bad.begin(), bad.end(), [](float x) { return x == 0.0f; }));
 }
 
+// Sparse rows of every width (the vector path takes 16 / row rows at a time, the scalar one
+// rows of 3) follow a plain per-row Adam: a row counts a step when any entry has a gradient, an
+// entry without one is left alone, and the last partial vector of rows is updated like the rest.
+TEST(Adam, SparseRowsOfAnyWidthFollowThePerRowReference) {
+  for (int row : {1, 2, 3, 4, 8}) {
+    SCOPED_TRACE(row);
+    const size_t rows = 1001, n = rows * size_t(row);
+    AdamConfig c;
+    Adam adam(n, {ParamGroup{0, n, false, true, "t", row}}, c);
+    std::vector<float> p(n, 0.5f), ref(n, 0.5f), m(n, 0.0f), v(n, 0.0f), g(n);
+    std::vector<uint32_t> steps(rows, 0);
+    std::mt19937 rng(11 + row);
+    std::uniform_real_distribution<float> u(-1, 1);
+    for (int s = 0; s < 4; ++s) {
+      for (size_t i = 0; i < n; ++i) {
+        const size_t r = i / size_t(row);
+        g[i] = (r * 7 + size_t(s)) % 5 == 0 || i % 7 == 3 ? 0.0f : u(rng);
+      }
+      for (size_t r = 0; r < rows; ++r) {
+        bool touched = false;
+        for (int k = 0; k < row; ++k) touched |= g[r * size_t(row) + size_t(k)] != 0.0f;
+        if (!touched) continue;
+        const uint32_t t = ++steps[r];
+        for (int k = 0; k < row; ++k) {
+          const size_t i = r * size_t(row) + size_t(k);
+          if (g[i] == 0.0f) continue;
+          m[i] = c.beta1 * m[i] + (1 - c.beta1) * g[i];
+          v[i] = c.beta2 * v[i] + (1 - c.beta2) * g[i] * g[i];
+          const double mh = m[i] / (1 - std::pow(double(c.beta1), t)), vh = v[i] / (1 - std::pow(double(c.beta2), t));
+          ref[i] -= float(c.lr * mh / (std::sqrt(vh) + c.eps));
+        }
+      }
+      std::vector<float> gc = g;
+      ASSERT_TRUE(adam.step_and_clear(p.data(), gc.data()));
+      ASSERT_TRUE(std::all_of(gc.begin(), gc.end(), [](float x) { return x == 0.0f; }));
+    }
+    EXPECT_EQ(adam.sparse_row_steps(), steps);
+    for (size_t i = 0; i < n; ++i) ASSERT_NEAR(p[i], ref[i], 2e-6f) << "entry " << i;
+  }
+}
+
 // Snapshots written before row counters hold one counter an entry: each row takes its largest.
 TEST(Adam, EntryCountersFromOlderSnapshotsBecomeRowCounters) {
   Adam adam(8, {ParamGroup{0, 2, true, false, "w"}, ParamGroup{2, 6, false, true, "t", 2}}, AdamConfig{});
@@ -184,12 +225,14 @@ TEST(Adam, NonFiniteGradientSkipsTheWholeStep) {
 }
 
 TEST(Adam, BitIdenticalForAnyThreadCountOnLargeVectors) {
+  for (int row : {2, 4}) {
+  SCOPED_TRACE(row);
   const size_t n = 200000;
   std::vector<float> result[3];
   int k = 0;
   for (int threads : {1, 2, 3}) {
     ThreadPool::set_global_threads(threads);
-    Adam adam(n, {ParamGroup{0, n / 2, true, false, "w"}, ParamGroup{n / 2, n / 2, false, true, "t", 4}},
+    Adam adam(n, {ParamGroup{0, n / 2, true, false, "w"}, ParamGroup{n / 2, n / 2, false, true, "t", row}},
               AdamConfig{});
     std::vector<float> p(n, 0.5f), g(n);
     std::mt19937 rng(4);
@@ -203,6 +246,7 @@ TEST(Adam, BitIdenticalForAnyThreadCountOnLargeVectors) {
   ThreadPool::set_global_threads(0);
   EXPECT_EQ(0, std::memcmp(result[0].data(), result[1].data(), n * sizeof(float)));
   EXPECT_EQ(0, std::memcmp(result[0].data(), result[2].data(), n * sizeof(float)));
+  }
 }
 
 TEST(LrSchedule, ConstantStepExponential) {
