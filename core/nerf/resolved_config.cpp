@@ -141,7 +141,8 @@ ResolvedConfig resolve_training_config(const Trainer& trainer) {
                       {"warmup_steps", o.occupancy_warmup},
                       {"random_fraction", tidy(o.occupancy_fraction)},
                       {"from_training_samples", o.occupancy_from_samples},
-                      {"decay", tidy(o.occupancy_decay)}};
+                      {"decay", tidy(o.occupancy_decay)},
+                      {"threshold", tidy(o.occupancy_threshold)}};
     j["step_size"] = tidy(model.step_size());
     j["march_steps"] = o.march_steps;
     j["render_march_steps"] = model.render_march_steps();
@@ -159,9 +160,12 @@ ResolvedConfig resolve_training_config(const Trainer& trainer) {
                        ? " (instant-ngp's step: a finer quadrature of the field trained at the coarser one)"
                        : " (the training step)"));
     line(strprintf("occupancy refresh: every %d steps, every cell for the first %d steps, then %.3g of the cells at "
-                   "random%s (decay %g)",
+                   "random%s (decay %g); a cell is sampled when a step of instant-ngp's length there is %.3g opaque "
+                   "or more (or above the mean)%s",
                    o.occupancy_every, o.occupancy_warmup, o.occupancy_fraction,
-                   o.occupancy_from_samples && o.compact ? " and the compaction pass's densities" : "", o.occupancy_decay));
+                   o.occupancy_from_samples && o.compact ? " and the compaction pass's densities" : "", o.occupancy_decay,
+                   o.occupancy_threshold,
+                   o.occupancy_threshold == OccupancyGrid::kMaxThreshold ? " (instant-ngp's 1%)" : ""));
     j["batch"] = {{"target_samples", o.target_samples}, {"counts", o.compact ? "trained" : "marched"},
                   {"max_rays", o.max_rays}, {"max_samples_per_ray", o.max_samples_per_ray},
                   {"transmittance_stop", tidy(o.transmittance_stop)}, {"compact", o.compact}};

@@ -33,6 +33,7 @@ nlohmann::json TrainerOptions::to_json() const {
           {"occupancy_warmup", occupancy_warmup},
           {"occupancy_fraction", occupancy_fraction},
           {"occupancy_decay", occupancy_decay},
+          {"occupancy_threshold", occupancy_threshold},
           {"occupancy_from_samples", occupancy_from_samples},
           {"compact", compact},
           {"lr", lr},
@@ -80,6 +81,11 @@ TrainerOptions TrainerOptions::from_json(const nlohmann::json& j) {
   o.occupancy_warmup = j.value("occupancy_warmup", o.occupancy_warmup);
   o.occupancy_fraction = j.value("occupancy_fraction", o.occupancy_fraction);
   o.occupancy_decay = j.value("occupancy_decay", o.occupancy_decay);
+  // Snapshots from before the option: instant-ngp's 1%, what they were trained with.
+  o.occupancy_threshold = j.value("occupancy_threshold", OccupancyGrid::kMaxThreshold);
+  if (!(o.occupancy_threshold > 0.0f && o.occupancy_threshold <= 1.0f))
+    throw Error(error_text("", "trainer.occupancy_threshold", "expected a number in (0, 1], got " +
+                                                                  std::to_string(o.occupancy_threshold)));
   o.occupancy_from_samples = j.value("occupancy_from_samples", o.occupancy_from_samples);
   o.compact = j.value("compact", o.compact);
   // Snapshots from before the per-model default stored the learning rate they trained with.
@@ -263,6 +269,7 @@ Trainer::Trainer(std::shared_ptr<const Dataset> dataset, const TrainerOptions& o
                            : std::clamp(1 + int(std::ceil(std::log2(std::max(1.0, m_dataset->aabb_scale)) - 1e-9)), 1, 8);
   m_model = std::make_unique<NerfModel>(field_config, m_dataset->aabb, m_options.occupancy_resolution,
                                         cascades, m_scene.space, m_options.march_steps);
+  m_model->grid().set_threshold_cap(m_options.occupancy_threshold);
   m_model->init_params(m_options.seed + 1);
   init();
 }
@@ -344,6 +351,7 @@ std::unique_ptr<NerfModel> model_from_snapshot(const Snapshot& snap) {
                            "holds " + std::to_string(snap.params.size()) + " parameters but its field config needs " +
                                std::to_string(model->params().size())));
   model->params() = snap.params;
+  model->grid().set_threshold_cap(trained_with.occupancy_threshold);
   if (snap.occupancy_resolution > 0) model->grid().set_state(snap.occupancy, snap.occupancy_updates);
   return model;
 }

@@ -63,6 +63,9 @@ struct TrainerOptions {
   int occupancy_warmup = 256;        // steps during which every update samples every cell (instant-ngp)
   float occupancy_fraction = 0.25f;  // share of the cells an update samples at random after the warm-up
   float occupancy_decay = 0.95f;
+  // The grid's threshold cap (OccupancyGrid::set_threshold_cap): a cell is sampled when a step of
+  // instant-ngp's length there is at least this opaque (or above the mean, if that is lower).
+  float occupancy_threshold = OccupancyGrid::kMaxThreshold;
   // The compaction pass's densities are update candidates too (each cell's maximum over the
   // samples in it). Off by default: measured, it keeps the grid fuller early in training
   // (a maximum over many samples of a noisy young field), so fewer rays fit a step.

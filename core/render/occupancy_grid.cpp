@@ -22,6 +22,12 @@ OccupancyGrid::OccupancyGrid(int resolution, int cascades) : m_res(resolution), 
   fill(true);
 }
 
+void OccupancyGrid::set_threshold_cap(float cap) {
+  if (!(cap > 0.0f && cap <= 1.0f))
+    throw Error(error_text("", "occupancy_threshold", "expected a number in (0, 1], got " + std::to_string(cap)));
+  m_cap = cap;
+}
+
 void OccupancyGrid::fill(bool occupied) {
   std::fill(m_bits.begin(), m_bits.end(), occupied ? ~uint64_t(0) : 0);
   rebuild_blocks();
@@ -204,7 +210,7 @@ void OccupancyGrid::rebuild_bits() {
       ++n_used;
     }
   const double mean = sum / double(std::max<int64_t>(1, n_used));
-  m_threshold = static_cast<float>(std::min<double>(kMaxThreshold, mean));
+  m_threshold = static_cast<float>(std::min<double>(m_cap, mean));
   std::fill(m_bits.begin(), m_bits.end(), 0);
   bool any = false;
   for (int64_t i = 0; i < cell_count(); ++i)

@@ -22,6 +22,7 @@ using DensityFn = std::function<void(const float* pos, int64_t n, float* sigma)>
 // used (nor updated).
 class OccupancyGrid {
  public:
+  // instant-ngp's threshold: a cell is worth sampling when one of its steps is ~1% opaque.
   static constexpr float kMaxThreshold = 0.01f;
 
   explicit OccupancyGrid(int resolution = 128, int cascades = 1);
@@ -41,7 +42,7 @@ class OccupancyGrid {
   // (instant-ngp refreshes every cell in its first 256 steps; fed by the samples, a small random
   // fraction is enough: rays visit the cells they need). Cells without a candidate only decay;
   // a cell never measured stays unknown and occupied. Then occupancy = unknown or value >
-  // threshold, threshold = min(kMaxThreshold, mean value over the measured used cells): the grid
+  // threshold, threshold = min(threshold_cap(), mean value over the measured used cells): the grid
   // can never empty while any cell has density (at least the cells above the mean stay
   // occupied). Deterministic for a seed and the same accumulated samples.
   void update(const DensityFn& density, float step, uint64_t seed, float decay = 0.95f, float fraction = 1.0f);
@@ -51,6 +52,10 @@ class OccupancyGrid {
   void accumulate(const float* pos, const float* sigma, int64_t n, float step);
   // Marks every cell occupied (before the first update: warm-up).
   void fill(bool occupied);
+  // The largest threshold (kMaxThreshold unless set; in (0, 1]); applies from the next update
+  // or set_state().
+  void set_threshold_cap(float cap);
+  float threshold_cap() const { return m_cap; }
 
   bool occupied_cell(int x, int y, int z, int cascade = 0) const {
     const int64_t i = index(x, y, z, cascade);
@@ -123,6 +128,7 @@ class OccupancyGrid {
   std::vector<uint64_t> m_bits;
   std::vector<uint8_t> m_block_dist;  // [cascades][(res / kBlock)^3]: block_distance()
   float m_threshold = kMaxThreshold;
+  float m_cap = kMaxThreshold;
   int m_updates = 0;
 };
 

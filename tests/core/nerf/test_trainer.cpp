@@ -170,7 +170,26 @@ TEST(Trainer, MarchStepsSetTheStepAndOldSnapshotsKeepTheirs) {
   EXPECT_FLOAT_EQ(model_from_snapshot(snap)->step_size(), float(std::sqrt(3.0) / 1024 * side));
   EXPECT_EQ(Trainer(small_scene(), snap).options().march_steps, NerfModel::kInstantNgpMarchSteps);
 
+  // The occupancy threshold: the trainer's grid takes it, a snapshot keeps it, and a snapshot
+  // from before the option keeps instant-ngp's 1%.
+  TrainerOptions ot = small_options();
+  ot.occupancy_threshold = 0.03f;
+  Trainer tt(small_scene(), ot);
+  EXPECT_FLOAT_EQ(tt.model().grid().threshold_cap(), 0.03f);
+  Snapshot st = tt.snapshot();
+  EXPECT_FLOAT_EQ(model_from_snapshot(st)->grid().threshold_cap(), 0.03f);
+  st.config["trainer"].erase("occupancy_threshold");
+  EXPECT_FLOAT_EQ(model_from_snapshot(st)->grid().threshold_cap(), OccupancyGrid::kMaxThreshold);
+
   nlohmann::json j = small_options().to_json();
+  j["occupancy_threshold"] = 0.0;
+  try {
+    TrainerOptions::from_json(j);
+    FAIL() << "occupancy_threshold 0 accepted";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("trainer.occupancy_threshold"), std::string::npos) << e.what();
+  }
+  j = small_options().to_json();
   j["march_steps"] = 3;
   try {
     TrainerOptions::from_json(j);

@@ -4,7 +4,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <random>
+#include <string>
 #include <vector>
 
 #include "core/camera/rays.h"
@@ -287,6 +289,41 @@ TEST(OccupancyGrid, CameraRaysFromOutsideTheBoxGiveTheLatticeWalksSamples) {
   EXPECT_GT(total, 1000) << "the rays aimed at the specks should find them";
   EXPECT_GT(empty_rays, 500) << "most rays aimed anywhere should miss the specks";
   EXPECT_LE(mismatched_rays, 3);
+}
+
+// The threshold cap: half the box at 2% opacity a step, half at 0.5%, a corner at 100% (so the
+// mean stays above both caps). At instant-ngp's 1% only the 2% half and the specks are sampled;
+// at 3%, the specks alone; set_state() applies the cap to loaded values too.
+TEST(OccupancyGrid, ThresholdCapSelectsTheCellsAboveIt) {
+  auto field = [](const float* p, int64_t n, float* s) {
+    for (int64_t i = 0; i < n; ++i) {
+      const bool speck = p[3 * i + 1] > 0.75f && p[3 * i + 2] > 0.75f;  // 1/16 of the box: mean ~0.07
+      s[i] = (speck ? 1.0f : p[3 * i] > 0.5f ? 0.02f : 0.005f) / 0.01f;  // sigma for a step of 0.01
+    }
+  };
+  OccupancyGrid g(16);
+  EXPECT_FLOAT_EQ(g.threshold_cap(), OccupancyGrid::kMaxThreshold);
+  g.update(field, 0.01f, 1);
+  EXPECT_TRUE(g.occupied(0.9f, 0.1f, 0.1f));
+  EXPECT_FALSE(g.occupied(0.1f, 0.1f, 0.1f));
+  EXPECT_TRUE(g.occupied(0.1f, 0.9f, 0.9f));
+  OccupancyGrid h(16);
+  h.set_threshold_cap(0.03f);
+  h.update(field, 0.01f, 1);
+  EXPECT_FALSE(h.occupied(0.9f, 0.1f, 0.1f));
+  EXPECT_TRUE(h.occupied(0.1f, 0.9f, 0.9f));
+  OccupancyGrid k(16);
+  k.set_threshold_cap(0.03f);
+  k.set_state(g.values(), g.updates());
+  EXPECT_EQ(k.occupied_fraction(), h.occupied_fraction());
+  for (float bad : {0.0f, -0.1f, 1.5f, std::numeric_limits<float>::quiet_NaN()}) {
+    try {
+      k.set_threshold_cap(bad);
+      FAIL() << bad << " accepted";
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find("occupancy_threshold"), std::string::npos) << e.what();
+    }
+  }
 }
 
 TEST(OccupancyGrid, StateSizeMustMatchCascades) {
