@@ -181,21 +181,16 @@ TEST(Trainer, MarchStepsSetTheStepAndOldSnapshotsKeepTheirs) {
   st.config["trainer"].erase("occupancy_threshold");
   EXPECT_FLOAT_EQ(model_from_snapshot(st)->grid().threshold_cap(), OccupancyGrid::kMaxThreshold);
 
-  nlohmann::json j = small_options().to_json();
-  j["occupancy_threshold"] = 0.0;
-  try {
-    TrainerOptions::from_json(j);
-    FAIL() << "occupancy_threshold 0 accepted";
-  } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("trainer.occupancy_threshold"), std::string::npos) << e.what();
-  }
-  j = small_options().to_json();
-  j["march_steps"] = 3;
-  try {
-    TrainerOptions::from_json(j);
-    FAIL() << "march_steps 3 accepted";
-  } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("trainer.march_steps"), std::string::npos) << e.what();
+  // A bad value is refused with an error naming the key.
+  for (const auto& [key, bad] : {std::pair<std::string, double>{"occupancy_threshold", 0.0}, {"march_steps", 3}}) {
+    nlohmann::json j = small_options().to_json();
+    j[key] = bad;
+    try {
+      TrainerOptions::from_json(j);
+      FAIL() << key << " " << bad << " accepted";
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find("trainer." + key), std::string::npos) << e.what();
+    }
   }
 }
 
