@@ -88,8 +88,8 @@ class NerfModel {
   // instant-ngp's step for this box (sqrt(3) / 1024 of the inner cube's side, whatever
   // march_steps is): a fixed density scale for thresholds such as the mesh export's iso-level.
   float reference_step_size() const { return step_for(kInstantNgpMarchSteps); }
-  // The step of `steps` marching steps along the inner cube's diagonal (0: the training step).
-  float step_for(int steps) const { return steps > 0 ? m_step * float(m_march_steps) / float(steps) : m_step; }
+  // The step of `steps` (> 0) marching steps along the inner cube's diagonal.
+  float step_for(int steps) const { return m_step * float(m_march_steps) / float(steps); }
   // Renders march at least at instant-ngp's step: training at a coarser step samples each ray
   // at a random offset (the jitter), so the field is fit to the mean over offsets, which one
   // fixed offset of the coarse lattice renders with the quadrature's error and a finer step

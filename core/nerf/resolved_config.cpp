@@ -154,7 +154,8 @@ ResolvedConfig resolve_training_config(const Trainer& trainer) {
                    model.step_size(), o.march_steps,
                    model.space().contracted() ? "inner region's" : grid.cascades() == 1 ? "box's" : "inner cube's",
                    o.march_steps == NerfModel::kInstantNgpMarchSteps ? ", as instant-ngp" : ""));
-    line(strprintf("rendering (evaluation, export; the viewer's live view marches at the training step): %d steps along the diagonal%s",
+    line(strprintf("rendering (evaluation, export; the viewer's live view marches at the training step): %d steps "
+                   "along the diagonal%s",
                    model.render_march_steps(),
                    model.render_march_steps() > o.march_steps
                        ? " (instant-ngp's step: a finer quadrature of the field trained at the coarser one)"
