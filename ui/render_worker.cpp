@@ -94,6 +94,12 @@ bool RenderWorker::pending(const std::string& key) const {
   return m_jobs.count(key) > 0 || m_running_job == key;
 }
 
+bool RenderWorker::settled(const NerfModel* model) const {
+  std::lock_guard<std::mutex> lock(m_mutex);
+  return m_settled && m_request.model.get() == model && m_settled_camera == m_request_camera &&
+         m_settled_model == m_request_model;
+}
+
 void RenderWorker::publish(bool force) {
   const double t = now_seconds();
   if (!force && t - m_last_publish < kPublishInterval) return;
@@ -363,6 +369,9 @@ void RenderWorker::run() {
                m_work.passes >= std::max(1, m_request.accumulate);
       };
       auto wake = [&] { return m_stop || !m_jobs.empty() || (m_request.model && (!idle() || !m_have_work)); };
+      m_settled = m_have_work && idle();
+      m_settled_camera = m_work_camera;
+      m_settled_model = m_work_model;
       if (!trimmed && !wake()) {
         // Going idle after a refinement: its full-resolution buffers go back to the OS.
         lock.unlock();

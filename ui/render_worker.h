@@ -125,6 +125,9 @@ class RenderWorker {
   void post(const std::string& key, std::function<void()> job);
   // Whether a job with this key is queued or running.
   bool pending(const std::string& key) const;
+  // Whether the last submitted request, for `model`, is rendered to the end: full resolution
+  // and every accumulation pass, so the picture no longer changes (scripts compare screenshots).
+  bool settled(const NerfModel* model) const;
 
  private:
   void run();
@@ -159,6 +162,9 @@ class RenderWorker {
   std::string m_running_job;
   RenderStats m_stats;
   std::atomic<bool> m_stop{false};
+  // The render thread found the request it last planned for done (run(), under m_mutex).
+  bool m_settled = false;
+  uint64_t m_settled_camera = 0, m_settled_model = 0;
 
   // Render-thread only.
   RenderFrame m_work;

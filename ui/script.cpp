@@ -165,6 +165,12 @@ const ScriptVerb<ScriptStep> kRunnerVerbs[] = {
          std::printf("pleno view: script: wait_refined: refined after %.2f s\n", st.elapsed);
        return wait_until(st, ok, timeout);
      }},
+    {"wait_settled", "[T]",
+     "until training is paused and the view is rendered to its last jittered pass, so it no longer changes "
+     "(fails after T seconds, default 60)",
+     [](ScriptStep& st, const ScriptAction& a, int) {
+       return wait_until(st, st.frames > 1 && st.host.script_view_settled(), a.num(0, 60));
+     }},
     {"wait_idle", "[T]", "until queued session commands (load, save) have run (default 60 s)",
      [](ScriptStep& st, const ScriptAction& a, int) {
        const double timeout = a.num(0, 60);

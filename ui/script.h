@@ -34,6 +34,8 @@ class ScriptHost {
   virtual ~ScriptHost() = default;
   virtual int64_t script_training_step() = 0;
   virtual bool script_render_refined() = 0;
+  // Training paused, no session command pending, and the view rendered to its last pass.
+  virtual bool script_view_settled() = 0;
   virtual bool script_session_idle() = 0;
   // Injected pointer and keys, applied to the next frame's input.
   virtual void script_mouse(float x, float y) = 0;

@@ -1189,7 +1189,12 @@ bool Viewer::view_refined() const {
   return m_frame && m_frame->full_res_once && m_frame->c2w == m_camera.pose();
 }
 
-bool Viewer::script_session_idle() { return m_state && !m_state->busy; }
+bool Viewer::script_view_settled() {
+  return m_model && m_state && !m_state->training && m_session.idle() && view_refined() &&
+         m_worker.settled(m_model.get());
+}
+
+bool Viewer::script_session_idle() { return m_state && !m_state->busy && m_session.idle(); }
 
 int run_viewer(const ViewerOptions& options) {
   Viewer viewer(options);

@@ -76,6 +76,7 @@ class Viewer : public ScriptHost, public PathEditorHost {
   // ScriptHost
   int64_t script_training_step() override { return m_state ? m_state->step : 0; }
   bool script_render_refined() override;
+  bool script_view_settled() override;
   bool script_session_idle() override;
   void script_mouse(float x, float y) override {
     m_inject.active = true;

@@ -46,6 +46,11 @@ void Session::wait_idle() {
   m_idle_cv.wait(lock, [&] { return m_queue.empty() && !m_running_command; });
 }
 
+bool Session::idle() const {
+  std::lock_guard<std::mutex> lock(m_queue_mutex);
+  return m_queue.empty() && !m_running_command;
+}
+
 void Session::publish_model() {
   if (!m_trainer) return;
   auto copy = std::make_shared<const NerfModel>(m_trainer->model());

@@ -69,6 +69,8 @@ class Session {
 
   // Blocks until every queued command has run (for scripts and tests).
   void wait_idle();
+  // Whether every queued command has run (not blocking).
+  bool idle() const;
 
  private:
   void run();
@@ -80,7 +82,7 @@ class Session {
   mutable std::mutex m_state_mutex;
   std::shared_ptr<const SessionState> m_state;
 
-  std::mutex m_queue_mutex;
+  mutable std::mutex m_queue_mutex;
   std::condition_variable m_queue_cv, m_idle_cv;
   std::deque<std::function<void()>> m_queue;
   bool m_running_command = false;

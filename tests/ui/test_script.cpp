@@ -65,11 +65,13 @@ class FakeHost : public ScriptHost {
  public:
   int64_t step = 0;
   bool refined = false;
+  bool settled = false;
   std::vector<std::string> log;
   int commands = 0;
 
   int64_t script_training_step() override { return step; }
   bool script_render_refined() override { return refined; }
+  bool script_view_settled() override { return settled; }
   bool script_session_idle() override { return true; }
   void script_mouse(float x, float y) override { log.push_back("mouse " + std::to_string(int(x)) + " " + std::to_string(int(y))); }
   void script_button(int b, bool down) override { log.push_back("button " + std::to_string(b) + (down ? " down" : " up")); }
@@ -135,6 +137,22 @@ TEST(ScriptRunner, WaitStepsCountsFromTheActionsStart) {
   r.tick(h, 0.2);
   EXPECT_EQ(h.commands, 1);  // the wait ended and `ok` ran in the same tick
   EXPECT_TRUE(r.failures().empty());
+}
+
+TEST(ScriptRunner, WaitSettledWaitsForTheSettledViewOrTimesOut) {
+  ScriptRunner r(parse_script("wait_settled 1\nok\nwait_settled 1\n", "s"), "s");
+  FakeHost h;
+  h.refined = true;  // refined is not enough
+  for (int i = 0; i < 5; ++i) r.tick(h, 0.1 * i);
+  EXPECT_EQ(h.commands, 0);
+  h.settled = true;
+  r.tick(h, 0.5);
+  EXPECT_EQ(h.commands, 1);  // `ok` ran in the tick the view settled
+  EXPECT_TRUE(r.failures().empty());
+  h.settled = false;
+  for (int i = 0; i < 30 && !r.finished(); ++i) r.tick(h, 0.6 + 0.1 * i);
+  ASSERT_EQ(r.failures().size(), 1u);
+  EXPECT_EQ(r.failures()[0], "s:3: wait_settled: timed out after 1 s");
 }
 
 TEST(ScriptRunner, WaitCountsFrames) {

@@ -677,12 +677,37 @@ TEST(ImportEndToEnd, BuiltinPhotosRecoverTheTrueCameras) {
   EXPECT_LT(c.max_rotation_deg, 3.0);
   EXPECT_LT(c.median_centre_rel, 0.02);
   EXPECT_LT(c.max_centre_rel, 0.06);
-  // The focal length COLMAP recovered is near the true one: with a pinhole truth and OPENCV
-  // distortion to estimate, focal and k1 trade off (runs at 256 px gave 295-355 px for 356).
+  // The lens COLMAP recovered casts the true rays. With a pinhole truth and OPENCV distortion
+  // (focal lengths, principal point, k1 k2 p1 p2) to estimate, COLMAP's estimate varies from
+  // run to run (its threads): 14 runs gave fx 414-482 px for 444 (CI once failed the 10% bound
+  // this test had) and the principal point off by up to 6 px, which a small rotation of the
+  // camera absorbs (the poses are checked above). So the check is on the lens's shape: a 9 x 9
+  // grid of pixels' ray directions against the true camera's, after the rotation that best
+  // aligns the two bundles (runs: median 0.06-0.55 deg, max 0.10-0.92; 1 px is 0.13 deg).
   const Dataset ds = load_dataset(o.out_dir);
-  std::printf("focal %.2f px (true %.2f), k1 %.4f\n", ds.train[0].intrinsics.fx, truth.train[0].intrinsics.fx,
-              ds.train[0].intrinsics.distortion.k1);
-  EXPECT_NEAR(ds.train[0].intrinsics.fx, truth.train[0].intrinsics.fx, 0.1 * truth.train[0].intrinsics.fx);
+  const Intrinsics& got = ds.train[0].intrinsics;
+  const Intrinsics& want = truth.train[0].intrinsics;
+  ASSERT_EQ(got.width, want.width);
+  ASSERT_EQ(got.height, want.height);
+  Eigen::Matrix3Xd a(3, 81), b(3, 81);
+  for (int j = 0; j < 9; ++j)
+    for (int i = 0; i < 9; ++i) {
+      const Eigen::Vector2d px(want.width * (0.5 + i) / 9.0, want.height * (0.5 + j) / 9.0);
+      a.col(j * 9 + i) = pixel_to_camera_direction(got, px).normalized();
+      b.col(j * 9 + i) = pixel_to_camera_direction(want, px).normalized();
+    }
+  const Eigen::Matrix3d rot = Eigen::umeyama(a, b, false).topLeftCorner<3, 3>();
+  std::vector<double> ray_deg;
+  for (int k = 0; k < 81; ++k)
+    ray_deg.push_back(std::acos(std::clamp((rot * a.col(k)).dot(b.col(k)), -1.0, 1.0)) * 180.0 / M_PI);
+  std::sort(ray_deg.begin(), ray_deg.end());
+  std::printf("focal %.2f / %.2f px (true %.2f), centre (%.1f, %.1f) px, k1 %.4f k2 %.4f: rays off by median %.3f / "
+              "max %.3f deg after a %.2f deg rotation\n",
+              got.fx, got.fy, want.fx, got.cx, got.cy, got.distortion.k1, got.distortion.k2, ray_deg[40],
+              ray_deg.back(), Eigen::AngleAxisd(rot).angle() * 180.0 / M_PI);
+  EXPECT_NEAR(got.fx, want.fx, 0.2 * want.fx);  // a lens of the right kind at all
+  EXPECT_LT(ray_deg[40], 1.0);
+  EXPECT_LT(ray_deg.back(), 2.5);
 }
 
 TEST(ImportEndToEnd, AMappingThatStallsPartwayIsMappedAgain) {
