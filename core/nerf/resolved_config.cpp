@@ -142,7 +142,9 @@ ResolvedConfig resolve_training_config(const Trainer& trainer) {
                       {"random_fraction", tidy(o.occupancy_fraction)},
                       {"from_training_samples", o.occupancy_from_samples},
                       {"decay", tidy(o.occupancy_decay)},
-                      {"threshold", tidy(o.occupancy_threshold)}};
+                      {"threshold", tidy(o.occupancy_threshold)},
+                      {"threshold_early", tidy(o.occupancy_threshold_early)},
+                      {"early_steps", o.occupancy_early_steps}};
     j["step_size"] = tidy(model.step_size());
     j["march_steps"] = o.march_steps;
     j["render_march_steps"] = model.render_march_steps();
@@ -167,6 +169,11 @@ ResolvedConfig resolve_training_config(const Trainer& trainer) {
                    o.occupancy_from_samples && o.compact ? " and the compaction pass's densities" : "", o.occupancy_decay,
                    o.occupancy_threshold,
                    o.occupancy_threshold == OccupancyGrid::kMaxThreshold ? " (instant-ngp's 1%)" : ""));
+    if (o.occupancy_early_steps > 0 && o.occupancy_threshold_early != o.occupancy_threshold)
+      line(strprintf("occupancy threshold: %.3g for the first %lld steps (a young field's noise kept out of the "
+                     "march, so more rays fit a step), then %.3g",
+                     o.occupancy_threshold_early, static_cast<long long>(o.occupancy_early_steps),
+                     o.occupancy_threshold));
     j["batch"] = {{"target_samples", o.target_samples}, {"counts", o.compact ? "trained" : "marched"},
                   {"max_rays", o.max_rays}, {"max_samples_per_ray", o.max_samples_per_ray},
                   {"transmittance_stop", tidy(o.transmittance_stop)}, {"compact", o.compact}};

@@ -34,6 +34,8 @@ nlohmann::json TrainerOptions::to_json() const {
           {"occupancy_fraction", occupancy_fraction},
           {"occupancy_decay", occupancy_decay},
           {"occupancy_threshold", occupancy_threshold},
+          {"occupancy_threshold_early", occupancy_threshold_early},
+          {"occupancy_early_steps", occupancy_early_steps},
           {"occupancy_from_samples", occupancy_from_samples},
           {"compact", compact},
           {"lr", lr},
@@ -83,9 +85,15 @@ TrainerOptions TrainerOptions::from_json(const nlohmann::json& j) {
   o.occupancy_decay = j.value("occupancy_decay", o.occupancy_decay);
   // Snapshots from before the option: instant-ngp's 1%, what they were trained with.
   o.occupancy_threshold = j.value("occupancy_threshold", OccupancyGrid::kMaxThreshold);
-  if (!(o.occupancy_threshold > 0.0f && o.occupancy_threshold <= 1.0f))
-    throw Error(error_text("", "trainer.occupancy_threshold", "expected a number in (0, 1], got " +
-                                                                  std::to_string(o.occupancy_threshold)));
+  o.occupancy_threshold_early = j.value("occupancy_threshold_early", OccupancyGrid::kMaxThreshold);
+  o.occupancy_early_steps = j.value("occupancy_early_steps", int64_t(0));
+  for (const auto& [key, v] : {std::pair<const char*, float>{"occupancy_threshold", o.occupancy_threshold},
+                               {"occupancy_threshold_early", o.occupancy_threshold_early}})
+    if (!(v > 0.0f && v <= 1.0f))
+      throw Error(error_text("", std::string("trainer.") + key, "expected a number in (0, 1], got " + std::to_string(v)));
+  if (o.occupancy_early_steps < 0)
+    throw Error(error_text("", "trainer.occupancy_early_steps",
+                           "expected a non-negative integer, got " + std::to_string(o.occupancy_early_steps)));
   o.occupancy_from_samples = j.value("occupancy_from_samples", o.occupancy_from_samples);
   o.compact = j.value("compact", o.compact);
   // Snapshots from before the per-model default stored the learning rate they trained with.
@@ -269,7 +277,7 @@ Trainer::Trainer(std::shared_ptr<const Dataset> dataset, const TrainerOptions& o
                            : std::clamp(1 + int(std::ceil(std::log2(std::max(1.0, m_dataset->aabb_scale)) - 1e-9)), 1, 8);
   m_model = std::make_unique<NerfModel>(field_config, m_dataset->aabb, m_options.occupancy_resolution,
                                         cascades, m_scene.space, m_options.march_steps);
-  m_model->grid().set_threshold_cap(m_options.occupancy_threshold);
+  m_model->grid().set_threshold_cap(m_options.occupancy_threshold_at(0));
   m_model->init_params(m_options.seed + 1);
   init();
 }
@@ -351,7 +359,7 @@ std::unique_ptr<NerfModel> model_from_snapshot(const Snapshot& snap) {
                            "holds " + std::to_string(snap.params.size()) + " parameters but its field config needs " +
                                std::to_string(model->params().size())));
   model->params() = snap.params;
-  model->grid().set_threshold_cap(trained_with.occupancy_threshold);
+  model->grid().set_threshold_cap(trained_with.occupancy_threshold_at(c.value("step", int64_t(0))));
   if (snap.occupancy_resolution > 0) model->grid().set_state(snap.occupancy, snap.occupancy_updates);
   return model;
 }
@@ -549,6 +557,7 @@ StepStats Trainer::step() {
   if (m_step % m_options.occupancy_every == 0) {
     const auto t_grid = std::chrono::steady_clock::now();
     const float fraction = m_step < m_options.occupancy_warmup ? 1.0f : m_options.occupancy_fraction;
+    model.grid().set_threshold_cap(m_options.occupancy_threshold_at(m_step));
     model.update_grid(mix_seeds(step_seed, 0xC0FFEE), m_options.occupancy_decay, fraction);
     stats.seconds_grid = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_grid).count();
     stats.seconds += stats.seconds_grid;

@@ -66,6 +66,15 @@ struct TrainerOptions {
   // The grid's threshold cap (OccupancyGrid::set_threshold_cap): a cell is sampled when a step of
   // instant-ngp's length there is at least this opaque (or above the mean, if that is lower).
   float occupancy_threshold = OccupancyGrid::kMaxThreshold;
+  // A higher cap for the first occupancy_early_steps steps (0: none). A young field's densities
+  // are noise over much of the box; a higher cap early keeps fewer of those cells (the threshold
+  // is then mostly the grid's mean), so more rays fit a step's sample budget while the field
+  // forms; later the final cap keeps thin structures. Measured (bench/RESULTS.md): lego_half
+  // +0.15 dB at 800 steps and +0.18 at 60 s, the same at 300 s; built-in +0.19 / +0.05 dB at
+  // 400 / 800 steps; the fox within its run-to-run spread. Snapshots from before the options
+  // trained without (from_json: 0 early steps).
+  float occupancy_threshold_early = 0.03f;
+  int64_t occupancy_early_steps = 1000;
   // The compaction pass's densities are update candidates too (each cell's maximum over the
   // samples in it). Off by default: measured, it keeps the grid fuller early in training
   // (a maximum over many samples of a noisy young field), so fewer rays fit a step.
@@ -107,6 +116,10 @@ struct TrainerOptions {
   float ema_decay = 0.0f;
   uint64_t seed = 0;
 
+  // The occupancy grid's threshold cap for a grid refreshed after `steps` steps.
+  float occupancy_threshold_at(int64_t steps) const {
+    return steps < occupancy_early_steps ? occupancy_threshold_early : occupancy_threshold;
+  }
   // Multiplier of lr for the step with 0-based index `step`, `progress` (0..1) of the budget done.
   double lr_factor(int64_t step, double progress) const;
 

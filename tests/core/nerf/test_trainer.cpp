@@ -173,16 +173,21 @@ TEST(Trainer, MarchStepsSetTheStepAndOldSnapshotsKeepTheirs) {
   // The occupancy threshold: the trainer's grid takes it, a snapshot keeps it, and a snapshot
   // from before the option keeps instant-ngp's 1%.
   TrainerOptions ot = small_options();
-  ot.occupancy_threshold = 0.03f;
+  ot.occupancy_threshold = 0.02f;
+  ot.occupancy_early_steps = 0;
   Trainer tt(small_scene(), ot);
-  EXPECT_FLOAT_EQ(tt.model().grid().threshold_cap(), 0.03f);
+  EXPECT_FLOAT_EQ(tt.model().grid().threshold_cap(), 0.02f);
   Snapshot st = tt.snapshot();
-  EXPECT_FLOAT_EQ(model_from_snapshot(st)->grid().threshold_cap(), 0.03f);
-  st.config["trainer"].erase("occupancy_threshold");
+  EXPECT_FLOAT_EQ(model_from_snapshot(st)->grid().threshold_cap(), 0.02f);
+  for (const char* key : {"occupancy_threshold", "occupancy_threshold_early", "occupancy_early_steps"})
+    st.config["trainer"].erase(key);
   EXPECT_FLOAT_EQ(model_from_snapshot(st)->grid().threshold_cap(), OccupancyGrid::kMaxThreshold);
 
   // A bad value is refused with an error naming the key.
-  for (const auto& [key, bad] : {std::pair<std::string, double>{"occupancy_threshold", 0.0}, {"march_steps", 3}}) {
+  for (const auto& [key, bad] : {std::pair<std::string, double>{"occupancy_threshold", 0.0},
+                                 {"occupancy_threshold_early", 1.5},
+                                 {"occupancy_early_steps", -1},
+                                 {"march_steps", 3}}) {
     nlohmann::json j = small_options().to_json();
     j[key] = bad;
     try {
@@ -192,6 +197,33 @@ TEST(Trainer, MarchStepsSetTheStepAndOldSnapshotsKeepTheirs) {
       EXPECT_NE(std::string(e.what()).find("trainer." + key), std::string::npos) << e.what();
     }
   }
+}
+
+// The early occupancy threshold is the grid's cap through the refreshes of the first
+// occupancy_early_steps steps, then the final one; a snapshot's grid gets the cap of its step.
+TEST(Trainer, EarlyOccupancyThresholdHoldsForItsStepsThenTheFinalOne) {
+  TrainerOptions o = small_options();
+  o.occupancy_every = 4;
+  o.occupancy_threshold = 0.02f;
+  o.occupancy_threshold_early = 0.05f;
+  o.occupancy_early_steps = 10;
+  EXPECT_FLOAT_EQ(o.occupancy_threshold_at(0), 0.05f);
+  EXPECT_FLOAT_EQ(o.occupancy_threshold_at(9), 0.05f);
+  EXPECT_FLOAT_EQ(o.occupancy_threshold_at(10), 0.02f);
+  Trainer t(small_scene(), o);
+  EXPECT_FLOAT_EQ(t.model().grid().threshold_cap(), 0.05f);
+  for (int i = 0; i < 8; ++i) t.step();  // refreshes after steps 4 and 8
+  EXPECT_FLOAT_EQ(t.model().grid().threshold_cap(), 0.05f);
+  EXPECT_FLOAT_EQ(model_from_snapshot(t.snapshot())->grid().threshold_cap(), 0.05f);
+  EXPECT_FLOAT_EQ(Trainer(small_scene(), t.snapshot()).model().grid().threshold_cap(), 0.05f);
+  for (int i = 0; i < 4; ++i) t.step();  // the refresh after step 12
+  EXPECT_FLOAT_EQ(t.model().grid().threshold_cap(), 0.02f);
+  EXPECT_FLOAT_EQ(model_from_snapshot(t.snapshot())->grid().threshold_cap(), 0.02f);
+  // Without early steps the early value is never used; snapshots from before the options have
+  // neither (instant-ngp's 1% from the start).
+  o.occupancy_early_steps = 0;
+  EXPECT_FLOAT_EQ(Trainer(small_scene(), o).model().grid().threshold_cap(), 0.02f);
+  EXPECT_EQ(TrainerOptions::from_json(nlohmann::json::object()).occupancy_early_steps, 0);
 }
 
 // Compaction: marching to opacity keeps exactly each ray's samples that compositing the whole
