@@ -95,6 +95,26 @@ void BM_March(benchmark::State& st) {
 }
 BENCHMARK(BM_March)->Arg(4)->Arg(1024)->Unit(benchmark::kMillisecond);
 
+// One occupancy refresh (OccupancyGrid::update) of a 128^3 grid with arg 0 cascades, sampling
+// arg 1 percent of the cells, against the three balls' density (nearly free): the refresh's own
+// work, the pick, the sample points, the merge and the rebuild of bits and blocks, without the
+// field's cost (the trainer's refresh adds a density query per sampled cell).
+void BM_GridUpdate(benchmark::State& st) {
+  OccupancyGrid grid(128, int(st.range(0)));
+  const float fraction = float(st.range(1)) / 100.0f;
+  const auto balls = [](const float* p, int64_t n, float* sigma) {
+    for (int64_t i = 0; i < n; ++i) {
+      const float dx = p[3 * i] - 0.5f, dy = p[3 * i + 1] - 0.5f, dz = p[3 * i + 2] - 0.5f;
+      sigma[i] = dx * dx + dy * dy + dz * dz < 0.015f ? 50.0f : 0.0f;
+    }
+  };
+  uint64_t seed = 1;
+  for (auto _ : st) grid.update(balls, 0.01f, seed++, 0.95f, fraction);
+  st.counters["cells/s"] =
+      benchmark::Counter(double(st.iterations()) * double(grid.cell_count()), benchmark::Counter::kIsRate);
+}
+BENCHMARK(BM_GridUpdate)->ArgsProduct({{1, 3}, {25, 100}})->Unit(benchmark::kMillisecond);
+
 }  // namespace
 
 BENCHMARK_MAIN();

@@ -5,9 +5,9 @@
 #include <cstring>
 #include <cmath>
 #include <limits>
-#include <random>
 
 #include "core/util/error.h"
+#include "core/util/random.h"
 #include "core/util/thread_pool.h"
 
 namespace pleno {
@@ -40,12 +40,17 @@ void OccupancyGrid::rebuild_blocks() {
   // Seeds: blocks with an occupied cell, and the blocks of a cascade hidden under the next one
   // (never jumped into from outside: the finer cascade's cells are looked up there).
   std::vector<uint8_t> seed(per * size_t(m_cascades), 0);
-  for (int c = 0; c < m_cascades; ++c)
-    for (int z = 0; z < m_res; ++z)
-      for (int y = 0; y < m_res; ++y)
-        for (int x = 0; x < m_res; ++x)
-          if (occupied_cell(x, y, z, c) || hidden(x, y, z, c))
-            seed[size_t(((int64_t(c) * r + z / kBlock) * r + y / kBlock) * r + x / kBlock)] = 1;
+  // A task a slab of blocks (cascade c, block row zb): it alone writes that slab's seeds.
+  ThreadPool::global().parallel_for(int64_t(m_cascades) * r, [&](int64_t b, int64_t e, int) {
+    for (int64_t slab = b; slab < e; ++slab) {
+      const int c = int(slab / r), zb = int(slab % r);
+      for (int z = zb * kBlock; z < (zb + 1) * kBlock; ++z)
+        for (int y = 0; y < m_res; ++y)
+          for (int x = 0; x < m_res; ++x)
+            if (occupied_cell(x, y, z, c) || hidden(x, y, z, c))
+              seed[size_t(((int64_t(c) * r + zb) * r + y / kBlock) * r + x / kBlock)] = 1;
+    }
+  }, 1);
   // Chessboard distance (in blocks) of each empty block to the nearest occupied one, by the
   // two-pass chamfer transform with unit weights over the 26 neighbours (exact for the L-inf
   // metric); 255 caps it, and a grid without occupied blocks keeps 255 everywhere.
@@ -96,6 +101,32 @@ bool OccupancyGrid::hidden(int x, int y, int z, int c) const {
   return inner(x) && inner(y) && inner(z);
 }
 
+template <class F>
+void OccupancyGrid::for_cells(int64_t lo, int64_t hi, F&& fn) const {
+  if (lo >= hi) return;
+  if (m_cascades == 1) {
+    for (int64_t i = lo; i < hi; ++i) fn(i, false);
+    return;
+  }
+  int c, x, y, z;
+  coords(lo, &c, &x, &y, &z);
+  // A row (c, z, y) crosses cascade c + 1 at x in [res / 4, 3 res / 4) or not at all.
+  bool row_crosses = hidden(m_res / 2, y, z, c);
+  for (int64_t i = lo; i < hi; ++i) {
+    fn(i, row_crosses && 4 * x >= m_res && 4 * (x + 1) <= 3 * m_res);
+    if (++x < m_res) continue;
+    x = 0;
+    if (++y == m_res) {
+      y = 0;
+      if (++z == m_res) {
+        z = 0;
+        ++c;
+      }
+    }
+    row_crosses = c < m_cascades && hidden(m_res / 2, y, z, c);
+  }
+}
+
 int OccupancyGrid::cascade_of(float x, float y, float z) const {
   const float m = 2.0f * std::max({std::fabs(x - 0.5f), std::fabs(y - 0.5f), std::fabs(z - 0.5f)});
   int k = 0;
@@ -119,16 +150,38 @@ void OccupancyGrid::cell_of(float x, float y, float z, int c, int* cell) const {
 
 void OccupancyGrid::update(const DensityFn& density, float step, uint64_t seed, float decay, float fraction) {
   const int64_t n = cell_count();
-  // Which cells get a fresh density sample this time: all used cells, or a deterministic
-  // random subset of them.
-  std::vector<int64_t> cells;
-  std::mt19937_64 pick(seed ^ 0x9E3779B97F4A7C15ull);
-  std::uniform_real_distribution<float> u01(0.0f, 1.0f);
-  cells.reserve(size_t(fraction >= 1.0f ? n : n * fraction * 1.1 + 64));
-  for (int64_t i = 0; i < n; ++i) {
-    if (hidden(i)) continue;
-    if (fraction >= 1.0f || u01(pick) < fraction) cells.push_back(i);
-  }
+  ThreadPool& pool = ThreadPool::global();
+  // Which cells get a fresh density sample this time: all used cells, or a random subset. Every
+  // random number is a hash of (seed, cell), so the picks and the points do not depend on how
+  // the work is split over the threads (the per-cell loops below are parallel: serial, they
+  // were most of a refresh's own cost; bench_march BM_GridUpdate).
+  const uint64_t pick_seed = mix_seeds(seed, 0x7069636bull), point_seed = mix_seeds(seed, 0x706f696eull);
+  constexpr int64_t kSpan = int64_t(1) << 14;  // cells a pick task scans
+  const int64_t n_spans = (n + kSpan - 1) / kSpan;
+  auto for_picks = [&](int64_t sp, auto&& take) {
+    for_cells(sp * kSpan, std::min(n, (sp + 1) * kSpan), [&](int64_t i, bool hid) {
+      if (!hid && (fraction >= 1.0f || unit_double(splitmix64(pick_seed + uint64_t(i) * kSplitMixGamma)) < fraction))
+        take(i);
+    });
+  };
+  // Two passes over the spans, counting and then writing each span's picks at its offset: no
+  // per-span lists to allocate and join.
+  std::vector<int64_t> first(static_cast<size_t>(n_spans) + 1, 0);
+  pool.parallel_for(n_spans, [&](int64_t b, int64_t e, int) {
+    for (int64_t sp = b; sp < e; ++sp) {
+      int64_t k = 0;
+      for_picks(sp, [&](int64_t) { ++k; });
+      first[size_t(sp) + 1] = k;
+    }
+  }, 1);
+  for (int64_t sp = 0; sp < n_spans; ++sp) first[size_t(sp) + 1] += first[size_t(sp)];
+  std::vector<int64_t> cells(static_cast<size_t>(first.back()));
+  pool.parallel_for(n_spans, [&](int64_t b, int64_t e, int) {
+    for (int64_t sp = b; sp < e; ++sp) {
+      int64_t k = first[size_t(sp)];
+      for_picks(sp, [&](int64_t i) { cells[size_t(k++)] = i; });
+    }
+  }, 1);
   // Candidates of this update: the training samples' densities seen since the last one (their
   // per-cell maximum, accumulate()) and the cells sampled now. kUnknown = no candidate.
   std::vector<float> fresh = m_seen.empty() ? std::vector<float>(size_t(n), kUnknown) : std::move(m_seen);
@@ -139,35 +192,44 @@ void OccupancyGrid::update(const DensityFn& density, float step, uint64_t seed, 
   std::vector<float> pos(static_cast<size_t>(chunk) * 3), sigma(static_cast<size_t>(chunk));
   for (int64_t begin = 0; begin < m; begin += chunk) {
     const int64_t count = std::min(chunk, m - begin);
-    std::mt19937 rng(static_cast<uint32_t>(seed * 2654435761u + uint64_t(begin / chunk)));
-    std::uniform_real_distribution<float> u(0.0f, 1.0f);
-    for (int64_t k = 0; k < count; ++k) {
-      int c, x, y, z;
-      coords(cells[size_t(begin + k)], &c, &x, &y, &z);
-      // Cell-local point in cascade c, mapped into the box: 0.5 + (q - 0.5) * 2^-c.
-      const float inv = 1.0f / (float(m_res) * float(1 << c)), half = 0.5f - 0.5f / float(1 << c);
-      pos[k * 3 + 0] = half + (x + u(rng)) * inv;
-      pos[k * 3 + 1] = half + (y + u(rng)) * inv;
-      pos[k * 3 + 2] = half + (z + u(rng)) * inv;
-    }
+    pool.parallel_for(count, [&](int64_t b, int64_t e, int) {
+      for (int64_t k = b; k < e; ++k) {
+        const int64_t cell = cells[size_t(begin + k)];
+        int c, x, y, z;
+        coords(cell, &c, &x, &y, &z);
+        // Cell-local point in cascade c, mapped into the box: 0.5 + (q - 0.5) * 2^-c.
+        const float inv = 1.0f / (float(m_res) * float(1 << c)), half = 0.5f - 0.5f / float(1 << c);
+        SplitMix64 rng{point_seed + uint64_t(cell) * kSplitMixGamma};
+        auto u = [&rng] { return float(rng.next() >> 40) * 0x1.0p-24f; };  // [0, 1)
+        const float ux = u(), uy = u(), uz = u();
+        pos[size_t(k) * 3 + 0] = half + (float(x) + ux) * inv;
+        pos[size_t(k) * 3 + 1] = half + (float(y) + uy) * inv;
+        pos[size_t(k) * 3 + 2] = half + (float(z) + uz) * inv;
+      }
+    }, 4096);
     density(pos.data(), count, sigma.data());
-    for (int64_t k = 0; k < count; ++k) {
-      float s = sigma[k];
-      if (!std::isfinite(s) || s < 0) s = s > 0 ? 1e30f : 0.0f;
-      float& f = fresh[size_t(cells[size_t(begin + k)])];
-      f = std::max(f, std::min(s * step, 1e6f));
-    }
+    // The cells are distinct: each task writes its own.
+    pool.parallel_for(count, [&](int64_t b, int64_t e, int) {
+      for (int64_t k = b; k < e; ++k) {
+        float s = sigma[size_t(k)];
+        if (!std::isfinite(s) || s < 0) s = s > 0 ? 1e30f : 0.0f;
+        float& f = fresh[size_t(cells[size_t(begin + k)])];
+        f = std::max(f, std::min(s * step, 1e6f));
+      }
+    }, 4096);
   }
   // value = max(value * decay, candidate); a cell never measured stays unknown (and occupied)
   // until its first candidate, which it takes as it is.
-  for (int64_t i = 0; i < n; ++i) {
-    float& v = m_values[size_t(i)];
-    const float c = fresh[size_t(i)];
-    if (v == kUnknown)
-      v = c;
-    else
-      v = std::max(v * decay, c);
-  }
+  pool.parallel_for(n, [&](int64_t b, int64_t e, int) {
+    for (int64_t i = b; i < e; ++i) {
+      float& v = m_values[size_t(i)];
+      const float c = fresh[size_t(i)];
+      if (v == kUnknown)
+        v = c;
+      else
+        v = std::max(v * decay, c);
+    }
+  }, 1 << 14);
   ++m_updates;
   rebuild_bits();
 }
@@ -202,25 +264,62 @@ void OccupancyGrid::accumulate(const float* pos, const float* sigma, int64_t n, 
 }
 
 void OccupancyGrid::rebuild_bits() {
+  // In spans of 64-cell words: each task sums its span (added up in span order, so the mean
+  // does not depend on the thread count) and then sets its own words.
+  const int64_t n = cell_count();
+  const int64_t n_words = int64_t(m_bits.size());
+  constexpr int64_t kWords = 512;  // words a task takes
+  const int64_t n_spans = (n_words + kWords - 1) / kWords;
+  ThreadPool& pool = ThreadPool::global();
+  std::vector<double> sums(static_cast<size_t>(n_spans), 0.0);
+  std::vector<int64_t> used(static_cast<size_t>(n_spans), 0);
+  auto cells_of = [&](int64_t sp, int64_t* lo, int64_t* hi) {
+    *lo = std::min(n, sp * kWords * 64);
+    *hi = std::min(n, (sp + 1) * kWords * 64);
+  };
+  pool.parallel_for(n_spans, [&](int64_t b, int64_t e, int) {
+    for (int64_t sp = b; sp < e; ++sp) {
+      int64_t lo, hi;
+      cells_of(sp, &lo, &hi);
+      double sum = 0;
+      int64_t k = 0;
+      for_cells(lo, hi, [&](int64_t i, bool hid) {
+        if (!hid && m_values[size_t(i)] != kUnknown) {
+          sum += m_values[size_t(i)];
+          ++k;
+        }
+      });
+      sums[size_t(sp)] = sum;
+      used[size_t(sp)] = k;
+    }
+  }, 1);
   double sum = 0;
   int64_t n_used = 0;
-  for (int64_t i = 0; i < cell_count(); ++i)
-    if ((m_cascades == 1 || !hidden(i)) && m_values[size_t(i)] != kUnknown) {
-      sum += m_values[size_t(i)];
-      ++n_used;
-    }
+  for (int64_t sp = 0; sp < n_spans; ++sp) {
+    sum += sums[size_t(sp)];
+    n_used += used[size_t(sp)];
+  }
   const double mean = sum / double(std::max<int64_t>(1, n_used));
   m_threshold = static_cast<float>(std::min<double>(m_cap, mean));
-  std::fill(m_bits.begin(), m_bits.end(), 0);
-  bool any = false;
-  for (int64_t i = 0; i < cell_count(); ++i)
-    if ((m_values[size_t(i)] > m_threshold || m_values[size_t(i)] == kUnknown) && (m_cascades == 1 || !hidden(i))) {
-      m_bits[size_t(i >> 6)] |= uint64_t(1) << (i & 63);
-      any = true;
+  std::vector<uint8_t> any_in(static_cast<size_t>(n_spans), 0);
+  pool.parallel_for(n_spans, [&](int64_t b, int64_t e, int) {
+    for (int64_t sp = b; sp < e; ++sp) {
+      int64_t lo, hi;
+      cells_of(sp, &lo, &hi);
+      std::fill(m_bits.begin() + sp * kWords, m_bits.begin() + std::min(n_words, (sp + 1) * kWords), 0);
+      bool any = false;
+      for_cells(lo, hi, [&](int64_t i, bool hid) {
+        if (!hid && (m_values[size_t(i)] > m_threshold || m_values[size_t(i)] == kUnknown)) {
+          m_bits[size_t(i >> 6)] |= uint64_t(1) << (i & 63);
+          any = true;
+        }
+      });
+      any_in[size_t(sp)] = any;
     }
+  }, 1);
   // A grid whose every value equals the mean (e.g. all zero) would be empty: keep it all
   // occupied instead, so training can never lock itself out of the scene.
-  if (!any) {
+  if (std::none_of(any_in.begin(), any_in.end(), [](uint8_t a) { return a != 0; })) {
     fill(true);
     return;
   }
@@ -325,7 +424,6 @@ int OccupancyGrid::march(const float o[3], const float d[3], float t0, float t1,
 int OccupancyGrid::march_single(const float o[3], const float d[3], float t0, float t1, float dt, float jitter,
                                 int max_samples, float* t_out) const {
   const float res = float(m_res), inv_res = 1.0f / res, inv_dt = 1.0f / dt;
-  const float base = t0 + jitter * dt;
   float inv_d[3];
   int step[3];
   for (int a = 0; a < 3; ++a) {

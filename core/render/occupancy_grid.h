@@ -106,6 +106,10 @@ class OccupancyGrid {
     return hidden(x, y, z, c);
   }
   void cell_of(float x, float y, float z, int c, int* cell) const;
+  // fn(i, hidden) for the cells i in [lo, hi) in order, hidden = whether cell i lies under the
+  // next cascade (its coordinates followed step by step, not divided out of i for every cell).
+  template <class F>
+  void for_cells(int64_t lo, int64_t hi, F&& fn) const;
   void rebuild_bits();
   void rebuild_blocks();
   // Chessboard distance in blocks of kBlock^3 cells from the block holding cell (x, y, z) of

@@ -11,9 +11,12 @@
 
 #include "core/camera/rays.h"
 #include "core/util/error.h"
+#include "core/util/thread_pool.h"
 
 namespace pleno {
 namespace {
+
+void small_ball(const float* p, int64_t n, float* sigma);
 
 // A ball of density 100 at the centre of the box, radius 0.2.
 void ball(const float* p, int64_t n, float* sigma) {
@@ -71,6 +74,32 @@ TEST(OccupancyGrid, UpdateIsDeterministic) {
   a.update(ball, 0.01f, 7, 0.95f, 0.5f);
   b.update(ball, 0.01f, 7, 0.95f, 0.5f);
   EXPECT_EQ(a.values(), b.values());
+}
+
+// The refresh runs its per-cell loops on the thread pool: the picked cells, their sample points,
+// the merged values and the occupancy are the same for any thread count, and a partial refresh
+// measures its fraction of the used cells (3 cascades: the hidden cells are never picked).
+TEST(OccupancyGrid, RefreshIsTheSameForAnyThreadCountAndPicksItsFraction) {
+  std::vector<float> values;
+  double occupied = -1;
+  for (int threads : {1, 2, 3}) {
+    ThreadPool::set_global_threads(threads);
+    OccupancyGrid g(64, 3);
+    g.update(small_ball, 0.01f, 11, 0.95f, 0.5f);
+    int64_t measured = 0, used = 0;
+    for (int64_t i = 0; i < g.cell_count(); ++i) measured += g.values()[size_t(i)] != OccupancyGrid::kUnknown;
+    used = g.cell_count() - 2 * (32 * 32 * 32);  // the inner half of cascades 0 and 1 is hidden
+    EXPECT_NEAR(double(measured) / double(used), 0.5, 0.01) << threads;
+    g.update(small_ball, 0.01f, 12, 0.95f, 0.25f);
+    if (values.empty()) {
+      values = g.values();
+      occupied = g.occupied_fraction();
+      continue;
+    }
+    EXPECT_EQ(g.values(), values) << threads;
+    EXPECT_EQ(g.occupied_fraction(), occupied) << threads;
+  }
+  ThreadPool::set_global_threads(0);
 }
 
 
