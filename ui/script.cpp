@@ -171,7 +171,7 @@ const ScriptVerb<ScriptStep> kRunnerVerbs[] = {
      [](ScriptStep& st, const ScriptAction& a, int) {
        return wait_until(st, st.frames > 1 && st.host.script_view_settled(), a.num(0, 60));
      }},
-    {"wait_idle", "[T]", "until queued session commands (load, save) have run (default 60 s)",
+    {"wait_idle", "[T]", "until every queued session command (load, save, train on/off) has run (default 60 s)",
      [](ScriptStep& st, const ScriptAction& a, int) {
        const double timeout = a.num(0, 60);
        return wait_until(st, st.frames > 1 && st.host.script_session_idle(), timeout);

@@ -90,7 +90,8 @@ TrainerOptions TrainerOptions::from_json(const nlohmann::json& j) {
   for (const auto& [key, v] : {std::pair<const char*, float>{"occupancy_threshold", o.occupancy_threshold},
                                {"occupancy_threshold_early", o.occupancy_threshold_early}})
     if (!(v > 0.0f && v <= 1.0f))
-      throw Error(error_text("", std::string("trainer.") + key, "expected a number in (0, 1], got " + std::to_string(v)));
+      throw Error(
+          error_text("", std::string("trainer.") + key, "expected a number in (0, 1], got " + std::to_string(v)));
   if (o.occupancy_early_steps < 0)
     throw Error(error_text("", "trainer.occupancy_early_steps",
                            "expected a non-negative integer, got " + std::to_string(o.occupancy_early_steps)));
