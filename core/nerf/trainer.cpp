@@ -89,7 +89,7 @@ TrainerOptions TrainerOptions::from_json(const nlohmann::json& j) {
   o.occupancy_early_steps = j.value("occupancy_early_steps", int64_t(0));
   for (const auto& [key, v] : {std::pair<const char*, float>{"occupancy_threshold", o.occupancy_threshold},
                                {"occupancy_threshold_early", o.occupancy_threshold_early}})
-    if (!(v > 0.0f && v <= 1.0f))
+    if (!OccupancyGrid::valid_threshold_cap(v))
       throw Error(
           error_text("", std::string("trainer.") + key, "expected a number in (0, 1], got " + std::to_string(v)));
   if (o.occupancy_early_steps < 0)
@@ -216,7 +216,7 @@ TrainingRays sample_training_rays(const Dataset& data, const TrainerOptions& opt
           // splitmix64 rather than a per-ray std::mt19937_64: seeding a Mersenne twister fills
           // 312 words, which cost 4% of a training run for the dozen numbers a ray draws.
           SplitMix64 rng{mix_seeds(step_seed, uint64_t(r))};
-          auto u = [&rng] { return float(rng.next() >> 40) * 0x1.0p-24f; };  // [0, 1)
+          auto u = [&rng] { return rng.uniform_float(); };
           int vi = int(rng.next() % data.train.size());
           const View* view = &data.train[size_t(vi)];
           int x = int(rng.next() % uint64_t(view->width())), y = int(rng.next() % uint64_t(view->height()));

@@ -23,7 +23,7 @@ OccupancyGrid::OccupancyGrid(int resolution, int cascades) : m_res(resolution), 
 }
 
 void OccupancyGrid::set_threshold_cap(float cap) {
-  if (!(cap > 0.0f && cap <= 1.0f))
+  if (!valid_threshold_cap(cap))
     throw Error(error_text("", "occupancy_threshold", "expected a number in (0, 1], got " + std::to_string(cap)));
   m_cap = cap;
 }
@@ -160,7 +160,7 @@ void OccupancyGrid::update(const DensityFn& density, float step, uint64_t seed, 
   const int64_t n_spans = (n + kSpan - 1) / kSpan;
   auto for_picks = [&](int64_t sp, auto&& take) {
     for_cells(sp * kSpan, std::min(n, (sp + 1) * kSpan), [&](int64_t i, bool hid) {
-      if (!hid && (fraction >= 1.0f || unit_double(splitmix64(pick_seed + uint64_t(i) * kSplitMixGamma)) < fraction))
+      if (!hid && (fraction >= 1.0f || SplitMix64{pick_seed + uint64_t(i) * kSplitMixGamma}.uniform() < fraction))
         take(i);
     });
   };
@@ -200,8 +200,7 @@ void OccupancyGrid::update(const DensityFn& density, float step, uint64_t seed, 
         // Cell-local point in cascade c, mapped into the box: 0.5 + (q - 0.5) * 2^-c.
         const float inv = 1.0f / (float(m_res) * float(1 << c)), half = 0.5f - 0.5f / float(1 << c);
         SplitMix64 rng{point_seed + uint64_t(cell) * kSplitMixGamma};
-        auto u = [&rng] { return float(rng.next() >> 40) * 0x1.0p-24f; };  // [0, 1)
-        const float ux = u(), uy = u(), uz = u();
+        const float ux = rng.uniform_float(), uy = rng.uniform_float(), uz = rng.uniform_float();
         pos[size_t(k) * 3 + 0] = half + (float(x) + ux) * inv;
         pos[size_t(k) * 3 + 1] = half + (float(y) + uy) * inv;
         pos[size_t(k) * 3 + 2] = half + (float(z) + uz) * inv;

@@ -55,6 +55,7 @@ class OccupancyGrid {
   // The largest threshold (kMaxThreshold unless set; in (0, 1]); applies from the next update
   // or set_state().
   void set_threshold_cap(float cap);
+  static bool valid_threshold_cap(float cap) { return cap > 0.0f && cap <= 1.0f; }
   float threshold_cap() const { return m_cap; }
 
   bool occupied_cell(int x, int y, int z, int cascade = 0) const {
@@ -100,11 +101,6 @@ class OccupancyGrid {
   // march() for one cascade and a fixed step.
   int march_single(const float o[3], const float d[3], float t0, float t1, float dt, float jitter, int max_samples,
                    float* t_out) const;
-  bool hidden(int64_t i) const {
-    int c, x, y, z;
-    coords(i, &c, &x, &y, &z);
-    return hidden(x, y, z, c);
-  }
   void cell_of(float x, float y, float z, int c, int* cell) const;
   // fn(i, hidden) for the cells i in [lo, hi) in order, hidden = whether cell i lies under the
   // next cascade (its coordinates followed step by step, not divided out of i for every cell).

@@ -30,6 +30,7 @@ struct SplitMix64 {
     return out;
   }
   constexpr double uniform() { return unit_double(next()); }  // [0, 1)
+  constexpr float uniform_float() { return float(next() >> 40) * 0x1.0p-24f; }  // [0, 1), 24 bits
 };
 
 // A seed for stream b of seed a (e.g. (seed, step) or (step seed, ray)): independent of thread
