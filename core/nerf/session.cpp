@@ -102,12 +102,17 @@ void Session::load_snapshot(const std::string& path, const std::string& dataset_
     auto trainer = std::make_unique<Trainer>(data, snap);
     m_dataset = data;
     m_trainer = std::move(trainer);
+    // The clock goes on from the snapshot's training time (the panel showed "step N 0.0 s",
+    // or the previous session's seconds, and the next evaluation came at the wrong time).
+    m_train_seconds = m_trainer->train_seconds();
+    m_last_eval = m_train_seconds;
     m_history.clear();
     publish([&](SessionState& s) {
       s.dataset_source = data->source;
       s.dataset = data;
       s.options = m_trainer->options();
       s.step = m_trainer->steps();
+      s.train_seconds = m_train_seconds;
       s.history.clear();
       s.error.clear();
       s.message = "loaded snapshot " + path;

@@ -314,6 +314,39 @@ TEST(SessionFaults, ASaveOnAFullDiskIsReportedAndThePreviousSnapshotSurvives) {
   EXPECT_EQ(s.state()->step, 3);
 }
 
+// A loaded snapshot brings its step and training time; the clock goes on from there (the
+// panel showed "step N 0.0 s", or the previous session's time, for a loaded snapshot).
+TEST(Session, ALoadedSnapshotKeepsItsStepAndTrainingTime) {
+  set_log_level(LogLevel::kQuiet);
+  TempDir dir(test_name());
+  const std::string path = (dir.path / "trained.pleno").string();
+  Snapshot snap;
+  {
+    Trainer t(std::make_shared<const Dataset>(load_dataset(kSmallScene, DatasetOptions{})), small_options());
+    for (int i = 0; i < 3; ++i) t.step();
+    snap = t.snapshot();
+  }
+  snap.config["train_seconds"] = 123.5;  // far from anything this session's steps take
+  save_snapshot(path, snap);
+  Session s;
+  s.load_dataset(kSmallScene, small_options());
+  for (int i = 0; i < 5; ++i) s.step_once();
+  s.wait_idle();
+  ASSERT_EQ(s.state()->step, 5);
+  s.load_snapshot(path, "");
+  s.wait_idle();
+  auto st = s.state();
+  ASSERT_TRUE(st->error.empty()) << st->error;
+  EXPECT_EQ(st->step, 3);
+  EXPECT_DOUBLE_EQ(st->train_seconds, 123.5);
+  s.step_once();
+  s.wait_idle();
+  st = s.state();
+  EXPECT_EQ(st->step, 4);
+  EXPECT_GT(st->train_seconds, 123.5);
+  EXPECT_LT(st->train_seconds, 123.5 + 60.0);
+}
+
 // A bad dataset or snapshot leaves the session's dataset and model exactly as they were.
 TEST(SessionFaults, FailedLoadsLeaveThePreviousDatasetAndModel) {
   set_log_level(LogLevel::kQuiet);
