@@ -450,7 +450,9 @@ ImportResult run_import(const ImportOptions& o) {
       static const std::regex reg(R"(Registering image #(\d+) \((\d+)\))");
       const double total = double(all_images.size());
       // One mapper run into `dir` (emptied first), with `extra` options; progress runs from
-      // `from` to `to` of the stage.
+      // `from` to `to` of the stage. `reached`: the furthest it got, where a second run starts
+      // (the bar never steps back).
+      double reached = 0;
       auto map_into = [&](const fs::path& dir, const std::vector<std::string>& extra, double from, double to) {
         fs::remove_all(dir, ec);
         fs::create_directories(dir);
@@ -479,8 +481,8 @@ ImportResult run_import(const ImportOptions& o) {
                      if (std::regex_search(l, m, reg)) {
                        const double k = std::stod(m[2]);
                        // The last 10% is the final global bundle adjustment after the last registration.
-                       sr.report(from + (to - from) * std::min(0.9, 0.9 * k / total),
-                                 strprintf("%d/%d images registered", int(k), int(total)));
+                       reached = std::max(reached, from + (to - from) * std::min(0.9, 0.9 * k / total));
+                       sr.report(reached, strprintf("%d/%d images registered", int(k), int(total)));
                      }
                    });
         fs::remove_all(snapshot_dir, ec);  // only the viewer's preview needed them
@@ -493,15 +495,15 @@ ImportResult run_import(const ImportOptions& o) {
         // import test under load: 17 of its 36 photos). One more run with relaxed registration
         // thresholds; the larger model is kept.
         const size_t first = n_reg;
-        sr.report(0.5, strprintf("%zu/%zu images registered; mapping again with relaxed thresholds", first,
-                                 all_images.size()));
+        sr.report(reached, strprintf("%zu/%zu images registered; mapping again with relaxed thresholds", first,
+                                     all_images.size()));
         log_warn(strprintf("import: COLMAP registered %zu of %zu images; mapping again with relaxed thresholds", first,
                            all_images.size()));
         const fs::path retry_dir = out / "colmap" / "mapper_retry";
         map_into(retry_dir,
                  {"--Mapper.abs_pose_min_num_inliers", "15", "--Mapper.abs_pose_min_inlier_ratio", "0.15",
                   "--Mapper.max_reg_trials", "6", "--Mapper.init_min_tri_angle", "8"},
-                 0.5, 1.0);
+                 reached, 1.0);
         size_t n_retry = 0;
         largest_model(retry_dir, &n_retry);
         if (n_retry > first) {

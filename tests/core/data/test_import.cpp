@@ -712,7 +712,7 @@ TEST(ImportEndToEnd, BuiltinPhotosRecoverTheTrueCameras) {
 
 TEST(ImportEndToEnd, AMappingThatStallsPartwayIsMappedAgain) {
   // COLMAP's mapper now and then stops partway around a capture that registers whole in other
-  // runs. A wrapper around the real COLMAP makes the first mapper run see only 12 of the 36
+  // runs. A wrapper around the real COLMAP makes the first mapper run see only 30 of the 36
   // photos (--image_list_path); the import must map again and keep the complete model.
   std::string why;
   const std::string colmap = colmap_or_reason(&why);
@@ -726,7 +726,7 @@ TEST(ImportEndToEnd, AMappingThatStallsPartwayIsMappedAgain) {
     w << "#!/bin/sh\n"
          "if [ \"$1\" = mapper ] && [ ! -e '" << (tmp.path / "mapped_once").string() << "' ]; then\n"
          "  touch '" << (tmp.path / "mapped_once").string() << "'\n"
-         "  ls '" << (tmp.path / "cap" / "images").string() << "' | sort | head -n 12 > '" << (tmp.path / "list.txt").string() << "'\n"
+         "  ls '" << (tmp.path / "cap" / "images").string() << "' | sort | head -n 30 > '" << (tmp.path / "list.txt").string() << "'\n"
          "  exec '" << colmap << "' \"$@\" --image_list_path '" << (tmp.path / "list.txt").string() << "'\n"
          "fi\n"
          "exec '" << colmap << "' \"$@\"\n";
@@ -734,12 +734,21 @@ TEST(ImportEndToEnd, AMappingThatStallsPartwayIsMappedAgain) {
   fs::permissions(wrapper, fs::perms::owner_all);
   ImportOptions o = turntable_import(tmp.path, wrapper.string());
   std::vector<std::string> details;
-  o.progress = [&](const ImportProgress& p) { details.push_back(p.detail); };
+  std::vector<double> mapping;  // the mapping stage's fractions, in order
+  o.progress = [&](const ImportProgress& p) {
+    details.push_back(p.detail);
+    if (p.name == "mapping") mapping.push_back(p.fraction);
+  };
   const ImportResult r = run_import(o);
   EXPECT_TRUE(fs::exists(tmp.path / "mapped_once"));  // the wrapper did cut the first run short
+  // The bar goes on from where the first run stopped (at 30 of 36 it stood at 0.75 and stepped
+  // back to 0.5 at the retry).
+  ASSERT_FALSE(mapping.empty());
+  for (size_t i = 1; i < mapping.size(); ++i) EXPECT_GE(mapping[i], mapping[i - 1]) << "report " << i;
+  EXPECT_EQ(mapping.back(), 1.0);
   EXPECT_EQ(r.scene.registered.size(), 36u) << "dropped: " << r.scene.dropped.size();
   EXPECT_TRUE(std::any_of(details.begin(), details.end(), [](const std::string& d) {
-    return d.find("12/36 images registered; mapping again") != std::string::npos;
+    return d.find("/36 images registered; mapping again") != std::string::npos;
   }));
   EXPECT_FALSE(fs::exists(tmp.path / "ds" / "colmap" / "mapper_retry"));
   EXPECT_EQ(load_dataset(o.out_dir).train.size() + load_dataset(o.out_dir).test.size(), 36u);
