@@ -79,23 +79,30 @@ std::vector<double> parse_budgets(const std::string& s) {
 // Published test PSNR on the full-resolution (800x800) lego, for orientation beside Pleno's
 // half-resolution protocol (the dataset README's reference/lego_curves.csv): instant-ngp on an
 // RTX 3090 (Mueller et al. 2022; its steps estimated from its ~113 steps/s) and nerfacc's
-// instant-ngp example (20k steps of 2^18 samples, TITAN RTX).
+// instant-ngp example (20k steps of 2^18 samples, TITAN RTX). And one measured here, on Pleno's
+// own protocol (lego_half, 20 test views spread over the split): instant-ngp's recipe written
+// independently in PyTorch (bench/reference/ngp_torch.py, 2^18 samples a step, instant-ngp's
+// march and occupancy refresh; bench/RESULTS.md), steps only (its seconds are PyTorch's on a
+// CPU, not a reference for time).
 struct ReferencePoint {
   const char* system;
   double seconds, steps, psnr;
 };
+constexpr const char* kInstantNgp = "Instant-NGP, RTX 3090 (published)";
+constexpr const char* kNerfacc = "nerfacc instant-ngp, TITAN RTX (published)";
+constexpr const char* kTorchRecipe = "instant-ngp recipe in PyTorch, lego_half (measured)";
 constexpr ReferencePoint kLegoReference[] = {
-    {"Instant-NGP, RTX 3090 (published)", 1, 0, 18.8},     {"Instant-NGP, RTX 3090 (published)", 5, 565, 30.1},
-    {"Instant-NGP, RTX 3090 (published)", 15, 1700, 33.7}, {"Instant-NGP, RTX 3090 (published)", 60, 6800, 35.6},
-    {"Instant-NGP, RTX 3090 (published)", 300, 34000, 36.4}, {"nerfacc instant-ngp, TITAN RTX (published)", 288, 20000, 35.67},
+    {kInstantNgp, 1, 0, 18.8},      {kInstantNgp, 5, 565, 30.1},    {kInstantNgp, 15, 1700, 33.7},
+    {kInstantNgp, 60, 6800, 35.6},  {kInstantNgp, 300, 34000, 36.4}, {kNerfacc, 288, 20000, 35.67},
+    {kTorchRecipe, 0, 250, 25.51},  {kTorchRecipe, 0, 500, 27.96}, {kTorchRecipe, 0, 1000, 29.94},
 };
 
-// The published instant-ngp lego curve at `steps` (log-linear between its points; NaN before its
-// first point with a step count, the last value after its last), for the per-step comparison.
-double reference_psnr_at_steps(double steps) {
+// A reference curve at `steps` (log-linear between its points; NaN outside them, except the last
+// value after the published curve's last point), for the per-step comparison.
+double reference_psnr_at_steps(const char* system, double steps) {
   const ReferencePoint* prev = nullptr;
   for (const auto& p : kLegoReference) {
-    if (p.steps <= 0 || std::string(p.system).find("Instant") == std::string::npos) continue;
+    if (p.steps <= 0 || std::string(p.system) != system) continue;
     if (steps <= p.steps) {
       if (!prev) return steps == p.steps ? p.psnr : std::nan("");
       const double x = std::log(steps / prev->steps) / std::log(p.steps / prev->steps);
@@ -103,7 +110,8 @@ double reference_psnr_at_steps(double steps) {
     }
     prev = &p;
   }
-  return prev ? prev->psnr : 0.0;
+  if (!prev || system != kInstantNgp) return std::nan("");
+  return prev->psnr;
 }
 
 void write_psnr_plots(const std::string& out, const std::vector<BenchRow>& rows, const std::string& model,
@@ -118,21 +126,21 @@ void write_psnr_plots(const std::string& out, const std::vector<BenchRow>& rows,
     }
     std::vector<PlotSeries> series{ours};
     if (lego) {
-      for (const char* system : {"Instant-NGP, RTX 3090 (published)", "nerfacc instant-ngp, TITAN RTX (published)"}) {
+      for (const char* system : {kInstantNgp, kNerfacc, kTorchRecipe}) {
         PlotSeries ref;
         ref.name = system;
         ref.markers = true;
         for (const auto& p : kLegoReference) {
-          if (std::string(p.system) != system || (by_steps && p.steps <= 0)) continue;
+          if (std::string(p.system) != system || (by_steps ? p.steps <= 0 : p.seconds <= 0)) continue;
           ref.x.push_back(by_steps ? p.steps : p.seconds);
           ref.y.push_back(p.psnr);
         }
-        series.push_back(ref);
+        if (!ref.x.empty()) series.push_back(ref);
       }
     }
     PlotOptions o;
     o.title = by_steps ? "Test PSNR against training steps" : "Test PSNR against training time";
-    if (lego) o.title += " (references: full-resolution lego)";
+    if (lego) o.title += " (published: full-resolution lego)";
     o.x_label = by_steps ? "training steps" : "training seconds";
     o.y_label = "PSNR (dB)";
     o.log_x = true;
@@ -249,13 +257,14 @@ int run_bench(const BenchArgs& a) {
   write_psnr_plots(a.out, rows, a.model, lego);
   if (lego)
     for (const auto& r : rows) {
-      const double ref = reference_psnr_at_steps(double(r.steps));
-      if (std::isnan(ref))
-        std::printf("at %lld steps: %.2f dB; the published instant-ngp curve starts at 565 steps\n",
-                    (long long)r.steps, r.psnr);
-      else
-        std::printf("at %lld steps: %.2f dB; published instant-ngp curve (full-resolution lego) %.2f dB\n",
-                    (long long)r.steps, r.psnr, ref);
+      const double ref = reference_psnr_at_steps(kInstantNgp, double(r.steps));
+      const double torch = reference_psnr_at_steps(kTorchRecipe, double(r.steps));
+      std::string line = strprintf("at %lld steps: %.2f dB; ", (long long)r.steps, r.psnr);
+      line += std::isnan(ref) ? std::string("the published instant-ngp curve starts at 565 steps")
+                              : strprintf("published instant-ngp curve (full-resolution lego, steps estimated) %.2f dB", ref);
+      if (!std::isnan(torch))
+        line += strprintf("; instant-ngp's recipe measured on lego_half (PyTorch, 2^18 samples a step) %.2f dB", torch);
+      std::printf("%s\n", line.c_str());
     }
   std::printf("wrote %s/bench.md, bench.csv, bench.json, bench_psnr.png and bench_psnr_steps.png\n", a.out.c_str());
   if (a.json) std::printf("%s\n", nlohmann::json({{"model", a.model}, {"results", results}}).dump().c_str());
