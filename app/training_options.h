@@ -8,10 +8,11 @@
 
 namespace pleno::app {
 
-// Trained samples per step of the commands (the viewer keeps TrainerOptions' 2^16). Half of
-// instant-ngp's 2^18: on two cores more, smaller steps learn more per second (lego_half, 60 s:
-// 371 steps and 25.23 dB at 2^17 against 248 and 25.15 at 2^18; bench/RESULTS.md).
-inline constexpr int64_t kCommandBatch = 1 << 17;
+// Trained samples per step of the commands: TrainerOptions' 2^16, as the viewer's. A quarter of
+// instant-ngp's 2^18: on two cores more, smaller steps learn more per second (lego_half, two
+// alternated pairs at 60 s: 1,292 / 1,302 steps and 30.22 / 30.26 dB at 2^16 against 849 / 821
+// and 29.77 / 29.78 at 2^17, the previous default; 300 s: 6,134 steps and 32.93 dB against 3,471 and 32.76; bench/RESULTS.md).
+inline const int64_t kCommandBatch = TrainerOptions().target_samples;
 
 struct TrainingChoice {
   std::string model = "ngp";

@@ -40,10 +40,10 @@ struct TrainerOptions {
   // field's "appearance_embedding" (over field_overrides). The library default is off, as the
   // scene box; the commands and the viewer pass auto. The Trainer stores its decision here.
   int appearance_embedding = 0;
-  // Field evaluations per step. 2^16 keeps interactive sessions (the viewer) responsive; the
-  // train and bench commands ask for 2^18 (instant-ngp's value), where the fixed per-step costs
-  // (Adam over every hash entry, the gradient reset) are amortised: measured under equal load,
-  // 0.60 M samples/s at 2^18 against 0.32 M at 2^16.
+  // Trained samples per step (after compaction, as instant-ngp's 2^18 counts them); the
+  // viewer and the train and bench commands all use this. On two cores more, smaller steps
+  // learn more per second than instant-ngp's 2^18 or the earlier 2^17, though Adam's pass over
+  // the tables is a fixed cost a step (lego_half: bench/RESULTS.md, app/training_options.h).
   // Hierarchical models: rays per step = target_samples / (n_coarse + n_fine) (the samples one
   // ray places), at most hierarchical_max_rays. A ray costs 2 n_coarse + n_fine = 256 evaluations
   // of an 8 x 256 MLP (~3.6 MFLOP each with the backward pass; measured ~20 k evaluations per
