@@ -110,7 +110,7 @@ double reference_psnr_at_steps(const char* system, double steps) {
     }
     prev = &p;
   }
-  if (!prev || system != kInstantNgp) return std::nan("");
+  if (!prev || std::string(system) != kInstantNgp) return std::nan("");
   return prev->psnr;
 }
 
