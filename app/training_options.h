@@ -11,8 +11,9 @@ namespace pleno::app {
 // Trained samples per step of the commands: TrainerOptions' 2^16, as the viewer's. A quarter of
 // instant-ngp's 2^18: on two cores more, smaller steps learn more per second (lego_half, two
 // alternated pairs at 60 s: 1,292 / 1,302 steps and 30.22 / 30.26 dB at 2^16 against 849 / 821
-// and 29.77 / 29.78 at 2^17, the previous default; 300 s: 6,134 steps and 32.93 dB against
-// 3,471 and 32.76; bench/RESULTS.md).
+// and 29.77 / 29.78 at 2^17, the previous default, partly because 2^16 passes the decay's
+// minimum step, 1,000, within 60 s; 300 s: 6,134 steps and 32.93 dB against 3,471 and 32.76;
+// bench/RESULTS.md).
 inline const int64_t kCommandBatch = TrainerOptions().target_samples;
 
 struct TrainingChoice {
