@@ -72,9 +72,7 @@ void Session::load_dataset(const std::string& spec, const TrainerOptions& option
     // previous one untouched.
     m_dataset = data;
     m_trainer = std::move(trainer);
-    m_train_seconds = 0;
-    m_last_eval = 0;
-    m_history.clear();
+    restart_clock(0);
     publish([&](SessionState& s) {
       s.dataset_source = spec;
       s.dataset = data;
@@ -104,9 +102,7 @@ void Session::load_snapshot(const std::string& path, const std::string& dataset_
     m_trainer = std::move(trainer);
     // The clock goes on from the snapshot's training time (the panel showed "step N 0.0 s",
     // or the previous session's seconds, and the next evaluation came at the wrong time).
-    m_train_seconds = m_trainer->train_seconds();
-    m_last_eval = m_train_seconds;
-    m_history.clear();
+    restart_clock(m_trainer->train_seconds());
     publish([&](SessionState& s) {
       s.dataset_source = data->source;
       s.dataset = data;
@@ -149,9 +145,7 @@ void Session::reset() {
   post([this] {
     if (!m_dataset) return;
     m_trainer = std::make_unique<Trainer>(m_dataset, m_trainer ? m_trainer->options() : TrainerOptions{});
-    m_train_seconds = 0;
-    m_last_eval = 0;
-    m_history.clear();
+    restart_clock(0);
     publish([&](SessionState& s) {
       s.step = 0;
       s.train_seconds = 0;
@@ -166,8 +160,7 @@ void Session::set_options(const TrainerOptions& options) {
   post([this, options] {
     if (!m_dataset) return;
     m_trainer = std::make_unique<Trainer>(m_dataset, options);
-    m_train_seconds = 0;
-    m_history.clear();
+    restart_clock(0);
     publish([&](SessionState& s) {
       s.options = options;
       s.step = 0;
@@ -183,6 +176,12 @@ void Session::set_training_share(float share) { m_share = std::clamp(share, 0.05
 void Session::set_eval(double seconds, int views) {
   m_eval_every = seconds;
   m_eval_views = views;
+}
+
+void Session::restart_clock(double seconds) {
+  m_train_seconds = seconds;
+  m_last_eval = seconds;
+  m_history.clear();
 }
 
 void Session::train_one_step() {

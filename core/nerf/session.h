@@ -77,6 +77,8 @@ class Session {
   void post(std::function<void()> fn);
   void publish(const std::function<void(SessionState&)>& edit);
   void publish_model();
+  // The training clock (and the next test evaluation) starts at `seconds`; the history restarts.
+  void restart_clock(double seconds);
   void train_one_step();
 
   mutable std::mutex m_state_mutex;
