@@ -57,7 +57,9 @@ void Session::publish_model() {
   publish([&](SessionState& s) {
     s.model = copy;
     ++s.model_version;
+    s.model_step = m_trainer->steps();
   });
+  m_last_publish = m_train_seconds;
 }
 
 void Session::load_dataset(const std::string& spec, const TrainerOptions& options) {
@@ -127,7 +129,12 @@ void Session::save_snapshot(const std::string& path) {
 
 void Session::set_training(bool running) {
   post([this, running] {
+    const bool was_training = m_training;
     m_training = running && m_trainer != nullptr;
+    // Paused: the view and the inspectors get the model training stopped at (the last copy may
+    // be up to a publish interval older), the one a save would write; published first, so that
+    // a state that says "paused" holds it.
+    if (was_training && !m_training && state()->model_step != m_trainer->steps()) publish_model();
     publish([&](SessionState& s) { s.training = m_training; });
   });
 }
@@ -219,10 +226,7 @@ void Session::train_one_step() {
     if (!std::isnan(hp.test_psnr)) s.last_test_psnr = hp.test_psnr;
     s.history = m_history;
   });
-  if (m_train_seconds - m_last_publish >= m_publish_interval) {
-    publish_model();
-    m_last_publish = m_train_seconds;
-  }
+  if (m_train_seconds - m_last_publish >= m_publish_interval) publish_model();
 }
 
 void Session::run() {

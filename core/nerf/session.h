@@ -41,6 +41,7 @@ struct SessionState {
   std::string message;  // last status message ("saved ...")
   std::string error;    // last error, empty if none
   uint64_t model_version = 0;  // increments when `model` changes
+  int64_t model_step = 0;      // the training step `model` is a copy of
 };
 
 class Session {

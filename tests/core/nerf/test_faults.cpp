@@ -347,6 +347,50 @@ TEST(Session, ALoadedSnapshotKeepsItsStepAndTrainingTime) {
   EXPECT_LT(st->train_seconds, 123.5 + 60.0);
 }
 
+// Training publishes a model copy every publish interval of training time. A restarted clock
+// (reset, new options, a loaded snapshot) restarts that schedule too: after a reset the view
+// froze for as long as the previous run had trained. A pause publishes the model it stopped at.
+TEST(Session, ModelCopiesFollowTheRestartedClockAndAPausePublishesTheLastStep) {
+  set_log_level(LogLevel::kQuiet);
+  TempDir dir(test_name());
+  const std::string path = (dir.path / "trained.pleno").string();
+  Snapshot snap;
+  {
+    Trainer t(std::make_shared<const Dataset>(load_dataset(kSmallScene, DatasetOptions{})), small_options());
+    t.step();
+    snap = t.snapshot();
+  }
+  snap.config["train_seconds"] = 1000.0;  // the schedule's last copy will be at >= 1000 s
+  save_snapshot(path, snap);
+  Session s;
+  s.load_dataset(kSmallScene, small_options());
+  s.load_snapshot(path, "");
+  s.step_once();
+  s.wait_idle();
+  ASSERT_TRUE(s.state()->error.empty()) << s.state()->error;
+  EXPECT_EQ(s.state()->model_step, 2);
+  s.reset();
+  s.wait_idle();
+  auto st = s.state();
+  EXPECT_EQ(st->model_step, 0);
+  const uint64_t after_reset = st->model_version;
+  s.set_publish_interval(0.02);
+  s.set_training(true);
+  st = wait_for(s, [&](const SessionState& x) { return x.model_version > after_reset; });
+  EXPECT_GT(st->model_version, after_reset) << "no model copy after " << st->train_seconds << " s of training";
+  EXPECT_LT(st->train_seconds, 100.0);
+  // Copies at most every interval; a pause brings the view the step training stopped at.
+  s.set_publish_interval(1e9);
+  const int64_t copied = st->model_step;
+  wait_for(s, [&](const SessionState& x) { return x.step >= copied + 3; });
+  s.set_training(false);
+  s.wait_idle();
+  st = s.state();
+  EXPECT_FALSE(st->training);
+  EXPECT_GE(st->step, 3);
+  EXPECT_EQ(st->model_step, st->step);
+}
+
 // A bad dataset or snapshot leaves the session's dataset and model exactly as they were.
 TEST(SessionFaults, FailedLoadsLeaveThePreviousDatasetAndModel) {
   set_log_level(LogLevel::kQuiet);
