@@ -200,7 +200,7 @@ void NerfModel::march_round(const std::vector<int32_t>& alive, const Eigen::Vect
 
 SampleBuffer NerfModel::march_to_opacity(const Eigen::Vector3f* origins, const Eigen::Vector3f* dirs,
                                         const float* jitter, int64_t n, float near, int max_samples, float t_stop,
-                                        int64_t round_samples, std::vector<float>* pos_out,
+                                        int64_t budget, std::vector<float>* pos_out,
                                         std::vector<float>* dirs_out, UninitVector<float>* encoding_out,
                                         std::vector<int64_t>* encoding_rows, int64_t* evaluated, bool feed_grid) {
   ThreadPool& pool = ThreadPool::global();
@@ -210,6 +210,7 @@ SampleBuffer NerfModel::march_to_opacity(const Eigen::Vector3f* origins, const E
   std::vector<double> S(static_cast<size_t>(n), 0.0);
   std::vector<float> t_resume(static_cast<size_t>(n), -1.0f);  // < 0: not marched yet
   std::vector<int> taken(static_cast<size_t>(n), 0);
+  std::vector<int64_t> kept(static_cast<size_t>(n), 0);  // samples kept so far
   // Every round's march as it was evaluated, and how many of each live ray's samples it keeps
   // (the first counts[i] of ray i's). Nothing is compacted per round: the kept samples are
   // copied once, into the ray-major output, and the (wide) encodings not at all.
@@ -227,10 +228,20 @@ SampleBuffer NerfModel::march_to_opacity(const Eigen::Vector3f* origins, const E
   if (encoding_out) encoding_out->clear();
   std::vector<float> seg, sigma;
   std::vector<Eigen::Vector3f> ro, rd;
-  int64_t n_evaluated = 0;
+  int64_t n_evaluated = 0, kept_total = 0;
+  int last_steps = 0;
   while (!alive.empty()) {
     const int64_t na = int64_t(alive.size());
-    const int steps = int(std::clamp<int64_t>(round_samples / na, std::min(kMinRoundSteps, max_per_ray), max_per_ray));
+    // The budget's remaining samples spread over the live rays: the first round gives every ray
+    // the mean a trained ray keeps, later ones what is left of the budget (what the rays still
+    // alive can keep in all), at least 1.5x the last round's (a long ray needs few rounds). A
+    // round of the whole budget every time evaluated 1.7x the trained samples on lego_half, the
+    // waste being the part of a round behind where each ray turned opaque.
+    // Without a budget the rounds grow from kMinRoundSteps.
+    const int64_t left = budget > 0 ? std::max<int64_t>(budget - kept_total, 0) : 0;
+    const int steps = int(std::clamp<int64_t>(std::max<int64_t>(left / na, (3 * int64_t(last_steps) + 1) / 2),
+                                              std::min(kMinRoundSteps, max_per_ray), max_per_ray));
+    last_steps = steps;
     auto room_of = [&](int32_t r) { return std::min(steps, max_per_ray - taken[size_t(r)]); };
     Round round;
     round.enc_base = n_evaluated;
@@ -267,6 +278,7 @@ SampleBuffer NerfModel::march_to_opacity(const Eigen::Vector3f* origins, const E
         bool opaque = false;
         round.counts[size_t(i)] = int32_t(composite_count_continue(&S[size_t(r)], &opaque, sb, se, m.t0.data(),
                                                                    m.t1.data(), sigma.data(), t_stop));
+        kept[size_t(r)] += round.counts[size_t(i)];
         const int room = room_of(r);
         taken[size_t(r)] += int(se - sb);
         if (se > sb) t_resume[size_t(r)] = m.t1[size_t(se - 1)];
@@ -275,9 +287,22 @@ SampleBuffer NerfModel::march_to_opacity(const Eigen::Vector3f* origins, const E
     }, 64);
     round.rays = alive;
     rounds.push_back(std::move(round));
+    // With a budget, the rays from the first whose samples so far overflow it (with those of
+    // the rays before it) are past what the caller trains whatever they keep later: they stop.
+    int64_t cut = n;
+    kept_total = 0;
+    if (budget > 0) {
+      for (int64_t r = 0; r < n; ++r) {
+        if (r > 0 && kept_total + kept[size_t(r)] > budget) {  // (the caller trains ray 0 in any case)
+          cut = r;
+          break;
+        }
+        kept_total += kept[size_t(r)];
+      }
+    }
     size_t keep = 0;
     for (size_t i = 0; i < alive.size(); ++i)
-      if (!done[i]) alive[keep++] = alive[i];
+      if (!done[i] && alive[i] < cut) alive[keep++] = alive[i];
     alive.resize(keep);
   }
   // Pack ray after ray: a ray's samples are its rounds' kept samples in round order.

@@ -116,13 +116,16 @@ class NerfModel {
   // evaluating what lies behind surfaces. Writes their field inputs (pos, sample_dirs [ns, 3],
   // as sample_inputs) and, when `evaluated` is not null, adds how many samples the density
   // pass evaluated. With feed_grid every density evaluated is also accumulate()d into the
-  // occupancy grid (hence not const). round_samples: about how many samples a round takes in all.
+  // occupancy grid (hence not const). budget (0: none): the caller trains the longest prefix
+  // of rays whose samples fit it (Trainer::step); those rays come out exact, and the rays from
+  // the first that cannot fit stop as soon as that is known, with a part of their samples. The
+  // rounds are sized from it (the samples it has left, spread over the live rays).
   // When `encoding` is not null it receives the field's encoding (Field::density_encoded) of
   // every sample the density pass evaluated [evaluated, field().encoding_width()], in evaluation
   // order, and `encoding_rows` (not null then) each returned sample's row in it, for
   // forward_encoded: the wide encodings are written once and never moved.
   SampleBuffer march_to_opacity(const Eigen::Vector3f* origins, const Eigen::Vector3f* dirs, const float* jitter,
-                               int64_t n, float near, int max_samples, float t_stop, int64_t round_samples,
+                               int64_t n, float near, int max_samples, float t_stop, int64_t budget,
                                std::vector<float>* pos, std::vector<float>* sample_dirs, UninitVector<float>* encoding,
                                std::vector<int64_t>* encoding_rows, int64_t* evaluated, bool feed_grid = true);
   // Hierarchical sampling (hierarchical() only). Coarse: n_coarse stratified segments over each

@@ -488,7 +488,8 @@ StepStats Trainer::step() {
   const TrainingRays rays = sample_training_rays(data, m_options, n_rays_marched, step_seed, m_error_map);
   // 2. March. With compaction, in rounds with a density-only pass that stops each ray where it
   //    becomes opaque: only the samples before that point are kept (and trained), and the
-  //    densities feed the occupancy grid. Without, every marched sample is trained.
+  //    densities feed the occupancy grid; rays known to fall past the sample budget (step 3)
+  //    stop early. Without, every marched sample is trained.
   SampleBuffer marched;
   std::vector<float> pos, sdir;
   if (m_options.compact) {

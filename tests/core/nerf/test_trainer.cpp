@@ -251,7 +251,7 @@ TEST(Trainer, CompactedSamplesGiveTheWholeMarchsGradient) {
   std::vector<int64_t> crows;
   int64_t evaluated = 0;
   const SampleBuffer kept = model.march_to_opacity(origins.data(), dirs.data(), jitter.data(), n, 0.0f, 1024, t_stop,
-                                                  4096, &cpos, &cdir, &cenc, &crows, &evaluated, false);
+                                                  0, &cpos, &cdir, &cenc, &crows, &evaluated, false);
   const Field& field = model.field();
   const float* params = model.params().data();
   // The gradient of 0.5 * |pred - 0.3|^2 over all rays, from the given samples.
@@ -314,6 +314,58 @@ TEST(Trainer, CompactedSamplesGiveTheWholeMarchsGradient) {
   }
   ASSERT_GT(scale, 0.0);
   EXPECT_LT(diff, 1e-4 * scale);
+}
+
+// With a sample budget the rays that fit it (the prefix a training step keeps) come out exactly
+// as without one, the first that cannot fit and those after it stop early, and the density pass
+// evaluates less.
+TEST(Trainer, MarchingToABudgetKeepsThePrefixThatFitsExact) {
+  Trainer t(small_scene(), small_options());
+  for (int i = 0; i < 100; ++i) t.step();
+  const View& v = small_scene()->train[1];
+  const int w = v.intrinsics.width, n = w * v.intrinsics.height;
+  std::vector<Eigen::Vector3f> origins(n), dirs(n);
+  std::vector<float> jitter(n);
+  for (int p = 0; p < n; ++p) {
+    const Ray r = pixel_center_ray(v.intrinsics, v.c2w, p % w, p / w);
+    origins[p] = r.origin;
+    dirs[p] = r.direction;
+    jitter[p] = float((p * 53) % 100) / 100.0f;
+  }
+  auto march = [&](int64_t budget, int64_t* evaluated, std::vector<float>* pos) {
+    NerfModel model = t.model();
+    std::vector<float> sdir;
+    UninitVector<float> enc;
+    std::vector<int64_t> rows;
+    return model.march_to_opacity(origins.data(), dirs.data(), jitter.data(), n, 0.0f, 1024, 0.05f, budget, pos,
+                                  &sdir, &enc, &rows, evaluated, false);
+  };
+  // The longest prefix of rays whose samples fit `budget` (at least one ray), as Trainer::step.
+  auto fitting = [&](const SampleBuffer& m, int64_t budget) {
+    int k = 1;
+    while (k < n && m.offsets[size_t(k) + 1] <= budget) ++k;
+    return k;
+  };
+  int64_t ev_all = 0, ev_budget = 0;
+  std::vector<float> pos_all, pos_budget;
+  const SampleBuffer all = march(0, &ev_all, &pos_all);
+  const int64_t budget = all.n_samples() / 3;
+  const SampleBuffer cut = march(budget, &ev_budget, &pos_budget);
+  const int k = fitting(all, budget);
+  ASSERT_GT(k, 10);
+  ASSERT_LT(k, n - 10) << "the test needs rays past the budget";
+  EXPECT_EQ(fitting(cut, budget), k);
+  for (int r = 0; r < k; ++r) {
+    ASSERT_EQ(cut.count(r), all.count(r)) << "ray " << r;
+    for (int s = 0; s < all.count(r); ++s) {
+      const size_t a = size_t(all.offsets[r] + s), c = size_t(cut.offsets[r] + s);
+      ASSERT_EQ(cut.t0[c], all.t0[a]) << "ray " << r;
+      ASSERT_EQ(cut.t1[c], all.t1[a]) << "ray " << r;
+      for (int j = 0; j < 3; ++j) ASSERT_EQ(pos_budget[3 * c + j], pos_all[3 * a + j]) << "ray " << r;
+    }
+  }
+  for (int r = k; r < n; ++r) ASSERT_LE(cut.count(r), all.count(r)) << "ray " << r;
+  EXPECT_LT(ev_budget, ev_all);
 }
 
 TEST(Trainer, LearningRateScheduleFollowsTheBudget) {
