@@ -314,20 +314,23 @@ TEST(SessionFaults, ASaveOnAFullDiskIsReportedAndThePreviousSnapshotSurvives) {
   EXPECT_EQ(s.state()->step, 3);
 }
 
+// A snapshot of kSmallScene after `steps` steps that says it trained for `seconds`.
+Snapshot trained_snapshot(int steps, double seconds) {
+  Trainer t(std::make_shared<const Dataset>(load_dataset(kSmallScene, DatasetOptions{})), small_options());
+  for (int i = 0; i < steps; ++i) t.step();
+  Snapshot snap = t.snapshot();
+  snap.config["train_seconds"] = seconds;
+  return snap;
+}
+
 // A loaded snapshot brings its step and training time; the clock goes on from there (the
 // panel showed "step N 0.0 s", or the previous session's time, for a loaded snapshot).
 TEST(Session, ALoadedSnapshotKeepsItsStepAndTrainingTime) {
   set_log_level(LogLevel::kQuiet);
   TempDir dir(test_name());
   const std::string path = (dir.path / "trained.pleno").string();
-  Snapshot snap;
-  {
-    Trainer t(std::make_shared<const Dataset>(load_dataset(kSmallScene, DatasetOptions{})), small_options());
-    for (int i = 0; i < 3; ++i) t.step();
-    snap = t.snapshot();
-  }
-  snap.config["train_seconds"] = 123.5;  // far from anything this session's steps take
-  save_snapshot(path, snap);
+  // 123.5 s: far from anything this session's steps take.
+  save_snapshot(path, trained_snapshot(3, 123.5));
   Session s;
   s.load_dataset(kSmallScene, small_options());
   for (int i = 0; i < 5; ++i) s.step_once();
@@ -354,14 +357,7 @@ TEST(Session, ModelCopiesFollowTheRestartedClockAndAPausePublishesTheLastStep) {
   set_log_level(LogLevel::kQuiet);
   TempDir dir(test_name());
   const std::string path = (dir.path / "trained.pleno").string();
-  Snapshot snap;
-  {
-    Trainer t(std::make_shared<const Dataset>(load_dataset(kSmallScene, DatasetOptions{})), small_options());
-    t.step();
-    snap = t.snapshot();
-  }
-  snap.config["train_seconds"] = 1000.0;  // the schedule's last copy will be at >= 1000 s
-  save_snapshot(path, snap);
+  save_snapshot(path, trained_snapshot(1, 1000.0));  // the schedule's last copy will be at >= 1000 s
   Session s;
   s.load_dataset(kSmallScene, small_options());
   s.load_snapshot(path, "");

@@ -226,22 +226,39 @@ TEST(Trainer, EarlyOccupancyThresholdHoldsForItsStepsThenTheFinalOne) {
   EXPECT_EQ(TrainerOptions::from_json(nlohmann::json::object()).occupancy_early_steps, 0);
 }
 
+// Every pixel's centre ray of a view, with a deterministic jitter per pixel ((p * mul) % 100 / 100).
+struct ViewRays {
+  int n = 0;
+  std::vector<Eigen::Vector3f> origins, dirs;
+  std::vector<float> jitter;
+};
+ViewRays view_rays(const View& v, int mul) {
+  ViewRays out;
+  const int w = v.intrinsics.width;
+  out.n = w * v.intrinsics.height;
+  out.origins.resize(size_t(out.n));
+  out.dirs.resize(size_t(out.n));
+  out.jitter.resize(size_t(out.n));
+  for (int p = 0; p < out.n; ++p) {
+    const Ray r = pixel_center_ray(v.intrinsics, v.c2w, p % w, p / w);
+    out.origins[size_t(p)] = r.origin;
+    out.dirs[size_t(p)] = r.direction;
+    out.jitter[size_t(p)] = float((p * mul) % 100) / 100.0f;
+  }
+  return out;
+}
+
 // Compaction: marching to opacity keeps exactly each ray's samples that compositing the whole
 // march uses, and training on them gives the whole march's gradient.
 TEST(Trainer, CompactedSamplesGiveTheWholeMarchsGradient) {
   Trainer t(small_scene(), small_options());
   for (int i = 0; i < 100; ++i) t.step();
   NerfModel model = t.model();  // a copy: march_to_opacity feeds the copy's grid
-  const View& v = small_scene()->train[2];
-  const int w = v.intrinsics.width, n = w * v.intrinsics.height;
-  std::vector<Eigen::Vector3f> origins(n), dirs(n);
-  std::vector<float> jitter(n);
-  for (int p = 0; p < n; ++p) {
-    const Ray r = pixel_center_ray(v.intrinsics, v.c2w, p % w, p / w);
-    origins[p] = r.origin;
-    dirs[p] = r.direction;
-    jitter[p] = float((p * 37) % 100) / 100.0f;
-  }
+  const ViewRays rays = view_rays(small_scene()->train[2], 37);
+  const int n = rays.n;
+  const auto& origins = rays.origins;
+  const auto& dirs = rays.dirs;
+  const auto& jitter = rays.jitter;
   const float t_stop = 0.05f;  // rays of this young scene stop well inside it
   const SampleBuffer full = model.march_rays(origins.data(), dirs.data(), jitter.data(), n, 0.0f, 1024);
   std::vector<float> pos, sdir;
@@ -322,16 +339,11 @@ TEST(Trainer, CompactedSamplesGiveTheWholeMarchsGradient) {
 TEST(Trainer, MarchingToABudgetKeepsThePrefixThatFitsExact) {
   Trainer t(small_scene(), small_options());
   for (int i = 0; i < 100; ++i) t.step();
-  const View& v = small_scene()->train[1];
-  const int w = v.intrinsics.width, n = w * v.intrinsics.height;
-  std::vector<Eigen::Vector3f> origins(n), dirs(n);
-  std::vector<float> jitter(n);
-  for (int p = 0; p < n; ++p) {
-    const Ray r = pixel_center_ray(v.intrinsics, v.c2w, p % w, p / w);
-    origins[p] = r.origin;
-    dirs[p] = r.direction;
-    jitter[p] = float((p * 53) % 100) / 100.0f;
-  }
+  const ViewRays rays = view_rays(small_scene()->train[1], 53);
+  const int n = rays.n;
+  const auto& origins = rays.origins;
+  const auto& dirs = rays.dirs;
+  const auto& jitter = rays.jitter;
   auto march = [&](int64_t budget, int64_t* evaluated, std::vector<float>* pos) {
     NerfModel model = t.model();
     std::vector<float> sdir;
