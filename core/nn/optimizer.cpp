@@ -128,6 +128,25 @@ namespace {
 // sqrt of a non-negative float (or NaN) without std::sqrt's errno branch and library call.
 inline float sqrt_nonneg(float x) { return _mm_cvtss_f32(_mm_sqrt_ss(_mm_set_ss(x))); }
 
+#if defined(__AVX512F__)
+// 2^y for y <= 0 (-inf and underflow give 0): 2^n 2^f with n = round(y), |f| <= 1/2, and a
+// degree-7 Taylor polynomial of 2^f (truncation error below 6e-9, under a float's rounding).
+inline __m512 exp2_nonpos(__m512 y) {
+  const __m512 n = _mm512_roundscale_ps(y, _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
+  const __m512 f = _mm512_sub_ps(y, n);
+  __m512 p = _mm512_set1_ps(1.5252734e-5f);  // ln2^7 / 7!
+  p = _mm512_fmadd_ps(p, f, _mm512_set1_ps(1.5403530e-4f));
+  p = _mm512_fmadd_ps(p, f, _mm512_set1_ps(1.3333558e-3f));
+  p = _mm512_fmadd_ps(p, f, _mm512_set1_ps(9.6181291e-3f));
+  p = _mm512_fmadd_ps(p, f, _mm512_set1_ps(5.5504109e-2f));
+  p = _mm512_fmadd_ps(p, f, _mm512_set1_ps(2.4022651e-1f));
+  p = _mm512_fmadd_ps(p, f, _mm512_set1_ps(6.9314718e-1f));
+  p = _mm512_fmadd_ps(p, f, _mm512_set1_ps(1.0f));
+  return _mm512_scalef_ps(p, n);
+}
+
+#endif
+
 }  // namespace
 
 bool Adam::step(float* params, const float* grads) { return update(params, grads, nullptr); }
@@ -141,7 +160,15 @@ bool Adam::update(float* params, const float* grads, float* clear) {
       int64_t(m_n),
       [&](int64_t b, int64_t e, int t) {
         bool any = false;
-        for (int64_t i = b; i < e; ++i) any |= !std::isfinite(grads[i]);
+        int64_t i = b;
+#if defined(__AVX512DQ__)
+        // One classification a vector (NaN or infinity), the scalar loop did not vectorise:
+        // it took 14% of the update (bench_optimizer).
+        __mmask16 nonfinite = 0;
+        for (; i + 16 <= e; i += 16) nonfinite |= _mm512_fpclass_ps_mask(_mm512_loadu_ps(grads + i), 0x99);
+        any = nonfinite != 0;
+#endif
+        for (; i < e; ++i) any |= !std::isfinite(grads[i]);
         bad[t] = any;
       },
       kGrain);
@@ -189,19 +216,29 @@ bool Adam::update(float* params, const float* grads, float* clear) {
           float* __restrict vv = v;
           int64_t r = (lo - first + row - 1) / row;
           const int64_t r_end = (hi - first + row - 1) / row;
-#if defined(__AVX512F__)
+#if defined(__AVX512F__) && defined(__BMI2__)
           if (16 % row == 0) {
             // 16 / row rows (16 entries) a vector, the counters and bias factors per row, masked
             // loads and stores: an untouched entry is neither changed nor cleared. Every lane
             // computes the same operations, so a row's update does not depend on which block
-            // (and so which thread chunk) it falls in. Measured: the scalar loop was bound by
-            // its sqrt and division (bench_optimizer; rows of 2, the 16 x 2 grids of fit-image
-            // and the paper, 22.7 -> 17.0 ms at 60% of 2^18 x 32 entries touched once they took it).
+            // (and so which thread chunk) it falls in. The update is bound by its instructions,
+            // not by memory (bfloat16 moments, half their bytes, measured the same), so the rows'
+            // counters are one masked vector add, their bias factors are computed, and whole
+            // blocks are stored unmasked: 10.7 -> 5.0 ms a step at lego_half's 25% of rows
+            // touched (bench_optimizer, bench/RESULTS.md).
             const int per = int(16 / row);
-            const uint32_t row_bits = (1u << row) - 1u;
+            uint32_t starts = 0;  // the first lane of each row
+            alignas(64) int32_t lane_row[16];
+            for (int l = 0; l < 16; ++l) {
+              lane_row[l] = l / int(row);
+              if (l % int(row) == 0) starts |= 1u << l;
+            }
+            const __m512i vlane_row = _mm512_load_si512(lane_row);
             const __m512 vb1 = _mm512_set1_ps(b1), vb1c = _mm512_set1_ps(1.0f - b1), vb2 = _mm512_set1_ps(b2),
                          vb2c = _mm512_set1_ps(1.0f - b2), vlr = _mm512_set1_ps(lr), veps = _mm512_set1_ps(eps),
-                         vdecay = _mm512_set1_ps(decay);
+                         vdecay = _mm512_set1_ps(decay), vone = _mm512_set1_ps(1.0f),
+                         vlog2_b1 = _mm512_set1_ps(float(std::log2(double(b1)))),
+                         vlog2_b2 = _mm512_set1_ps(float(std::log2(double(b2))));
             for (; r < r_end; r += per) {
               const int64_t i0 = first + r * row;
               const int rows_here = int(std::min<int64_t>(per, r_end - r));
@@ -209,30 +246,48 @@ bool Adam::update(float* params, const float* grads, float* clear) {
               const __m512 g = _mm512_maskz_loadu_ps(in_range, grads + i0);
               const __mmask16 nz = _mm512_mask_cmp_ps_mask(in_range, g, _mm512_setzero_ps(), _CMP_NEQ_UQ);
               if (nz == 0) continue;
-              alignas(64) float f1[16], f2[16];
-              for (int k = 0; k < per; ++k) {
-                float c1k = 0.0f, c2k = 0.0f;
-                if ((uint32_t(nz) >> (row * k)) & row_bits) {
-                  const uint32_t tr = ++steps[r + k];
-                  c1k = bias1[tr];
-                  c2k = bias2[tr];
-                }
-                for (int64_t j = 0; j < row; ++j) {
-                  f1[row * k + j] = c1k;
-                  f2[row * k + j] = c2k;
-                }
-              }
-              const __m512 p0 = _mm512_maskz_loadu_ps(nz, pp + i0), m0 = _mm512_maskz_loadu_ps(nz, mm + i0),
-                           v0 = _mm512_maskz_loadu_ps(nz, vv + i0);
+              // Bit k: row k has a gradient (rows are a power of two wide: OR each row's lanes
+              // down into its first lane, then extract the first lanes' bits).
+              uint32_t any = nz;
+              for (int sh = 1; sh < int(row); sh <<= 1) any |= any >> sh;
+              const __mmask16 touched = __mmask16(_pext_u32(any, starts));
+              const __m512i cnt = _mm512_add_epi32(_mm512_maskz_loadu_epi32(touched, steps + r), _mm512_set1_epi32(1));
+              _mm512_mask_storeu_epi32(steps + r, touched, cnt);
+              // Each lane's bias factors 1 / (1 - beta^t) from its row's counter t, computed
+              // rather than gathered from the tables: the two gathers were 40% of the update
+              // (bench_optimizer). Within 1e-6 of the tables' values (exp2_nonpos's error over
+              // 1 - beta^t, largest at t = 1).
+              const __m512 t_lane = _mm512_cvtepu32_ps(_mm512_permutexvar_epi32(vlane_row, cnt));
+              const __m512 f1 = _mm512_maskz_div_ps(
+                  nz, vone, _mm512_sub_ps(vone, exp2_nonpos(_mm512_mul_ps(t_lane, vlog2_b1))));
+              const __m512 f2 = _mm512_maskz_div_ps(
+                  nz, vone, _mm512_sub_ps(vone, exp2_nonpos(_mm512_mul_ps(t_lane, vlog2_b2))));
+              // Whole vectors where the block lies inside the range (the usual case): masked
+              // stores are slow on this machine, so untouched lanes write back what they read.
+              const bool full = in_range == 0xFFFF;
+              const __m512 p0 = full ? _mm512_loadu_ps(pp + i0) : _mm512_maskz_loadu_ps(nz, pp + i0);
+              const __m512 m0 = full ? _mm512_loadu_ps(mm + i0) : _mm512_maskz_loadu_ps(nz, mm + i0);
+              const __m512 v0 = full ? _mm512_loadu_ps(vv + i0) : _mm512_maskz_loadu_ps(nz, vv + i0);
               const __m512 gd = _mm512_fmadd_ps(vdecay, p0, g);
               const __m512 m1 = _mm512_fmadd_ps(vb1, m0, _mm512_mul_ps(vb1c, gd));
               const __m512 v1 = _mm512_fmadd_ps(vb2, v0, _mm512_mul_ps(_mm512_mul_ps(vb2c, gd), gd));
-              const __m512 den = _mm512_add_ps(_mm512_sqrt_ps(_mm512_mul_ps(v1, _mm512_load_ps(f2))), veps);
-              const __m512 p1 = _mm512_sub_ps(p0, _mm512_div_ps(_mm512_mul_ps(vlr, _mm512_mul_ps(m1, _mm512_load_ps(f1))), den));
-              _mm512_mask_storeu_ps(mm + i0, nz, m1);
-              _mm512_mask_storeu_ps(vv + i0, nz, v1);
-              _mm512_mask_storeu_ps(pp + i0, nz, p1);
-              if (clear) _mm512_mask_storeu_ps(clear + i0, nz, _mm512_setzero_ps());
+              const __m512 den = _mm512_add_ps(_mm512_sqrt_ps(_mm512_mul_ps(v1, f2)), veps);
+              const __m512 p1 = _mm512_sub_ps(p0, _mm512_div_ps(_mm512_mul_ps(vlr, _mm512_mul_ps(m1, f1)), den));
+              if (full) {
+                _mm512_storeu_ps(mm + i0, _mm512_mask_blend_ps(nz, m0, m1));
+                _mm512_storeu_ps(vv + i0, _mm512_mask_blend_ps(nz, v0, v1));
+                _mm512_storeu_ps(pp + i0, _mm512_mask_blend_ps(nz, p0, p1));
+              } else {
+                _mm512_mask_storeu_ps(mm + i0, nz, m1);
+                _mm512_mask_storeu_ps(vv + i0, nz, v1);
+                _mm512_mask_storeu_ps(pp + i0, nz, p1);
+              }
+              if (clear) {
+                if (full)
+                  _mm512_storeu_ps(clear + i0, _mm512_setzero_ps());
+                else
+                  _mm512_mask_storeu_ps(clear + i0, nz, _mm512_setzero_ps());
+              }
             }
           }
 #endif

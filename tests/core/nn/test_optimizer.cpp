@@ -222,6 +222,19 @@ TEST(Adam, NonFiniteGradientSkipsTheWholeStep) {
   EXPECT_EQ(adam.skipped_steps(), 3);
   EXPECT_TRUE(adam.step(p.data(), good.data()));
   EXPECT_EQ(adam.steps(), 2);
+  // Anywhere in a long gradient (the check goes a vector at a time, then entry by entry).
+  const size_t n = 100003;
+  Adam big(n, {ParamGroup{0, n - 3, false, true, "t", 4}}, AdamConfig{});
+  std::vector<float> pb(n, 0.5f);
+  for (size_t at : {size_t(0), size_t(17), size_t(50000), n - 5, n - 1}) {
+    for (float badv : {std::numeric_limits<float>::quiet_NaN(), -std::numeric_limits<float>::infinity()}) {
+      std::vector<float> g(n, 1e-3f);
+      g[at] = badv;
+      EXPECT_FALSE(big.step(pb.data(), g.data())) << at;
+    }
+  }
+  EXPECT_EQ(big.steps(), 0);
+  EXPECT_TRUE(std::all_of(pb.begin(), pb.end(), [](float x) { return x == 0.5f; }));
 }
 
 TEST(Adam, BitIdenticalForAnyThreadCountOnLargeVectors) {
