@@ -292,13 +292,8 @@ SampleBuffer NerfModel::march_to_opacity(const Eigen::Vector3f* origins, const E
     int64_t cut = n;
     kept_total = 0;
     if (budget > 0) {
-      for (int64_t r = 0; r < n; ++r) {
-        if (r > 0 && kept_total + kept[size_t(r)] > budget) {  // (the caller trains ray 0 in any case)
-          cut = r;
-          break;
-        }
-        kept_total += kept[size_t(r)];
-      }
+      cut = rays_within_budget(n, budget, [&](int64_t r) { return kept[size_t(r)]; });
+      for (int64_t r = 0; r < cut; ++r) kept_total += kept[size_t(r)];
     }
     size_t keep = 0;
     for (size_t i = 0; i < alive.size(); ++i)

@@ -43,6 +43,19 @@ struct RenderedImage {
   std::vector<float> samples;  // [h * w], field evaluations spent on each pixel
 };
 
+// The rule a training step's batch follows, shared by the trainer's truncation and the density
+// pass's early stop so they cannot drift apart: the longest prefix of n rays whose samples
+// (count(r) for ray r) add up to at most budget, and ray 0 in any case. Returns its length.
+template <class Count>
+int64_t rays_within_budget(int64_t n, int64_t budget, Count&& count) {
+  int64_t total = 0;
+  for (int64_t r = 0; r < n; ++r) {
+    total += int64_t(count(r));
+    if (r > 0 && total > budget) return r;
+  }
+  return n;
+}
+
 class NerfModel {
  public:
   // occupancy_cascades > 1 (scenes whose box is 2^(cascades-1) times their content, see

@@ -12,7 +12,9 @@
 // any of its entries, for the bias correction: a row first touched at step 5000 gets the same
 // first update as at step 1 (tiny-cuda-nn keeps a counter per parameter; a row's features are
 // touched together, so one counter a row gives the same updates for a quarter of the counters'
-// memory traffic). Dense groups use the global t.
+// memory traffic). Dense groups use the global t. The bias factors 1 / (1 - beta^t) come from
+// tables, except in the AVX-512 path for rows that divide 16 (the hash grids'), which computes
+// them from the rows' counters (within 1e-6 of the tables; gathering them was 40% of its time).
 // Parameters outside every group are trained as a dense group without decay.
 // Non-finite gradients: if any gradient entry is NaN or inf the whole step is skipped (nothing
 // changes, not even the step counter or the schedule) and skipped_steps() counts it.
