@@ -354,9 +354,7 @@ TEST(Trainer, MarchingToABudgetKeepsThePrefixThatFitsExact) {
   };
   // The longest prefix of rays whose samples fit `budget` (at least one ray), as Trainer::step.
   auto fitting = [&](const SampleBuffer& m, int64_t budget) {
-    int k = 1;
-    while (k < n && m.offsets[size_t(k) + 1] <= budget) ++k;
-    return k;
+    return int(rays_within_budget(n, budget, [&](int64_t r) { return m.count(r); }));
   };
   int64_t ev_all = 0, ev_budget = 0;
   std::vector<float> pos_all, pos_budget;
