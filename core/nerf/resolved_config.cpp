@@ -97,9 +97,11 @@ ResolvedConfig resolve_training_config(const Trainer& trainer) {
                                                     {"cells_per_side", o.error_map_resolution},
                                                     {"uniform_share", tidy(o.error_map_uniform)}}
                                    : nlohmann::json{{"type", "uniform"}};
-  line(error_map ? strprintf("pixel selection: by error (%dx%d cells per view, %.0f%% of the rays uniform)",
-                             o.error_map_resolution, o.error_map_resolution, 100.0 * o.error_map_uniform)
-                 : std::string("pixel selection: uniform over the training views (error map off)"));
+  j["pixel_selection"]["jitter"] = tidy(o.pixel_jitter);
+  line((error_map ? strprintf("pixel selection: by error (%dx%d cells per view, %.0f%% of the rays uniform)",
+                              o.error_map_resolution, o.error_map_resolution, 100.0 * o.error_map_uniform)
+                  : std::string("pixel selection: uniform over the training views (error map off)")) +
+       strprintf("; each ray within %g of its pixel's width around the centre", tidy(o.pixel_jitter)));
 
   // Field.
   const nlohmann::json field = model.field().config();

@@ -51,6 +51,7 @@ nlohmann::json TrainerOptions::to_json() const {
           {"lr_final_factor", lr_final_factor},
           {"lr_decay_min_step", lr_decay_min_step},
           {"random_background", random_background},
+          {"pixel_jitter", pixel_jitter},
           {"error_map_resolution", error_map_resolution},
           {"error_map_uniform", error_map_uniform},
           {"transmittance_stop", transmittance_stop},
@@ -111,6 +112,10 @@ TrainerOptions TrainerOptions::from_json(const nlohmann::json& j) {
   o.lr_final_factor = j.value("lr_final_factor", o.lr_final_factor);
   o.lr_decay_min_step = j.value("lr_decay_min_step", o.lr_decay_min_step);
   o.random_background = j.value("random_background", o.random_background);
+  o.pixel_jitter = j.value("pixel_jitter", 1.0f);
+  if (!(o.pixel_jitter >= 0.0f && o.pixel_jitter <= 1.0f))
+    throw Error(error_text("", "trainer.pixel_jitter", "expected a number in [0, 1], got " +
+                                                           std::to_string(o.pixel_jitter)));
   o.error_map_resolution = j.value("error_map_resolution", o.error_map_resolution);
   o.error_map_uniform = j.value("error_map_uniform", o.error_map_uniform);
   o.transmittance_stop = j.value("transmittance_stop", o.transmittance_stop);
@@ -187,17 +192,8 @@ void unpack_adam_state(const std::vector<float>& in, Adam* adam) {
   adam->set_state(steps, skipped, std::move(m), std::move(v), std::move(e));
 }
 
-// One step's training rays: random pixels of random training views, jittered within the pixel,
-// with their targets composited on the background (random per ray for RGBA data when asked).
-struct TrainingRays {
-  std::vector<Eigen::Vector3f> origins, dirs, target, background;  // [n], world space
-  std::vector<float> jitter;                                       // [n], in [0, 1)
-  std::vector<int32_t> cell;                                       // [n], error-map cell, or empty
-  std::vector<int32_t> image;  // [n], the training view each ray is from: its conditioning (appearance)
-};
+}  // namespace
 
-// Random pixels of random training views. With an error map (not empty), a share 1 - uniform of
-// the rays picks its cell by error and a pixel uniformly inside it.
 TrainingRays sample_training_rays(const Dataset& data, const TrainerOptions& options, int n, uint64_t step_seed,
                                   const ErrorMap& error_map) {
   TrainingRays t;
@@ -233,7 +229,8 @@ TrainingRays sample_training_rays(const Dataset& data, const TrainerOptions& opt
           t.image[size_t(r)] = int32_t(vi);
           if (by_error) t.cell[size_t(r)] = error_map.cell_of(vi, x, y, v.width(), v.height());
           // (Draws in statement order: the order of a call's arguments is unspecified.)
-          const float jx = u(), jy = u();
+          const float ux = u(), uy = u();
+          const float jx = 0.5f + options.pixel_jitter * (ux - 0.5f), jy = 0.5f + options.pixel_jitter * (uy - 0.5f);
           const Ray ray = pixel_ray(v.intrinsics, v.c2w, x + jx, y + jy);
           t.origins[r] = ray.origin;
           t.dirs[r] = ray.direction;
@@ -249,8 +246,6 @@ TrainingRays sample_training_rays(const Dataset& data, const TrainerOptions& opt
       64);
   return t;
 }
-
-}  // namespace
 
 // nerf: the paper's 5e-4 is tuned for 300k steps of 4096 rays; within minutes on two cores (tens
 // to hundreds of steps of 256 rays) 2e-3 learns faster (lego_half, 40 steps: 15.7 dB training
@@ -480,7 +475,7 @@ StepStats Trainer::step() {
       double(m_options.target_samples) / std::max(1.0, m_samples_per_ray), 64.0, double(m_options.max_rays)));
   const uint64_t step_seed = mix_seeds(m_options.seed, uint64_t(m_step));
 
-  // 1. Rays: random pixels of random training views, jittered within the pixel; targets.
+  // 1. Rays: random pixels of random training views, jittered around the pixel centre; targets.
   if (m_options.error_map_resolution > 0) {
     if (m_error_map.empty()) m_error_map = ErrorMap(int(data.train.size()), m_options.error_map_resolution);
     m_error_map.rebuild();

@@ -101,6 +101,16 @@ struct TrainerOptions {
   float lr_final_factor = 0.1f;    // lr multiplier at the end of the budget (exponential from lr_decay_start)
   int64_t lr_decay_min_step = 1000;  // no decay before this step (the rate then joins the curve)
   bool random_background = true;
+  // Where inside its pixel a training ray passes: uniformly within this fraction of the pixel's
+  // width and height around its centre (1: anywhere in the pixel, 0: through the centre).
+  // A ray's target is its pixel's value, the mean over the pixel's whole footprint; a field fit
+  // to rays spread over the footprint learns that mean blurred once more by the spread, and
+  // renders (at pixel centres) a blurrier image than the photos. Measured (bench/RESULTS.md,
+  // 1,500 steps): lego_half 30.37-30.54 dB over three seeds at 1, 31.61 at 0.25, 31.29-31.64
+  // at 0; built-in 32.89 at 1, 34.00 at 0.25, 33.74 at 0. A bilinear target at the ray's
+  // position instead of the pixel's value scored lower on both (30.86 / 31.92 at 1).
+  // Snapshots from before the option trained at 1.
+  float pixel_jitter = 0.25f;
   // Pixel selection by error (torch-ngp's error map; grid models): each training image is cut
   // into error_map_resolution^2 cells holding a running mean of the squared error of the rays
   // trained in them; a ray picks a cell with probability proportional to its error (with a
@@ -142,6 +152,21 @@ struct StepStats {
   double seconds_march = 0, seconds_train = 0, seconds_optimizer = 0, seconds_grid = 0;
   bool skipped = false;      // non-finite loss or gradient: no update applied
 };
+
+// One step's training rays: random pixels of random training views, jittered around the pixel's
+// centre (TrainerOptions::pixel_jitter), with their targets composited on the background (random
+// per ray for RGBA data when asked); `jitter` is each ray's offset along its march.
+struct TrainingRays {
+  std::vector<Eigen::Vector3f> origins, dirs, target, background;  // [n], world space
+  std::vector<float> jitter;                                       // [n], in [0, 1)
+  std::vector<int32_t> cell;                                       // [n], error-map cell, or empty
+  std::vector<int32_t> image;  // [n], the training view each ray is from: its conditioning (appearance)
+};
+
+// n training rays drawn with step_seed (Trainer::step passes its step's). With an error map (not
+// empty), a share 1 - uniform of the rays picks its cell by error and a pixel uniformly inside it.
+TrainingRays sample_training_rays(const Dataset& data, const TrainerOptions& options, int n, uint64_t step_seed,
+                                  const ErrorMap& error_map);
 
 // The learning rate a model trains with unless told otherwise: ngp 1e-2 (instant-ngp), nerf 2e-3
 // (measured for short budgets; the paper's 5e-4 is for 300k steps).

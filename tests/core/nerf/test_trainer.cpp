@@ -187,7 +187,9 @@ TEST(Trainer, MarchStepsSetTheStepAndOldSnapshotsKeepTheirs) {
   for (const auto& [key, bad] : {std::pair<std::string, double>{"occupancy_threshold", 0.0},
                                  {"occupancy_threshold_early", 1.5},
                                  {"occupancy_early_steps", -1},
-                                 {"march_steps", 3}}) {
+                                 {"march_steps", 3},
+                                 {"pixel_jitter", 1.5},
+                                 {"pixel_jitter", -0.25}}) {
     nlohmann::json j = small_options().to_json();
     j[key] = bad;
     try {
@@ -197,6 +199,38 @@ TEST(Trainer, MarchStepsSetTheStepAndOldSnapshotsKeepTheirs) {
       EXPECT_NE(std::string(e.what()).find("trainer." + key), std::string::npos) << e.what();
     }
   }
+}
+
+// Each training ray passes within its share of the pixel around the pixel's centre (projected
+// back into its view), the draws fill that share, and its target is that pixel's value on the
+// ray's background. Snapshots from before the option trained anywhere in the pixel.
+TEST(Trainer, TrainingRaysPassWithinTheirShareOfThePixelAroundItsCentre) {
+  const auto data = small_scene();
+  for (const float share : {0.0f, 0.25f, 1.0f}) {
+    TrainerOptions o = small_options();
+    o.pixel_jitter = share;
+    const int n = 3000;
+    const TrainingRays t = sample_training_rays(*data, o, n, 17, ErrorMap());
+    double lo = 1, hi = 0;
+    for (int r = 0; r < n; ++r) {
+      const View& v = data->train[size_t(t.image[size_t(r)])];
+      const Eigen::Vector3d p = (t.origins[size_t(r)] + 3.0f * t.dirs[size_t(r)]).cast<double>();
+      Eigen::Vector2d px;
+      ASSERT_TRUE(world_to_pixel(v.intrinsics, v.c2w, p, &px));
+      const int x = int(std::floor(px.x())), y = int(std::floor(px.y()));
+      for (const double f : {px.x() - x, px.y() - y}) lo = std::min(lo, f), hi = std::max(hi, f);
+      const float alpha = v.value(x, y, 3);
+      for (int c = 0; c < 3; ++c)
+        ASSERT_NEAR(t.target[size_t(r)][c], v.value(x, y, c) * alpha + t.background[size_t(r)][c] * (1 - alpha), 1e-6)
+            << "ray " << r << " share " << share;
+    }
+    EXPECT_GE(lo, 0.5 - share / 2 - 1e-4) << share;
+    EXPECT_LE(hi, 0.5 + share / 2 + 1e-4) << share;
+    EXPECT_LT(lo, 0.5 - 0.45 * share + 1e-4) << share;
+    EXPECT_GT(hi, 0.5 + 0.45 * share - 1e-4) << share;
+  }
+  EXPECT_EQ(TrainerOptions::from_json(nlohmann::json::object()).pixel_jitter, 1.0f);
+  EXPECT_EQ(TrainerOptions::from_json(small_options().to_json()).pixel_jitter, TrainerOptions().pixel_jitter);
 }
 
 // The early occupancy threshold is the grid's cap through the refreshes of the first
