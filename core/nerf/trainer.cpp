@@ -504,9 +504,8 @@ StepStats Trainer::step() {
 
   // 3. Keep only as many rays as fit the sample budget (the running estimate of samples per ray
   //    is off while the grid changes; early on every cell is occupied).
-  const int n_rays = int(rays_within_budget(n_rays_marched, m_options.target_samples, [&](int64_t r) {
-    return marched.offsets[size_t(r) + 1] - marched.offsets[size_t(r)];
-  }));
+  const int n_rays =
+      int(rays_within_budget(n_rays_marched, m_options.target_samples, [&](int64_t r) { return marched.count(r); }));
   marched.truncate(n_rays);
   const std::vector<int64_t>& offsets = marched.offsets;
   const int64_t ns = marched.n_samples();
