@@ -367,6 +367,26 @@ TEST(Trainer, CompactedSamplesGiveTheWholeMarchsGradient) {
   EXPECT_LT(diff, 1e-4 * scale);
 }
 
+// The prefix rule itself, on hand-counted cases (the budget-march test below uses it as its
+// oracle): the longest prefix whose counts add up to at most the budget, ray 0 in any case.
+TEST(Trainer, RaysWithinBudgetIsTheLongestPrefixThatFits) {
+  const std::vector<int> counts = {3, 4, 0, 5, 2};  // running totals 3, 7, 7, 12, 14
+  auto within = [&](int64_t budget) {
+    return rays_within_budget(int64_t(counts.size()), budget, [&](int64_t r) { return counts[size_t(r)]; });
+  };
+  EXPECT_EQ(within(0), 1);   // ray 0 even when it alone exceeds the budget
+  EXPECT_EQ(within(2), 1);
+  EXPECT_EQ(within(3), 1);
+  EXPECT_EQ(within(6), 1);
+  EXPECT_EQ(within(7), 3);   // the empty ray 2 fits with ray 1
+  EXPECT_EQ(within(11), 3);
+  EXPECT_EQ(within(12), 4);  // exactly at the budget fits
+  EXPECT_EQ(within(13), 4);
+  EXPECT_EQ(within(14), 5);
+  EXPECT_EQ(within(100), 5);
+  EXPECT_EQ(rays_within_budget(0, 10, [](int64_t) { return 1; }), 0);
+}
+
 // With a sample budget the rays that fit it (the prefix a training step keeps) come out exactly
 // as without one, the first that cannot fit and those after it stop early, and the density pass
 // evaluates less.
