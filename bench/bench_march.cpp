@@ -1,5 +1,5 @@
-// Rays marched per second through an occupancy grid (OccupancyGrid::march, the training step's
-// march phase before its density pass). The grid is a trained one when PLENO_SNAPSHOT names a
+// Rays marched per second through an occupancy grid (OccupancyGrid::march and march_many, the
+// training step's march phase before its density pass). The grid is a trained one when PLENO_SNAPSHOT names a
 // snapshot of a bounded scene (e.g. lego_half after a few hundred steps), else three balls
 // filling ~5% of the box. Rays start on a sphere around the box as cameras do and aim near its
 // centre; the argument is the samples a ray may take (4: the first round of the training march;
@@ -94,6 +94,39 @@ void BM_March(benchmark::State& st) {
   st.counters["samples/ray"] = double(samples) / double(st.iterations() * n);
 }
 BENCHMARK(BM_March)->Arg(4)->Arg(1024)->Unit(benchmark::kMillisecond);
+
+// The same rays through OccupancyGrid::march_many (the training and render march's path:
+// several rays' walks interleaved), each into its own slots.
+void BM_MarchMany(benchmark::State& st) {
+  const Scene& s = scene();
+  const int max_samples = int(st.range(0));
+  const int64_t n = int64_t(s.t0.size());
+  std::vector<float> t(2 * size_t(max_samples) * size_t(n));
+  std::vector<int> counts(static_cast<size_t>(n));
+  std::vector<OccupancyGrid::MarchRay> rays(static_cast<size_t>(n));
+  for (int64_t r = 0; r < n; ++r) {
+    OccupancyGrid::MarchRay& m = rays[size_t(r)];
+    for (int a = 0; a < 3; ++a) {
+      m.o[a] = s.o[3 * size_t(r) + a];
+      m.d[a] = s.d[3 * size_t(r) + a];
+    }
+    m.t0 = s.t0[size_t(r)];
+    m.t1 = s.t1[size_t(r)];
+    m.jitter = s.jitter[size_t(r)];
+    m.max_samples = max_samples;
+    m.t_out = t.data() + 2 * size_t(max_samples) * size_t(r);
+    m.count = &counts[size_t(r)];
+  }
+  int64_t samples = 0;
+  for (auto _ : st) {
+    s.grid.march_many(rays.data(), n, s.dt);
+    for (const int c : counts) samples += c;
+    benchmark::DoNotOptimize(t.data());
+  }
+  st.counters["rays/s"] = benchmark::Counter(double(st.iterations() * n), benchmark::Counter::kIsRate);
+  st.counters["samples/ray"] = double(samples) / double(st.iterations() * n);
+}
+BENCHMARK(BM_MarchMany)->Arg(4)->Arg(1024)->Unit(benchmark::kMillisecond);
 
 // One occupancy refresh (OccupancyGrid::update) of a 128^3 grid with arg 0 cascades, sampling
 // arg 1 percent of the cells, against the three balls' density (nearly free): the refresh's own

@@ -83,13 +83,28 @@ int NerfModel::march_at(const Eigen::Vector3f& origin, const Eigen::Vector3f& di
   if (m_space.contracted())
     return march_contracted(m_grid, m_space, origin, dir, std::max(near, 0.0f), m_space.far_t(origin, dir), step,
                             jitter, max_samples, t_out);
+  OccupancyGrid::MarchRay ray;
+  if (!box_ray(origin, dir, near, jitter, max_samples, t_out, &ray)) return 0;
+  return m_grid.march(ray.o, ray.d, ray.t0, ray.t1, step, jitter, max_samples, t_out, m_cone);
+}
+
+bool NerfModel::box_ray(const Eigen::Vector3f& origin, const Eigen::Vector3f& dir, float near, float jitter,
+                        int max_samples, float* t_out, OccupancyGrid::MarchRay* ray) const {
   const RayInterval hit = intersect_aabb(origin, dir, m_box, near);
-  if (hit.empty()) return 0;
+  if (hit.empty()) return false;
   // The grid marches in box units per world t.
   const Eigen::Vector3f o = to_unit(origin);
   const Eigen::Vector3f d = dir.cwiseProduct(m_inv_size);
-  const float t0 = hit.t_near, t1 = hit.t_far;
-  return m_grid.march(o.data(), d.data(), t0, t1, step, jitter, max_samples, t_out, m_cone);
+  for (int a = 0; a < 3; ++a) {
+    ray->o[a] = o[a];
+    ray->d[a] = d[a];
+  }
+  ray->t0 = hit.t_near;
+  ray->t1 = hit.t_far;
+  ray->jitter = jitter;
+  ray->max_samples = max_samples;
+  ray->t_out = t_out;
+  return true;
 }
 
 void NerfModel::density_world(const float* pos_world, int64_t n, float* sigma) const {
@@ -170,7 +185,11 @@ void NerfModel::march_round(const std::vector<int32_t>& alive, const Eigen::Vect
   m->offsets.assign(size_t(na) + 1, 0);
   ro->resize(size_t(na));
   rd->resize(size_t(na));
+  std::vector<int> counts(static_cast<size_t>(na), 0);
   pool.parallel_for(na, [&](int64_t b, int64_t e, int) {
+    // The bounded box's rays go to the grid together (it interleaves their walks).
+    std::vector<OccupancyGrid::MarchRay> batch;
+    if (!m_space.contracted()) batch.reserve(size_t(e - b));
     for (int64_t i = b; i < e; ++i) {
       const int32_t r = alive[size_t(i)];
       (*ro)[size_t(i)] = origins[r];
@@ -179,12 +198,17 @@ void NerfModel::march_round(const std::vector<int32_t>& alive, const Eigen::Vect
       // The first round starts at the box with the ray's jitter; later rounds resume exactly
       // where the last sample ended, on the same step lattice.
       const float t = t_resume[size_t(r)];
-      m->offsets[size_t(i) + 1] = t < 0.0f
-                                      ? march_at(origins[r], dirs[r], near, jitter ? jitter[r] : 0.5f, step, room_of(r), slot)
-                                      : march_at(origins[r], dirs[r], t, 0.0f, step, room_of(r), slot);
+      const float from = t < 0.0f ? near : t, jit = t < 0.0f ? (jitter ? jitter[r] : 0.5f) : 0.0f;
+      if (m_space.contracted()) {
+        counts[size_t(i)] = march_at(origins[r], dirs[r], from, jit, step, room_of(r), slot);
+      } else if (OccupancyGrid::MarchRay ray; box_ray(origins[r], dirs[r], from, jit, room_of(r), slot, &ray)) {
+        ray.count = &counts[size_t(i)];
+        batch.push_back(ray);
+      }
     }
+    m_grid.march_many(batch.data(), int64_t(batch.size()), step, m_cone);
   }, 64);
-  for (int64_t i = 0; i < na; ++i) m->offsets[size_t(i) + 1] += m->offsets[size_t(i)];
+  for (int64_t i = 0; i < na; ++i) m->offsets[size_t(i) + 1] = m->offsets[size_t(i)] + counts[size_t(i)];
   m->resize_samples();
   pool.parallel_for(na, [&](int64_t b, int64_t e, int) {
     for (int64_t i = b; i < e; ++i) {

@@ -167,6 +167,10 @@ class NerfModel {
   // march() at a given step (world units) on the lattice from near + jitter * step.
   int march_at(const Eigen::Vector3f& origin, const Eigen::Vector3f& dir, float near, float jitter, float step,
                int max_samples, float* t_out) const;
+  // The bounded box's march of a world ray from near, in the grid's box units (count unset);
+  // false when the ray misses the box.
+  bool box_ray(const Eigen::Vector3f& origin, const Eigen::Vector3f& dir, float near, float jitter, int max_samples,
+               float* t_out, OccupancyGrid::MarchRay* ray) const;
   // One round of render's and march_to_opacity's marching: up to room_of(r) more samples of each
   // live ray r (alive: indices into origins/dirs), packed over the live rays into *m; a ray with
   // t_resume[r] < 0 starts from `near` with jitter[r] (0.5 when jitter is null), the others

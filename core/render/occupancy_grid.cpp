@@ -6,6 +6,10 @@
 #include <cmath>
 #include <limits>
 
+#if defined(__AVX512BW__)
+#include <immintrin.h>
+#endif
+
 #include "core/util/error.h"
 #include "core/util/random.h"
 #include "core/util/thread_pool.h"
@@ -30,7 +34,85 @@ void OccupancyGrid::set_threshold_cap(float cap) {
 
 void OccupancyGrid::fill(bool occupied) {
   std::fill(m_bits.begin(), m_bits.end(), occupied ? ~uint64_t(0) : 0);
-  rebuild_blocks();
+  rebuild_distances();
+}
+
+void OccupancyGrid::rebuild_distances() {
+  // One cascade's march jumps by cell distances (march_single), several cascades' by block
+  // distances (march()'s general loop; without them, with one cascade and cone stepping, it
+  // walks cell by cell).
+  if (m_cascades == 1) {
+    m_block_dist.clear();
+    rebuild_cell_distances();
+  } else {
+    m_cell_dist.clear();
+    rebuild_blocks();
+  }
+}
+
+namespace {
+
+// out[x] = min(a[x], b[x] + add), the sum saturating at 255 (a distance not yet reached), for x
+// in [0, n). Written for the compiler to vectorise.
+void min_plus(uint8_t* __restrict out, const uint8_t* __restrict a, const uint8_t* __restrict b, int n, int add) {
+  for (int x = 0; x < n; ++x) out[x] = uint8_t(std::min<int>(a[x], std::min(int(b[x]) + add, 255)));
+}
+
+}  // namespace
+
+void OccupancyGrid::rebuild_cell_distances() {
+  const int r = m_res;
+  m_cell_dist.resize(size_t(cells_per_cascade()));
+  uint8_t* dist = m_cell_dist.data();
+  // 0 where occupied, 255 elsewhere: a word of bits at a time.
+  const int64_t n = cells_per_cascade();
+  ThreadPool::global().parallel_for((n + 63) / 64, [&](int64_t b, int64_t e, int) {
+    for (int64_t w = b; w < e; ++w) {
+      const uint64_t word = m_bits[size_t(w)];
+      uint8_t* out = dist + 64 * w;
+      if (64 * w + 64 <= n) {
+#if defined(__AVX512BW__)
+        _mm512_storeu_si512(out, _mm512_movm_epi8(~word));
+#else
+        for (int k = 0; k < 64; ++k) out[k] = uint8_t(((word >> k) & 1) - 1);
+#endif
+      } else {
+        for (int64_t k = 0; 64 * w + k < n; ++k) out[k] = uint8_t(((word >> k) & 1) - 1);
+      }
+    }
+  }, 1024);
+  // The two-pass chamfer transform with unit weights over the 26 neighbours (exact for the L-inf
+  // metric), a row of cells at a time: the 12 neighbours in rows the pass has finished, then
+  // the cells before each along the row (a log-step scan: x - 1, x - 2, x - 4, ... of what the
+  // previous round found, which together reach every earlier cell of the row). Each row lies
+  // between two pads of 255 cells, so that shifted reads need no bounds.
+  const int pad = r;
+  std::vector<uint8_t> buf_a(size_t(3 * r), 255), buf_b(size_t(3 * r), 255), near(size_t(3 * r), 255);
+  uint8_t *cur = buf_a.data() + pad, *nxt = buf_b.data() + pad, *m = near.data() + pad;
+  for (int pass = 0; pass < 2; ++pass) {
+    const int s = pass == 0 ? 1 : -1;  // forward raster order, then backward
+    for (int zi = 0; zi < r; ++zi)
+      for (int yi = 0; yi < r; ++yi) {
+        const int z = pass == 0 ? zi : r - 1 - zi, y = pass == 0 ? yi : r - 1 - yi;
+        uint8_t* row = dist + (size_t(z) * r + y) * r;
+        // The finished rows beside this one: (z, y - s) and (z - s, y - 1 .. y + 1).
+        std::fill(m, m + r, uint8_t(255));
+        const int rows[4][2] = {{z, y - s}, {z - s, y - 1}, {z - s, y}, {z - s, y + 1}};
+        for (const auto& zy : rows)
+          if (zy[0] >= 0 && zy[0] < r && zy[1] >= 0 && zy[1] < r)
+            min_plus(m, m, dist + (size_t(zy[0]) * r + zy[1]) * r, r, 0);
+        // Their cells at x - 1, x and x + 1 are one step from cell x.
+        min_plus(cur, row, m, r, 1);
+        min_plus(cur, cur, m - 1, r, 1);
+        min_plus(cur, cur, m + 1, r, 1);
+        // Along the row, in the pass's direction.
+        for (int shift = 1; shift < r && shift < 255; shift *= 2) {
+          min_plus(nxt, cur, cur - s * shift, r, shift);
+          std::swap(cur, nxt);
+        }
+        std::copy_n(cur, r, row);
+      }
+  }
 }
 
 void OccupancyGrid::rebuild_blocks() {
@@ -322,7 +404,7 @@ void OccupancyGrid::rebuild_bits() {
     fill(true);
     return;
   }
-  rebuild_blocks();
+  rebuild_distances();
 }
 
 bool OccupancyGrid::occupied(float x, float y, float z) const {
@@ -413,98 +495,123 @@ int OccupancyGrid::march(const float o[3], const float d[3], float t0, float t1,
   return count;
 }
 
-// One cascade, a fixed step: a 3D-DDA walk over the cells the ray crosses (Amanatides and Woo
-// 1987), so an empty cell costs a bit test and a comparison, where march()'s general loop pays
-// three divisions and a rounding per empty cell (measured: most of a training step's march time,
-// bench/bench_march). Sample k of the lattice, [base + k dt, base + (k + 1) dt] with base = t0 +
-// jitter dt, is emitted when its midpoint lies in an occupied cell, as in march(); the cube of
-// empty blocks block_distance() finds around the ray is left in one jump, re-entering the walk
-// at the next midpoint past it.
-int OccupancyGrid::march_single(const float o[3], const float d[3], float t0, float t1, float dt, float jitter,
-                                int max_samples, float* t_out) const {
-  const float res = float(m_res), inv_res = 1.0f / res, inv_dt = 1.0f / dt;
-  float inv_d[3];
-  int step[3];
-  for (int a = 0; a < 3; ++a) {
-    step[a] = d[a] > 0 ? 1 : (d[a] < 0 ? -1 : 0);
-    inv_d[a] = step[a] != 0 ? 1.0f / d[a] : 0.0f;
+namespace {
+
+// One ray's march with one cascade and a fixed step, as a walk over the sample lattice: sample k
+// after the anchor, [anchor + k dt, anchor + (k + 1) dt], is emitted when its midpoint lies in an
+// occupied cell. Otherwise every cell nearer than the cell distance field says is empty: the walk
+// leaves that cube of cells in one jump and resumes at the first midpoint past it. The anchor
+// moves to the end of each emitted sample, so a march resumed at that end (the training march's
+// next round: t0 = the end, jitter 0) repeats this one exactly.
+struct LatticeWalk {
+  float o[3], d[3], inv_d[3];
+  int sign[3];  // of d
+  float anchor = 0, t1 = 0;
+  int64_t k = 0;  // the next lattice sample after the anchor
+  int count = 0, max_samples = 0;
+  float* t_out = nullptr;
+
+  LatticeWalk() = default;
+  LatticeWalk(const float o_[3], const float d_[3], float t0, float t1_, float dt, float jitter, int max_samples_,
+              float* t_out_)
+      : anchor(t0 + jitter * dt), t1(t1_), max_samples(max_samples_), t_out(t_out_) {
+    for (int a = 0; a < 3; ++a) {
+      o[a] = o_[a];
+      d[a] = d_[a];
+      sign[a] = d[a] > 0 ? 1 : (d[a] < 0 ? -1 : 0);
+      inv_d[a] = sign[a] != 0 ? 1.0f / d[a] : 0.0f;
+    }
   }
-  // Where the ray leaves the cube of blocks within `reach` blocks of cell c's block.
-  auto exit_cube = [&](const int c[3], int reach) {
-    float t = std::numeric_limits<float>::infinity();
-    for (int a = 0; a < 3; ++a) {
-      if (step[a] == 0) continue;
-      const int b = c[a] / kBlock + (step[a] > 0 ? reach + 1 : -reach);
-      const float face = float(std::clamp(b * kBlock, 0, m_res)) * inv_res;
-      t = std::min(t, (face - o[a]) * inv_d[a]);
-    }
-    return t;
-  };
-  // Sample k from the anchor is [anchor + k dt, anchor + (k + 1) dt]. The anchor moves to the
-  // end of each emitted sample and the walk re-enters from there, so a march resumed at that end
-  // (the training march's next round: t0 = the end, jitter 0) repeats this one exactly.
-  float anchor = t0 + jitter * dt;
-  int64_t k = 0;           // the next lattice sample after the anchor
-  int64_t last_jump = -1;  // the sample the last block jump resumed at
-  bool entering = false;   // k is the first sample of an occupied cell the walk reached
-  int count = 0;
-  while (count < max_samples) {
-    // (Re-)enter the walk at sample k's midpoint.
+
+  // One sample looked at; false when the walk is done. dist: [res^3] cell distances.
+  bool step(const uint8_t* dist, int res, float dt, float inv_dt) {
+    if (count >= max_samples) return false;
     const float tk = anchor + float(k) * dt;
-    if (!(tk < t1)) break;
-    const float tm = tk + 0.5f * dt;
+    if (!(tk < t1)) return false;
+    const float tm = tk + 0.5f * dt, fres = float(res), inv_res = 1.0f / fres;
     int c[3];
-    float t_next[3];  // where the walk crosses the next face along each axis
-    for (int a = 0; a < 3; ++a) {
-      c[a] = std::clamp(int((o[a] + tm * d[a]) * res), 0, m_res - 1);
-      t_next[a] = step[a] == 0 ? std::numeric_limits<float>::infinity()
-                               : (float(step[a] > 0 ? c[a] + 1 : c[a]) * inv_res - o[a]) * inv_d[a];
-    }
-    // (A sample the walk placed in an occupied cell belongs to it even when rounding puts its
-    // midpoint a hair before the cell's face.)
-    if (entering || occupied_cell(c[0], c[1], c[2])) {
-      entering = false;
+    for (int a = 0; a < 3; ++a) c[a] = std::clamp(int((o[a] + tm * d[a]) * fres), 0, res - 1);
+    const int reach = dist[(size_t(c[2]) * size_t(res) + size_t(c[1])) * size_t(res) + size_t(c[0])];
+    if (reach == 0) {
       t_out[2 * count] = tk;
       t_out[2 * count + 1] = std::min(tk + dt, t1);
       ++count;
       anchor = tk + dt;
       k = 0;
-      last_jump = -1;
-      continue;
+      return true;
     }
-    for (;;) {
-      const int axis = t_next[0] < t_next[1] ? (t_next[0] < t_next[2] ? 0 : 2) : (t_next[1] < t_next[2] ? 1 : 2);
-      const float t_exit = t_next[axis];
-      if (const int dist = block_distance(c[0], c[1], c[2], 0); dist > 0) {
-        // Every block less than `dist` blocks away (chessboard) is empty: leave that cube of
-        // blocks whole and resume at the first midpoint past its exit.
-        const float tb = exit_cube(c, dist - 1);
-        if (!(tb < t1)) return count;
-        // Each jump moves strictly forward, even when rounding re-enters the same block.
-        last_jump = std::max(last_jump + 1, int64_t(std::ceil((tb - anchor) * inv_dt - 0.5f)));
-        k = std::max(k, last_jump);
-        break;
+    // Where the ray leaves the cube of cells within reach - 1 of cell c (clipped to the grid).
+    float t_exit = std::numeric_limits<float>::infinity();
+    for (int a = 0; a < 3; ++a) {
+      if (sign[a] == 0) continue;
+      const int face = sign[a] > 0 ? std::min(c[a] + reach, res) : std::max(c[a] - reach + 1, 0);
+      t_exit = std::min(t_exit, (float(face) * inv_res - o[a]) * inv_d[a]);
+    }
+    if (!(t_exit < t1)) return false;
+    // The first midpoint at or past the exit; always forward, even when rounding says otherwise.
+    k = std::max(k + 1, int64_t(std::ceil((t_exit - anchor) * inv_dt - 0.5f)));
+    return true;
+  }
+};
+
+}  // namespace
+
+int OccupancyGrid::march_single(const float o[3], const float d[3], float t0, float t1, float dt, float jitter,
+                                int max_samples, float* t_out) const {
+  LatticeWalk w(o, d, t0, t1, dt, jitter, max_samples, t_out);
+  const float inv_dt = 1.0f / dt;
+  while (w.step(m_cell_dist.data(), m_res, dt, inv_dt)) {
+  }
+  return w.count;
+}
+
+void OccupancyGrid::march_many(const MarchRay* rays, int64_t n, float dt, float cone) const {
+  if (m_cascades != 1 || cone > 0.0f || !(dt > 0)) {
+    for (int64_t i = 0; i < n; ++i) {
+      const MarchRay& r = rays[i];
+      *r.count = march(r.o, r.d, r.t0, r.t1, dt, r.jitter, r.max_samples, r.t_out, cone);
+    }
+    return;
+  }
+  // kWalks walks side by side, a step of each in turn; a finished walk's place takes the next ray.
+  // (Measured on a trained lego_half grid, one thread: 1.4x faster than one walk at a time at 8.)
+  constexpr int kWalks = 8;
+  LatticeWalk walks[kWalks];
+  int64_t owner[kWalks];
+  int live = 0;
+  int64_t next = 0;
+  // The next ray with something to march into slot `at`; false when none is left.
+  auto admit = [&](int at) {
+    for (; next < n; ++next) {
+      const MarchRay& r = rays[next];
+      *r.count = 0;
+      if (r.t1 > r.t0 && r.max_samples > 0) {
+        walks[at] = LatticeWalk(r.o, r.d, r.t0, r.t1, dt, r.jitter, r.max_samples, r.t_out);
+        owner[at] = next++;
+        return true;
       }
-      // The next cell along the ray; an occupied one is entered at the first sample whose
-      // midpoint lies in it (at or after its entry t_exit), never one already passed.
-      c[axis] += step[axis];
-      if (c[axis] < 0 || c[axis] >= m_res || !(t_exit < t1)) return count;
-      t_next[axis] = (float(step[axis] > 0 ? c[axis] + 1 : c[axis]) * inv_res - o[axis]) * inv_d[axis];
-      if (occupied_cell(c[0], c[1], c[2])) {
-        int64_t first = int64_t(std::ceil((t_exit - anchor) * inv_dt - 0.5f));
-        while (first > k && anchor + (float(first) - 0.5f) * dt >= t_exit) --first;
-        while (anchor + (float(first) + 0.5f) * dt < t_exit) ++first;
-        first = std::max(k, first);
-        // A cell the ray only grazes may hold no midpoint: then walk on.
-        if (anchor + (float(first) + 0.5f) * dt < std::min({t_next[0], t_next[1], t_next[2]})) {
-          k = first;
-          entering = true;
-          break;
+    }
+    return false;
+  };
+  while (live < kWalks && admit(live)) ++live;
+  const float inv_dt = 1.0f / dt;
+  const uint8_t* dist = m_cell_dist.data();
+  while (live > 0) {
+    for (int i = 0; i < live;) {
+      if (walks[i].step(dist, m_res, dt, inv_dt)) {
+        ++i;
+        continue;
+      }
+      *rays[owner[i]].count = walks[i].count;
+      if (!admit(i)) {
+        --live;
+        if (i < live) {
+          walks[i] = walks[live];
+          owner[i] = owner[live];
         }
       }
     }
   }
-  return count;
 }
 
 }  // namespace pleno

@@ -62,6 +62,13 @@ class OccupancyGrid {
     const int64_t i = index(x, y, z, cascade);
     return (m_bits[size_t(i >> 6)] >> (i & 63)) & 1;
   }
+  // With one cascade: the chessboard distance, in cells, from cell (x, y, z) to the nearest
+  // occupied cell (0: it is occupied; 255 when that is 255 or more, or when nothing is). Every
+  // cell nearer than that is empty: the march leaves their cube in one jump. -1 with cascades.
+  int cell_distance(int x, int y, int z) const {
+    if (m_cell_dist.empty()) return -1;
+    return m_cell_dist[size_t(index(x, y, z, 0))];
+  }
   // The finest cascade containing box point p (p outside [0, 1]^3 -> 0).
   int cascade_of(float x, float y, float z) const;
   // p in [0, 1]^3, looked up in its finest cascade (outside -> false).
@@ -81,6 +88,17 @@ class OccupancyGrid {
   //              stepping, bounded by the cascade's cell size ratio).
   int march(const float o[3], const float d[3], float t0, float t1, float dt, float jitter, int max_samples,
             float* t_out, float cone = 0.0f) const;
+  // One ray of march_many(): march()'s arguments, and where its sample count goes.
+  struct MarchRay {
+    float o[3], d[3], t0, t1, jitter;
+    int max_samples;
+    float* t_out;  // [2 * max_samples]
+    int* count;
+  };
+  // march() of each of n rays (the same samples). With one cascade and a fixed step the rays'
+  // walks are interleaved: each walk is a chain of dependent lookups, and several chains side
+  // by side keep the core busy while each waits on its lookups.
+  void march_many(const MarchRay* rays, int64_t n, float dt, float cone = 0.0f) const;
 
   // Raw state for snapshots and the viewer. values: [cascades][res^3], x fastest.
   const std::vector<float>& values() const { return m_values; }
@@ -107,7 +125,11 @@ class OccupancyGrid {
   template <class F>
   void for_cells(int64_t lo, int64_t hi, F&& fn) const;
   void rebuild_bits();
+  // Block and cell distances after the bits changed.
+  void rebuild_distances();
   void rebuild_blocks();
+  // cell_distance() of every cell.
+  void rebuild_cell_distances();
   // Chessboard distance in blocks of kBlock^3 cells from the block holding cell (x, y, z) of
   // cascade c to the nearest block that has an occupied cell or lies under cascade c + 1 (0:
   // this block is one; at most 255): every block nearer than that is empty, so a ray may leave
@@ -127,6 +149,7 @@ class OccupancyGrid {
   std::vector<float> m_seen;    // accumulate()d candidates since the last update, or empty
   std::vector<uint64_t> m_bits;
   std::vector<uint8_t> m_block_dist;  // [cascades][(res / kBlock)^3]: block_distance()
+  std::vector<uint8_t> m_cell_dist;   // [res^3] with one cascade (else empty): cell_distance()
   float m_threshold = kMaxThreshold;
   float m_cap = kMaxThreshold;
   int m_updates = 0;

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <limits>
 #include <random>
@@ -318,6 +319,114 @@ TEST(OccupancyGrid, CameraRaysFromOutsideTheBoxGiveTheLatticeWalksSamples) {
   EXPECT_GT(total, 1000) << "the rays aimed at the specks should find them";
   EXPECT_GT(empty_rays, 500) << "most rays aimed anywhere should miss the specks";
   EXPECT_LE(mismatched_rays, 3);
+}
+
+// Each cell's distance is the chessboard distance (in cells) to the nearest occupied cell, as a
+// search over every occupied cell finds it: grids of a few random cells and of a ball, at sizes
+// that are not powers of two (the row scan's shifts), one with the nearest cell farther than 255.
+TEST(OccupancyGrid, CellDistancesAreChessboardDistancesToTheNearestOccupiedCell) {
+  for (const int res : {13, 40}) {
+    for (const int seeds : {1, 3, 25}) {
+      SCOPED_TRACE(std::to_string(res) + " cells, " + std::to_string(seeds) + " occupied");
+      std::mt19937 rng(uint32_t(res * 100 + seeds));
+      std::uniform_int_distribution<int> cell(0, res - 1);
+      std::vector<std::array<int, 3>> occ;
+      std::vector<float> values(size_t(res) * res * res, 0.0f);
+      for (int k = 0; k < seeds; ++k) {
+        const std::array<int, 3> c = {cell(rng), cell(rng), cell(rng)};
+        occ.push_back(c);
+        values[size_t((c[2] * res + c[1]) * res + c[0])] = 1.0f;
+      }
+      OccupancyGrid g(res);
+      g.set_state(values, 1);
+      for (int z = 0; z < res; ++z)
+        for (int y = 0; y < res; ++y)
+          for (int x = 0; x < res; ++x) {
+            int best = std::numeric_limits<int>::max();
+            for (const auto& c : occ)
+              best = std::min(best, std::max({std::abs(x - c[0]), std::abs(y - c[1]), std::abs(z - c[2])}));
+            ASSERT_EQ(g.cell_distance(x, y, z), std::min(best, 255)) << x << " " << y << " " << z;
+          }
+    }
+  }
+  OccupancyGrid ball_grid(48);
+  ball_grid.update(small_ball, 0.01f, 1);
+  std::vector<std::array<int, 3>> ball_cells;
+  for (int z = 0; z < 48; ++z)
+    for (int y = 0; y < 48; ++y)
+      for (int x = 0; x < 48; ++x)
+        if (ball_grid.occupied_cell(x, y, z)) ball_cells.push_back({x, y, z});
+  ASSERT_GT(ball_cells.size(), 8u);
+  for (int z = 0; z < 48; ++z)
+    for (int y = 0; y < 48; y += 3)
+      for (int x = 0; x < 48; ++x) {
+        int best = std::numeric_limits<int>::max();
+        for (const auto& c : ball_cells)
+          best = std::min(best, std::max({std::abs(x - c[0]), std::abs(y - c[1]), std::abs(z - c[2])}));
+        ASSERT_EQ(ball_grid.cell_distance(x, y, z), best) << x << " " << y << " " << z;
+      }
+  // Farther than 255 cells: 255.
+  std::vector<float> far(size_t(257) * 257 * 257, 0.0f);
+  far[0] = 1.0f;
+  OccupancyGrid big(257);
+  big.set_state(far, 1);
+  EXPECT_EQ(big.cell_distance(254, 10, 3), 254);
+  EXPECT_EQ(big.cell_distance(255, 0, 0), 255);
+  EXPECT_EQ(big.cell_distance(256, 256, 256), 255);
+  // Several cascades march by block distances instead.
+  EXPECT_EQ(OccupancyGrid(16, 2).cell_distance(0, 0, 0), -1);
+}
+
+// march_many gives every ray exactly march()'s samples, with one cascade (walks interleaved) and
+// with two (one ray at a time), whatever the rays' room, and none to rays with nothing to march.
+TEST(OccupancyGrid, MarchManyEqualsMarchingEachRayAlone) {
+  for (const int cascades : {1, 2}) {
+    SCOPED_TRACE(cascades);
+    OccupancyGrid g(32, cascades);
+    g.update(balls, 0.01f, 5);
+    std::mt19937 rng(17);
+    std::uniform_real_distribution<float> u(0.0f, 1.0f);
+    const float dt = 1.0f / 700;
+    const int n = 501;
+    std::vector<OccupancyGrid::MarchRay> rays(n);
+    std::vector<std::vector<float>> out(n), ref(n);
+    std::vector<int> counts(n, -7);
+    int64_t total = 0;
+    for (int i = 0; i < n; ++i) {
+      OccupancyGrid::MarchRay& r = rays[size_t(i)];
+      // From a point in the box towards a ball (within about its radius), to the box's far side.
+      float len = 0;
+      for (int a = 0; a < 3; ++a) {
+        r.o[a] = u(rng);
+        r.d[a] = kBallCentres[i % 3][a] + 0.1f * (u(rng) - 0.5f) - r.o[a];
+        len += r.d[a] * r.d[a];
+      }
+      for (float& v : r.d) v /= std::sqrt(len);
+      float exit = 1e9f;
+      for (int a = 0; a < 3; ++a)
+        if (r.d[a] != 0) exit = std::min(exit, ((r.d[a] > 0 ? 1.0f : 0.0f) - r.o[a]) / r.d[a]);
+      r.t0 = i % 7 == 0 ? 0.2f : 0.0f;
+      r.t1 = i % 11 == 0 ? 0.0f : exit;  // some rays are empty intervals
+      r.jitter = u(rng);
+      r.max_samples = i % 5 == 0 ? 3 : (i % 13 == 0 ? 0 : 1000);
+      out[size_t(i)].assign(2 * size_t(std::max(1, r.max_samples)), -1.0f);
+      ref[size_t(i)] = out[size_t(i)];
+      r.t_out = out[size_t(i)].data();
+      r.count = &counts[size_t(i)];
+    }
+    g.march_many(rays.data(), n, dt, cascades > 1 ? 1.0f / 256 : 0.0f);
+    for (int i = 0; i < n; ++i) {
+      const OccupancyGrid::MarchRay& r = rays[size_t(i)];
+      const int m = r.max_samples > 0 && r.t1 > r.t0
+                        ? g.march(r.o, r.d, r.t0, r.t1, dt, r.jitter, r.max_samples, ref[size_t(i)].data(),
+                                  cascades > 1 ? 1.0f / 256 : 0.0f)
+                        : 0;
+      ASSERT_EQ(counts[size_t(i)], m) << i;
+      for (int k = 0; k < 2 * m; ++k) ASSERT_EQ(out[size_t(i)][size_t(k)], ref[size_t(i)][size_t(k)]) << i;
+      total += m;
+    }
+    EXPECT_GT(total, 10000) << "the rays should cross the balls";
+  }
 }
 
 // The threshold cap: half the box at 2% opacity a step, half at 0.5%, a corner at 100% (so the
