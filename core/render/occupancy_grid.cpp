@@ -574,8 +574,9 @@ void OccupancyGrid::march_many(const MarchRay* rays, int64_t n, float dt, float 
     return;
   }
   // kWalks walks side by side, a step of each in turn; a finished walk's place takes the next ray.
-  // (Measured on a trained lego_half grid, one thread: 1.4x faster than one walk at a time at 8.)
-  constexpr int kWalks = 8;
+  // (bench_march on a trained lego_half grid, one thread, 4 samples a ray as the training march's
+  // first round: 25.8 ms one walk at a time, 16.0 two, 12.1 four, no faster at eight.)
+  constexpr int kWalks = 4;
   LatticeWalk walks[kWalks];
   int64_t owner[kWalks];
   int live = 0;

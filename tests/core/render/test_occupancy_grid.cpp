@@ -200,8 +200,9 @@ void three_balls(const float (&centres)[3][3], float r2, const float* p, int64_t
 constexpr float kBallCentres[3][3] = {{0.3f, 0.3f, 0.4f}, {0.62f, 0.55f, 0.5f}, {0.5f, 0.75f, 0.7f}};
 void balls(const float* p, int64_t n, float* sigma) { three_balls(kBallCentres, 0.0064f, p, n, sigma); }
 
-// Three specks about a cell wide, far apart: the march crosses long stretches of empty blocks
-// in a few jumps (OccupancyGrid::block_distance), and a jump too far would miss a speck.
+// Three specks about a cell wide, far apart: the march crosses long stretches of empty space in
+// a few jumps (cell distances with one cascade, block distances with several), and a jump too
+// far would miss a speck.
 constexpr float kSpeckCentres[3][3] = {{0.21f, 0.33f, 0.4f}, {0.7f, 0.52f, 0.61f}, {0.45f, 0.8f, 0.18f}};
 void specks(const float* p, int64_t n, float* sigma) { three_balls(kSpeckCentres, 0.0003f, p, n, sigma); }
 
@@ -227,7 +228,7 @@ bool same_samples(const std::vector<float>& t, int n, const std::vector<float>& 
   return same;
 }
 
-// The fixed-step march (empty cells and cubes of empty blocks jumped over) emits exactly the lattice
+// The fixed-step march (cubes of empty cells or blocks jumped over) emits exactly the lattice
 // points t0 + (jitter + k) dt whose segment midpoint lies in an occupied cell, as walking the
 // lattice one step at a time finds them.
 TEST(OccupancyGrid, MarchEqualsAStepByStepWalkOfTheLattice) {
@@ -273,7 +274,7 @@ TEST(OccupancyGrid, MarchEqualsAStepByStepWalkOfTheLattice) {
 }
 
 // Camera rays enter the box from outside and most of their path lies far from anything
-// occupied: the march (its jumps over empty blocks) emits exactly the lattice walk's samples,
+// occupied: the march (its jumps over empty space) emits exactly the lattice walk's samples,
 // the lattice anchored where the ray enters the box, and a march resumed at a sample's end
 // repeats the rest.
 TEST(OccupancyGrid, CameraRaysFromOutsideTheBoxGiveTheLatticeWalksSamples) {
