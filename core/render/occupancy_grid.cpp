@@ -510,6 +510,10 @@ struct LatticeWalk {
   int64_t k = 0;  // the next lattice sample after the anchor
   int count = 0, max_samples = 0;
   float* t_out = nullptr;
+  // The located sample (locate()): its start, cell and index in the cell distances.
+  float tk = 0;
+  int c[3] = {0, 0, 0};
+  size_t at = 0;
 
   LatticeWalk() = default;
   LatticeWalk(const float o_[3], const float d_[3], float t0, float t1_, float dt, float jitter, int max_samples_,
@@ -523,15 +527,24 @@ struct LatticeWalk {
     }
   }
 
-  // One sample looked at; false when the walk is done. dist: [res^3] cell distances.
-  bool step(const uint8_t* dist, int res, float dt, float inv_dt) {
+  // The next sample: false when the walk is done, else its cell, whose distance is prefetched
+  // (march_many's other walks take their turns before visit() reads it). dist: [res^3] cell
+  // distances.
+  bool locate(const uint8_t* dist, int res, float dt) {
     if (count >= max_samples) return false;
-    const float tk = anchor + float(k) * dt;
+    tk = anchor + float(k) * dt;
     if (!(tk < t1)) return false;
-    const float tm = tk + 0.5f * dt, fres = float(res), inv_res = 1.0f / fres;
-    int c[3];
+    const float tm = tk + 0.5f * dt, fres = float(res);
     for (int a = 0; a < 3; ++a) c[a] = std::clamp(int((o[a] + tm * d[a]) * fres), 0, res - 1);
-    const int reach = dist[(size_t(c[2]) * size_t(res) + size_t(c[1])) * size_t(res) + size_t(c[0])];
+    at = (size_t(c[2]) * size_t(res) + size_t(c[1])) * size_t(res) + size_t(c[0]);
+    __builtin_prefetch(dist + at);
+    return true;
+  }
+
+  // The located sample: emitted, or the walk jumps past the cube of empty cells around it.
+  // False when the walk is done.
+  bool visit(const uint8_t* dist, int res, float dt, float inv_dt) {
+    const int reach = dist[at];
     if (reach == 0) {
       t_out[2 * count] = tk;
       t_out[2 * count + 1] = std::min(tk + dt, t1);
@@ -541,6 +554,7 @@ struct LatticeWalk {
       return true;
     }
     // Where the ray leaves the cube of cells within reach - 1 of cell c (clipped to the grid).
+    const float inv_res = 1.0f / float(res);
     float t_exit = std::numeric_limits<float>::infinity();
     for (int a = 0; a < 3; ++a) {
       if (sign[a] == 0) continue;
@@ -560,8 +574,10 @@ int OccupancyGrid::march_single(const float o[3], const float d[3], float t0, fl
                                 int max_samples, float* t_out) const {
   LatticeWalk w(o, d, t0, t1, dt, jitter, max_samples, t_out);
   const float inv_dt = 1.0f / dt;
-  while (w.step(m_cell_dist.data(), m_res, dt, inv_dt)) {
-  }
+  const uint8_t* dist = m_cell_dist.data();
+  if (w.locate(dist, m_res, dt))
+    while (w.visit(dist, m_res, dt, inv_dt) && w.locate(dist, m_res, dt)) {
+    }
   return w.count;
 }
 
@@ -575,7 +591,8 @@ void OccupancyGrid::march_many(const MarchRay* rays, int64_t n, float dt, float 
   }
   // kWalks walks side by side, a step of each in turn; a finished walk's place takes the next ray.
   // (bench_march on a trained lego_half grid, one thread, 4 samples a ray as the training march's
-  // first round: 25.8 ms one walk at a time, 16.0 two, 12.1 four, no faster at eight.)
+  // first round: 25.8 ms one walk at a time, 16.0 two, 12.1 four; with each walk's next distance
+  // prefetched, 10.4 at four and no faster at eight or sixteen. Whole rays: 19.8 ms at four.)
   constexpr int kWalks = 4;
   LatticeWalk walks[kWalks];
   int64_t owner[kWalks];
@@ -586,8 +603,8 @@ void OccupancyGrid::march_many(const MarchRay* rays, int64_t n, float dt, float 
     for (; next < n; ++next) {
       const MarchRay& r = rays[next];
       *r.count = 0;
-      if (r.t1 > r.t0 && r.max_samples > 0) {
-        walks[at] = LatticeWalk(r.o, r.d, r.t0, r.t1, dt, r.jitter, r.max_samples, r.t_out);
+      walks[at] = LatticeWalk(r.o, r.d, r.t0, r.t1, dt, r.jitter, r.max_samples, r.t_out);
+      if (r.t1 > r.t0 && walks[at].locate(m_cell_dist.data(), m_res, dt)) {
         owner[at] = next++;
         return true;
       }
@@ -599,7 +616,7 @@ void OccupancyGrid::march_many(const MarchRay* rays, int64_t n, float dt, float 
   const uint8_t* dist = m_cell_dist.data();
   while (live > 0) {
     for (int i = 0; i < live;) {
-      if (walks[i].step(dist, m_res, dt, inv_dt)) {
+      if (walks[i].visit(dist, m_res, dt, inv_dt) && walks[i].locate(dist, m_res, dt)) {
         ++i;
         continue;
       }
