@@ -31,6 +31,10 @@ struct View {
   float value(int x, int y, int c) const {
     return image_u8.empty() ? image_f.at(x, y, c) : image_u8.at(x, y, c) * (1.0f / 255.0f);
   }
+  // Where pixel x, y's values are stored (to prefetch them).
+  const void* pixel_address(int x, int y) const {
+    return image_u8.empty() ? static_cast<const void*>(image_f.pixel(x, y)) : static_cast<const void*>(image_u8.pixel(x, y));
+  }
 };
 
 // How a dataset is loaded (load_dataset, core/data/dataset_io.h).

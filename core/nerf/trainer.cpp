@@ -208,39 +208,57 @@ TrainingRays sample_training_rays(const Dataset& data, const TrainerOptions& opt
   ThreadPool::global().parallel_for(
       n,
       [&](int64_t b, int64_t e, int) {
-        for (int64_t r = b; r < e; ++r) {
-          // splitmix64 rather than a per-ray std::mt19937_64: seeding a Mersenne twister fills
-          // 312 words, which cost 4% of a training run for the dozen numbers a ray draws.
-          SplitMix64 rng{mix_seeds(step_seed, uint64_t(r))};
-          auto u = [&rng] { return rng.uniform_float(); };
-          int vi = int(rng.next() % data.train.size());
-          const View* view = &data.train[size_t(vi)];
-          int x = int(rng.next() % uint64_t(view->width())), y = int(rng.next() % uint64_t(view->height()));
-          if (by_error && u() >= options.error_map_uniform) {
-            const int64_t c = error_map.pick(double(rng.next() >> 11) * (1.0 / 9007199254740992.0));
-            vi = error_map.view_of(c);
-            view = &data.train[size_t(vi)];
-            int x0, x1, y0, y1;
-            error_map.pixels(c, view->width(), view->height(), &x0, &x1, &y0, &y1);
-            x = x0 + int(rng.next() % uint64_t(x1 - x0));
-            y = y0 + int(rng.next() % uint64_t(y1 - y0));
+        // In groups of kGroup rays: first every ray's pixel, whose value is prefetched (a random
+        // pixel of a random view is a cache miss), then the rays themselves.
+        constexpr int64_t kGroup = 16;
+        struct Pick {
+          SplitMix64 rng;
+          int vi, x, y;
+        };
+        Pick picks[kGroup];
+        for (int64_t g = b; g < e; g += kGroup) {
+          const int64_t g_end = std::min(e, g + kGroup);
+          for (int64_t r = g; r < g_end; ++r) {
+            // splitmix64 rather than a per-ray std::mt19937_64: seeding a Mersenne twister fills
+            // 312 words, which cost 4% of a training run for the dozen numbers a ray draws.
+            SplitMix64 rng{mix_seeds(step_seed, uint64_t(r))};
+            int vi = int(rng.next() % data.train.size());
+            const View* view = &data.train[size_t(vi)];
+            int x = int(rng.next() % uint64_t(view->width())), y = int(rng.next() % uint64_t(view->height()));
+            if (by_error && rng.uniform_float() >= options.error_map_uniform) {
+              const int64_t c = error_map.pick(double(rng.next() >> 11) * (1.0 / 9007199254740992.0));
+              vi = error_map.view_of(c);
+              view = &data.train[size_t(vi)];
+              int x0, x1, y0, y1;
+              error_map.pixels(c, view->width(), view->height(), &x0, &x1, &y0, &y1);
+              x = x0 + int(rng.next() % uint64_t(x1 - x0));
+              y = y0 + int(rng.next() % uint64_t(y1 - y0));
+            }
+            __builtin_prefetch(view->pixel_address(x, y));
+            picks[r - g] = {rng, vi, x, y};
           }
-          const View& v = *view;
-          t.image[size_t(r)] = int32_t(vi);
-          if (by_error) t.cell[size_t(r)] = error_map.cell_of(vi, x, y, v.width(), v.height());
-          // (Draws in statement order: the order of a call's arguments is unspecified.)
-          const float ux = u(), uy = u();
-          const float jx = 0.5f + options.pixel_jitter * (ux - 0.5f), jy = 0.5f + options.pixel_jitter * (uy - 0.5f);
-          const Ray ray = pixel_ray(v.intrinsics, v.c2w, x + jx, y + jy);
-          t.origins[r] = ray.origin;
-          t.dirs[r] = ray.direction;
-          Eigen::Vector3f bg = data.background;
-          if (options.random_background && v.channels() == 4)
-            for (int c = 0; c < 3; ++c) bg[c] = u();
-          const float alpha = v.channels() == 4 ? v.value(x, y, 3) : 1.0f;
-          for (int c = 0; c < 3; ++c) t.target[r][c] = v.value(x, y, c) * alpha + bg[c] * (1.0f - alpha);
-          t.background[r] = bg;
-          t.jitter[r] = u();
+          for (int64_t r = g; r < g_end; ++r) {
+            Pick& pick = picks[r - g];
+            SplitMix64& rng = pick.rng;
+            auto u = [&rng] { return rng.uniform_float(); };
+            const int vi = pick.vi, x = pick.x, y = pick.y;
+            const View& v = data.train[size_t(vi)];
+            t.image[size_t(r)] = int32_t(vi);
+            if (by_error) t.cell[size_t(r)] = error_map.cell_of(vi, x, y, v.width(), v.height());
+            // (Draws in statement order: the order of a call's arguments is unspecified.)
+            const float ux = u(), uy = u();
+            const float jx = 0.5f + options.pixel_jitter * (ux - 0.5f), jy = 0.5f + options.pixel_jitter * (uy - 0.5f);
+            const Ray ray = pixel_ray(v.intrinsics, v.c2w, x + jx, y + jy);
+            t.origins[r] = ray.origin;
+            t.dirs[r] = ray.direction;
+            Eigen::Vector3f bg = data.background;
+            if (options.random_background && v.channels() == 4)
+              for (int c = 0; c < 3; ++c) bg[c] = u();
+            const float alpha = v.channels() == 4 ? v.value(x, y, 3) : 1.0f;
+            for (int c = 0; c < 3; ++c) t.target[r][c] = v.value(x, y, c) * alpha + bg[c] * (1.0f - alpha);
+            t.background[r] = bg;
+            t.jitter[r] = u();
+          }
         }
       },
       64);
