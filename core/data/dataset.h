@@ -33,7 +33,8 @@ struct View {
   }
   // Where pixel x, y's values are stored (to prefetch them).
   const void* pixel_address(int x, int y) const {
-    return image_u8.empty() ? static_cast<const void*>(image_f.pixel(x, y)) : static_cast<const void*>(image_u8.pixel(x, y));
+    if (image_u8.empty()) return image_f.pixel(x, y);
+    return image_u8.pixel(x, y);
   }
 };
 
