@@ -1,9 +1,9 @@
 // Rays marched per second through an occupancy grid (OccupancyGrid::march and march_many, the
-// training step's march phase before its density pass). The grid is a trained one when PLENO_SNAPSHOT names a
-// snapshot of a bounded scene (e.g. lego_half after a few hundred steps), else three balls
-// filling ~5% of the box. Rays start on a sphere around the box as cameras do and aim near its
-// centre; the argument is the samples a ray may take (4: the first round of the training march;
-// 1024: whole rays).
+// training step's march phase before its density pass). The grid is a trained one when
+// PLENO_SNAPSHOT names a snapshot of a bounded scene (e.g. lego_half after a few hundred steps),
+// else three balls filling ~5% of the box. Rays start on a sphere around the box as cameras do
+// and aim near its centre; the argument is the samples a ray may take (4: the first round of the
+// training march; 1024: whole rays).
 //   PLENO_SNAPSHOT=runs/lego/snapshot.pleno bench_march
 #include <benchmark/benchmark.h>
 
