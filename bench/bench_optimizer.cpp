@@ -2,8 +2,10 @@
 // hash tables (entries a step did not touch keep everything, core/nn/optimizer.h) plus a dense
 // MLP group. Arg 0: log2 of the table entries (8 levels x 4 features x 2^T, at most), arg 1: the
 // share of the sparse entries touched per step, in percent, arg 2: the features of a table row
-// (4: the default 8 x 4 grid; 2: the paper's 16 x 2 and fit-image's hash grid). Counter params/s:
-// parameters scanned per second (the trainer's step scans them all).
+// (4: the default 8 x 4 grid; 2: the paper's 16 x 2 and fit-image's hash grid), arg 3: the rows'
+// step counts at the start, 0 (a new run: bias corrections at every row) or 100,000 (late in
+// training: every row past its bias correction). Counter params/s: parameters scanned per second
+// (the trainer's step scans them all).
 //
 //   build/bench/bench_optimizer --benchmark_min_time=1
 #include <benchmark/benchmark.h>
@@ -32,6 +34,9 @@ void BM_AdamStep(benchmark::State& state) {
   groups[1].offset = n_sparse;
   groups[1].size = n_dense;
   Adam adam(n, groups, AdamConfig{});
+  if (const int64_t age = state.range(3); age > 0)
+    adam.set_state(age, 0, std::vector<float>(n, 0.0f), std::vector<float>(n, 0.0f),
+                   std::vector<uint32_t>(adam.sparse_row_steps().size(), uint32_t(age)));
   std::vector<float> params(n, 0.01f), grads(n, 0.0f);
   // Touched entries in whole rows (one hash entry), spread at random.
   uint64_t s = 7;
@@ -48,7 +53,7 @@ void BM_AdamStep(benchmark::State& state) {
   state.counters["params/s"] = benchmark::Counter(double(state.iterations()) * double(n), benchmark::Counter::kIsRate);
 }
 BENCHMARK(BM_AdamStep)
-    ->ArgsProduct({{18, 19}, {25, 60, 100}, {4, 2}})
+    ->ArgsProduct({{18, 19}, {25, 60, 100}, {4, 2}, {0, 100000}})
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
 

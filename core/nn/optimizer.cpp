@@ -234,6 +234,12 @@ bool Adam::update(float* params, const float* grads, float* clear) {
               if (l % int(row) == 0) starts |= 1u << l;
             }
             const __m512i vlane_row = _mm512_load_si512(lane_row);
+            // A row's bias factors are exactly 1 in float once beta^t < 2^-26 for both betas
+            // (1 - beta^t rounds to 1): rows past that count skip their computation (most rows
+            // late in training), with the same result.
+            const double log2_beta = std::log2(double(std::max(b1, b2)));
+            const double mature_at = log2_beta < 0 ? std::ceil(26.0 / -log2_beta) : 0.0;
+            const __m512i vmature = _mm512_set1_epi32(int32_t(std::min(mature_at, double(INT32_MAX))));
             const __m512 vb1 = _mm512_set1_ps(b1), vb1c = _mm512_set1_ps(1.0f - b1), vb2 = _mm512_set1_ps(b2),
                          vb2c = _mm512_set1_ps(1.0f - b2), vlr = _mm512_set1_ps(lr), veps = _mm512_set1_ps(eps),
                          vdecay = _mm512_set1_ps(decay), vone = _mm512_set1_ps(1.0f),
@@ -257,11 +263,12 @@ bool Adam::update(float* params, const float* grads, float* clear) {
               // rather than gathered from the tables: the two gathers were 40% of the update
               // (bench_optimizer). Within 1e-6 of the tables' values (exp2_nonpos's error over
               // 1 - beta^t, largest at t = 1).
-              const __m512 t_lane = _mm512_cvtepu32_ps(_mm512_permutexvar_epi32(vlane_row, cnt));
-              const __m512 f1 = _mm512_maskz_div_ps(
-                  nz, vone, _mm512_sub_ps(vone, exp2_nonpos(_mm512_mul_ps(t_lane, vlog2_b1))));
-              const __m512 f2 = _mm512_maskz_div_ps(
-                  nz, vone, _mm512_sub_ps(vone, exp2_nonpos(_mm512_mul_ps(t_lane, vlog2_b2))));
+              __m512 f1 = vone, f2 = vone;
+              if (_mm512_mask_cmplt_epu32_mask(touched, cnt, vmature) != 0) {
+                const __m512 t_lane = _mm512_cvtepu32_ps(_mm512_permutexvar_epi32(vlane_row, cnt));
+                f1 = _mm512_maskz_div_ps(nz, vone, _mm512_sub_ps(vone, exp2_nonpos(_mm512_mul_ps(t_lane, vlog2_b1))));
+                f2 = _mm512_maskz_div_ps(nz, vone, _mm512_sub_ps(vone, exp2_nonpos(_mm512_mul_ps(t_lane, vlog2_b2))));
+              }
               // Whole vectors where the block lies inside the range (the usual case): masked
               // stores are slow on this machine, so untouched lanes write back what they read.
               const bool full = in_range == 0xFFFF;

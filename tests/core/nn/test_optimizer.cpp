@@ -192,6 +192,55 @@ TEST(Adam, SparseRowsOfAnyWidthFollowThePerRowReference) {
   }
 }
 
+// Late in training most rows' counters are past the bias correction (1 / (1 - beta^t) is 1 in
+// float) and the update skips computing it. A row must then get exactly what the full formula
+// gives it: in `b` every block of four rows (16 entries, one vector) also holds a new row, which
+// makes the whole block take the full formula; the other rows must come out bit for bit as in `a`.
+TEST(Adam, RowsPastTheBiasCorrectionGetTheFullFormulasResult) {
+  const int row = 4;
+  const size_t blocks = 512, rows = blocks * 4, n = rows * size_t(row);
+  Adam a(n, {ParamGroup{0, n, false, true, "t", row}}, AdamConfig{});
+  Adam b(n, {ParamGroup{0, n, false, true, "t", row}}, AdamConfig{});
+  std::mt19937 rng(5);
+  std::uniform_int_distribution<uint32_t> age(200, 3000);  // both sides of beta2 = 0.99's ~1,800
+  std::uniform_real_distribution<float> u(-1, 1), pos(0.0f, 1e-3f);
+  std::vector<uint32_t> ca(rows), cb(rows);
+  std::vector<float> p(n), m(n), v(n), g(n);
+  for (size_t k = 0; k < blocks; ++k) {
+    const uint32_t base = age(rng);
+    for (size_t r = 4 * k; r < 4 * k + 4; ++r) ca[r] = cb[r] = base + uint32_t(r % 4);
+    cb[4 * k] = 1;
+  }
+  for (size_t i = 0; i < n; ++i) {
+    p[i] = u(rng);
+    m[i] = 1e-2f * u(rng);
+    v[i] = pos(rng);
+    g[i] = i % 5 == 2 ? 0.0f : u(rng);
+  }
+  a.set_state(4000, 0, m, v, ca);
+  b.set_state(4000, 0, m, v, cb);
+  std::vector<float> pa = p, pb = p;
+  ASSERT_TRUE(a.step(pa.data(), g.data()));
+  ASSERT_TRUE(b.step(pb.data(), g.data()));
+  size_t checked_mature = 0;
+  for (size_t r = 0; r < rows; ++r) {
+    if (r % 4 == 0) continue;
+    checked_mature += ca[r] + 1 > 1900;
+    for (size_t i = r * row; i < (r + 1) * row; ++i) {
+      ASSERT_EQ(pa[i], pb[i]) << "row " << r << " (count " << ca[r] << ")";
+      // and both follow the double-precision reference
+      const AdamConfig c;
+      const double t = double(ca[r]) + 1, gi = g[i];
+      const double mi = c.beta1 * m[i] + (1 - c.beta1) * gi, vi = c.beta2 * v[i] + (1 - c.beta2) * gi * gi;
+      const double want = gi == 0 ? p[i]
+                                  : p[i] - c.lr * (mi / (1 - std::pow(double(c.beta1), t))) /
+                                               (std::sqrt(vi / (1 - std::pow(double(c.beta2), t))) + c.eps);
+      ASSERT_NEAR(pa[i], want, 2e-6) << "row " << r;
+    }
+  }
+  EXPECT_GT(checked_mature, rows / 4);  // the comparison covered rows past the correction
+}
+
 // Snapshots written before row counters hold one counter an entry: each row takes its largest.
 TEST(Adam, EntryCountersFromOlderSnapshotsBecomeRowCounters) {
   Adam adam(8, {ParamGroup{0, 2, true, false, "w"}, ParamGroup{2, 6, false, true, "t", 2}}, AdamConfig{});
