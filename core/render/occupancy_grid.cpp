@@ -239,22 +239,36 @@ void OccupancyGrid::update(const DensityFn& density, float step, uint64_t seed, 
   // the work is split over the threads (the per-cell loops below are parallel: serial, they
   // were most of a refresh's own cost; bench_march BM_GridUpdate).
   const uint64_t pick_seed = mix_seeds(seed, 0x7069636bull), point_seed = mix_seeds(seed, 0x706f696eull);
-  constexpr int64_t kSpan = int64_t(1) << 14;  // cells a pick task scans
-  const int64_t n_spans = (n + kSpan - 1) / kSpan;
-  auto for_picks = [&](int64_t sp, auto&& take) {
-    for_cells(sp * kSpan, std::min(n, (sp + 1) * kSpan), [&](int64_t i, bool hid) {
-      if (!hid && (fraction >= 1.0f || SplitMix64{pick_seed + uint64_t(i) * kSplitMixGamma}.uniform() < fraction))
-        take(i);
-    });
-  };
-  // Two passes over the spans, counting and then writing each span's picks at its offset: no
-  // per-span lists to allocate and join.
+  // A cell is picked when its hash's top 53 bits, as a fraction of 2^53, are below `fraction`
+  // (an integer comparison, exact). One pass writes the picks as bits, a 64-cell word at a time,
+  // and counts each span's; a second lists the cells of each span at its offset.
+  const bool all = fraction >= 1.0f;
+  const uint64_t limit = all || !(fraction > 0.0f) ? 0 : uint64_t(std::ceil(double(fraction) * 0x1.0p53));
+  const int64_t n_words = (n + 63) / 64;
+  constexpr int64_t kSpanWords = 256;  // words a task takes
+  const int64_t n_spans = (n_words + kSpanWords - 1) / kSpanWords;
+  std::vector<uint64_t> picked(static_cast<size_t>(n_words));
   std::vector<int64_t> first(static_cast<size_t>(n_spans) + 1, 0);
   pool.parallel_for(n_spans, [&](int64_t b, int64_t e, int) {
     for (int64_t sp = b; sp < e; ++sp) {
-      int64_t k = 0;
-      for_picks(sp, [&](int64_t) { ++k; });
-      first[size_t(sp) + 1] = k;
+      int64_t count = 0;
+      for (int64_t w = sp * kSpanWords; w < std::min(n_words, (sp + 1) * kSpanWords); ++w) {
+        const int64_t lo = 64 * w, hi = std::min(n, lo + 64);
+        uint64_t word = 0;
+        if (all) {
+          word = hi - lo == 64 ? ~uint64_t(0) : (uint64_t(1) << (hi - lo)) - 1;
+        } else {
+          for (int64_t i = lo; i < hi; ++i)
+            word |= uint64_t((splitmix64(pick_seed + uint64_t(i) * kSplitMixGamma) >> 11) < limit) << (i - lo);
+        }
+        if (m_cascades > 1)
+          for_cells(lo, hi, [&](int64_t i, bool hid) {
+            if (hid) word &= ~(uint64_t(1) << (i - lo));
+          });
+        picked[size_t(w)] = word;
+        count += __builtin_popcountll(word);
+      }
+      first[size_t(sp) + 1] = count;
     }
   }, 1);
   for (int64_t sp = 0; sp < n_spans; ++sp) first[size_t(sp) + 1] += first[size_t(sp)];
@@ -262,7 +276,9 @@ void OccupancyGrid::update(const DensityFn& density, float step, uint64_t seed, 
   pool.parallel_for(n_spans, [&](int64_t b, int64_t e, int) {
     for (int64_t sp = b; sp < e; ++sp) {
       int64_t k = first[size_t(sp)];
-      for_picks(sp, [&](int64_t i) { cells[size_t(k++)] = i; });
+      for (int64_t w = sp * kSpanWords; w < std::min(n_words, (sp + 1) * kSpanWords); ++w)
+        for (uint64_t word = picked[size_t(w)]; word != 0; word &= word - 1)
+          cells[size_t(k++)] = 64 * w + __builtin_ctzll(word);
     }
   }, 1);
   // Candidates of this update: the training samples' densities seen since the last one (their
