@@ -140,6 +140,7 @@ ResolvedConfig resolve_training_config(const Trainer& trainer) {
     j["occupancy"] = {{"resolution", grid.resolution()},
                       {"cascades", grid.cascades()},
                       {"update_every", o.occupancy_every},
+                      {"update_every_late", o.occupancy_every_late},
                       {"warmup_steps", o.occupancy_warmup},
                       {"random_fraction", tidy(o.occupancy_fraction)},
                       {"from_training_samples", o.occupancy_from_samples},
@@ -164,10 +165,15 @@ ResolvedConfig resolve_training_config(const Trainer& trainer) {
                    model.render_march_steps() > o.march_steps
                        ? " (instant-ngp's step: a finer quadrature of the field trained at the coarser one)"
                        : " (the training step)"));
-    line(strprintf("occupancy refresh: every %d steps, every cell for the first %d steps, then %.3g of the cells at "
+    line(strprintf("occupancy refresh: every %d steps%s, every cell for the first %d steps, then %.3g of the cells at "
                    "random%s (decay %g); a cell is sampled when a step of instant-ngp's length there is %.3g opaque "
                    "or more (or above the mean)%s",
-                   o.occupancy_every, o.occupancy_warmup, o.occupancy_fraction,
+                   o.occupancy_early_steps > 0 ? o.occupancy_every : o.occupancy_every_late,
+                   o.occupancy_every_late != o.occupancy_every && o.occupancy_early_steps > 0
+                       ? strprintf(" (every %d from step %lld)", o.occupancy_every_late,
+                                   static_cast<long long>(o.occupancy_early_steps)).c_str()
+                       : "",
+                   o.occupancy_warmup, o.occupancy_fraction,
                    o.occupancy_from_samples && o.compact ? " and the compaction pass's densities" : "", o.occupancy_decay,
                    o.occupancy_threshold,
                    o.occupancy_threshold == OccupancyGrid::kMaxThreshold ? " (instant-ngp's 1%)" : ""));

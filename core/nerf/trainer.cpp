@@ -30,6 +30,7 @@ nlohmann::json TrainerOptions::to_json() const {
           {"march_steps", march_steps},
           {"occupancy_resolution", occupancy_resolution},
           {"occupancy_every", occupancy_every},
+          {"occupancy_every_late", occupancy_every_late},
           {"occupancy_warmup", occupancy_warmup},
           {"occupancy_fraction", occupancy_fraction},
           {"occupancy_decay", occupancy_decay},
@@ -81,6 +82,11 @@ TrainerOptions TrainerOptions::from_json(const nlohmann::json& j) {
                                                           std::to_string(o.march_steps)));
   o.occupancy_resolution = j.value("occupancy_resolution", o.occupancy_resolution);
   o.occupancy_every = j.value("occupancy_every", o.occupancy_every);
+  o.occupancy_every_late = j.value("occupancy_every_late", o.occupancy_every);
+  for (const auto& [key, v] : {std::pair<const char*, int>{"occupancy_every", o.occupancy_every},
+                               {"occupancy_every_late", o.occupancy_every_late}})
+    if (v < 1)
+      throw Error(error_text("", std::string("trainer.") + key, "expected a positive integer, got " + std::to_string(v)));
   o.occupancy_warmup = j.value("occupancy_warmup", o.occupancy_warmup);
   o.occupancy_fraction = j.value("occupancy_fraction", o.occupancy_fraction);
   o.occupancy_decay = j.value("occupancy_decay", o.occupancy_decay);
@@ -569,7 +575,7 @@ StepStats Trainer::step() {
 
   // 5. Batch sizing and the occupancy grid.
   m_samples_per_ray = 0.8 * m_samples_per_ray + 0.2 * std::max(1.0, double(ns) / double(n_rays));
-  if (m_step % m_options.occupancy_every == 0) {
+  if (m_options.occupancy_refresh_at(m_step)) {
     const auto t_grid = std::chrono::steady_clock::now();
     const float fraction = m_step < m_options.occupancy_warmup ? 1.0f : m_options.occupancy_fraction;
     model.grid().set_threshold_cap(m_options.occupancy_threshold_at(m_step));

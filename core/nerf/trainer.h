@@ -59,7 +59,12 @@ struct TrainerOptions {
   // uses 1024). See NerfModel::kDefaultMarchSteps for the measurement behind the default.
   int march_steps = NerfModel::kDefaultMarchSteps;
   int occupancy_resolution = 128;
-  int occupancy_every = 16;          // steps between grid updates
+  int occupancy_every = 16;          // steps between grid updates (instant-ngp)
+  // Steps between grid updates from step occupancy_early_steps on: the grown field's grid
+  // changes slowly, and a refresh is ~45 ms of work. Measured (bench/RESULTS.md, seventeenth
+  // session): 32 saves ~1.3 ms a step late on lego_half at the same PSNR. Snapshots from before
+  // the option refresh every occupancy_every steps throughout (from_json).
+  int occupancy_every_late = 32;
   int occupancy_warmup = 256;        // steps during which every update samples every cell (instant-ngp)
   float occupancy_fraction = 0.25f;  // share of the cells an update samples at random after the warm-up
   float occupancy_decay = 0.95f;
@@ -129,6 +134,10 @@ struct TrainerOptions {
   // The occupancy grid's threshold cap for a grid refreshed after `steps` steps.
   float occupancy_threshold_at(int64_t steps) const {
     return steps < occupancy_early_steps ? occupancy_threshold_early : occupancy_threshold;
+  }
+  // Whether the grid is refreshed after `steps` steps.
+  bool occupancy_refresh_at(int64_t steps) const {
+    return steps % (steps < occupancy_early_steps ? occupancy_every : occupancy_every_late) == 0;
   }
   // Multiplier of lr for the step with 0-based index `step`, `progress` (0..1) of the budget done.
   double lr_factor(int64_t step, double progress) const;
@@ -236,10 +245,10 @@ class Trainer {
   // it (reused by their forward).
   UninitVector<float> m_encoding;
   std::vector<int64_t> m_encoding_rows;
-  ErrorMap m_error_map;
+  ErrorMap m_error_map;  // TrainerOptions::error_map_resolution > 0 (made at the first step)
   std::vector<float> m_ema;                      // ema_decay > 0: the moving average (not debiased)
   int64_t m_ema_steps = 0;
-  mutable std::unique_ptr<NerfModel> m_ema_model;  // eval_model()'s copy  // TrainerOptions::error_map_resolution > 0 (made at the first step)
+  mutable std::unique_ptr<NerfModel> m_ema_model;  // eval_model()'s copy
   // Scratch of train_chunk, reused between chunks and steps.
   std::vector<float> m_sigma, m_rgb, m_d_sigma, m_d_rgb, m_pred, m_d_pred;
   ConditioningBuffer m_conditioning;

@@ -187,6 +187,8 @@ TEST(Trainer, MarchStepsSetTheStepAndOldSnapshotsKeepTheirs) {
   for (const auto& [key, bad] : {std::pair<std::string, double>{"occupancy_threshold", 0.0},
                                  {"occupancy_threshold_early", 1.5},
                                  {"occupancy_early_steps", -1},
+                                 {"occupancy_every", 0},
+                                 {"occupancy_every_late", 0},
                                  {"march_steps", 3},
                                  {"pixel_jitter", 1.5},
                                  {"pixel_jitter", -0.25}}) {
@@ -238,6 +240,7 @@ TEST(Trainer, TrainingRaysPassWithinTheirShareOfThePixelAroundItsCentre) {
 TEST(Trainer, EarlyOccupancyThresholdHoldsForItsStepsThenTheFinalOne) {
   TrainerOptions o = small_options();
   o.occupancy_every = 4;
+  o.occupancy_every_late = 4;
   o.occupancy_threshold = 0.02f;
   o.occupancy_threshold_early = 0.05f;
   o.occupancy_early_steps = 10;
@@ -258,6 +261,27 @@ TEST(Trainer, EarlyOccupancyThresholdHoldsForItsStepsThenTheFinalOne) {
   o.occupancy_early_steps = 0;
   EXPECT_FLOAT_EQ(Trainer(small_scene(), o).model().grid().threshold_cap(), 0.02f);
   EXPECT_EQ(TrainerOptions::from_json(nlohmann::json::object()).occupancy_early_steps, 0);
+}
+
+// The grid is refreshed every occupancy_every steps for the first occupancy_early_steps steps,
+// then every occupancy_every_late; snapshots from before the late interval keep the one interval.
+TEST(Trainer, OccupancyRefreshesFollowTheEarlyThenTheLateInterval) {
+  TrainerOptions o = small_options();
+  o.occupancy_every = 4;
+  o.occupancy_every_late = 6;
+  o.occupancy_early_steps = 10;
+  Trainer t(small_scene(), o);
+  std::vector<int64_t> refreshed;
+  for (int i = 0; i < 25; ++i) {
+    const int before = t.model().grid().updates();
+    t.step();
+    if (t.model().grid().updates() != before) refreshed.push_back(t.steps());
+  }
+  EXPECT_EQ(refreshed, (std::vector<int64_t>{4, 8, 12, 18, 24}));
+  nlohmann::json old = o.to_json();
+  old.erase("occupancy_every_late");
+  EXPECT_EQ(TrainerOptions::from_json(old).occupancy_every_late, 4);
+  EXPECT_EQ(TrainerOptions::from_json(o.to_json()).occupancy_every_late, 6);
 }
 
 // Every pixel's centre ray of a view, with a deterministic jitter per pixel ((p * mul) % 100 / 100).
