@@ -34,7 +34,8 @@ Data make_data(int64_t n_rays, int n, float density_scale) {
   return d;
 }
 
-// Args: samples per ray, optical depth of a full ray, t_stop x 1e6 (0 = no early termination).
+// Args: samples per ray, optical depth of a full ray, t_stop x 1e6 (0 = no early termination);
+// the backward's fourth: the forward's tape (1) or not (0).
 void BM_CompositeForward(benchmark::State& st) {
   const int64_t n_rays = 4096;
   Data d = make_data(n_rays, int(st.range(0)), float(st.range(1)));
@@ -58,9 +59,18 @@ void BM_CompositeBackward(benchmark::State& st) {
   CompositeOptions o;
   o.t_stop = float(st.range(2)) * 1e-6f;
   std::vector<float> d_sigma(d.sigma.size()), d_rgb(d.rgb.size());
+  // Arg 3: 1 = from the forward's tape (the trainer's way), 0 = recomputing the forward sweep.
+  CompositeTape tape;
+  if (st.range(3)) {
+    std::vector<float> rgb(static_cast<size_t>(n_rays) * 3);
+    CompositeOutputs out;
+    out.rgb = rgb.data();
+    out.tape = &tape;
+    composite_forward(d.samples.view(), d.sigma.data(), d.rgb.data(), o, out);
+  }
   for (auto _ : st) {
     composite_backward(d.samples.view(), d.sigma.data(), d.rgb.data(), o, d.g_rgb.data(), d.g_o.data(), nullptr,
-                       d_sigma.data(), d_rgb.data());
+                       d_sigma.data(), d_rgb.data(), st.range(3) ? &tape : nullptr);
     benchmark::DoNotOptimize(d_sigma.data());
   }
   st.counters["samples/s"] =
@@ -88,11 +98,9 @@ BENCHMARK(BM_CompositeForward)
     ->Args({256, 20, 0})
     ->Args({256, 20, 100})
     ->UseRealTime();
+// Backward: also 4 samples a ray (a trained lego_half ray holds ~3), with and without the tape.
 BENCHMARK(BM_CompositeBackward)
-    ->Args({64, 1, 0})
-    ->Args({256, 1, 0})
-    ->Args({256, 20, 0})
-    ->Args({256, 20, 100})
+    ->ArgsProduct({{4, 64, 256}, {1, 20}, {100}, {0, 1}})
     ->UseRealTime();
 BENCHMARK(BM_SampleStratified)->Arg(64)->Arg(256)->UseRealTime();
 

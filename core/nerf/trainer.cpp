@@ -417,6 +417,7 @@ void Trainer::train_chunk(const PackedSamples& s, const float* pos, const float*
   CompositeOutputs couts;
   couts.rgb = m_pred.data();
   couts.weights = weights_out;
+  couts.tape = &m_tape;
   composite_forward(s, m_sigma.data(), m_rgb.data(), copts, couts);
   // The loss is the mean over the batch's rays and channels: this chunk's mean, weighted by its share.
   const double share = double(nr) / double(n_batch);
@@ -425,7 +426,7 @@ void Trainer::train_chunk(const PackedSamples& s, const float* pos, const float*
   for (float& g : m_d_pred) g = float(g * share);
   if (ns > 0) {
     composite_backward(s, m_sigma.data(), m_rgb.data(), copts, m_d_pred.data(), nullptr, nullptr, m_d_sigma.data(),
-                       m_d_rgb.data());
+                       m_d_rgb.data(), &m_tape);
     field.backward(ctx.get(), pos, dir, ns, params, m_d_sigma.data(), m_d_rgb.data(), d_params);
   }
 }

@@ -251,6 +251,7 @@ class Trainer {
   mutable std::unique_ptr<NerfModel> m_ema_model;  // eval_model()'s copy
   // Scratch of train_chunk, reused between chunks and steps.
   std::vector<float> m_sigma, m_rgb, m_d_sigma, m_d_rgb, m_pred, m_d_pred;
+  CompositeTape m_tape;  // the chunk's forward composite, for its backward
   ConditioningBuffer m_conditioning;
 };
 

@@ -41,8 +41,10 @@ inline bool stop_here(double T, double t_stop) {
 
 // Continues a ray's totals over samples [b, e) (the forward function, also pass 1 of the
 // backward); returns the first sample not composited.
+// tape_T / tape_w (or null): each composited sample's T_i and w_i.
 inline int64_t continue_totals(RayCompositeState& r, int64_t b, int64_t e, const float* t0, const float* t1,
-                               const float* sigma, const float* rgb, double t_stop, float* weights) {
+                               const float* sigma, const float* rgb, double t_stop, float* weights,
+                               double* tape_T = nullptr, double* tape_w = nullptr) {
   int64_t i = b;
   for (; i < e && !r.stopped; ++i) {
     const double T = std::exp(-r.S);
@@ -52,6 +54,10 @@ inline int64_t continue_totals(RayCompositeState& r, int64_t b, int64_t e, const
     }
     const Segment s = segment(sigma[i], t0[i], t1[i]);
     const double w = T * -std::expm1(-s.tau);
+    if (tape_T) {
+      tape_T[i] = T;
+      tape_w[i] = w;
+    }
     if (w > 0.0) {
       // w > 0 guard: a zero-weight sample's colour (possibly garbage) never enters the sum.
       const float* c = rgb + 3 * i;
@@ -76,9 +82,10 @@ struct RayTotals : RayCompositeState {
 };
 
 inline RayTotals ray_totals(int64_t b, int64_t e, const float* t0, const float* t1, const float* sigma,
-                            const float* rgb, double t_stop, float* weights) {
+                            const float* rgb, double t_stop, float* weights, CompositeTape* tape = nullptr) {
   RayTotals r;
-  r.stop = continue_totals(r, b, e, t0, t1, sigma, rgb, t_stop, weights);
+  r.stop = continue_totals(r, b, e, t0, t1, sigma, rgb, t_stop, weights, tape ? tape->T.data() : nullptr,
+                           tape ? tape->w.data() : nullptr);
   return r;
 }
 
@@ -123,12 +130,23 @@ std::vector<int64_t> offsets_from_ray_indices(const int32_t* ray_index, int64_t 
 void composite_forward(const PackedSamples& samples, const float* sigma, const float* rgb,
                        const CompositeOptions& options, const CompositeOutputs& out) {
   const double t_stop = std::max(0.0f, options.t_stop);
+  CompositeTape* tape = out.tape;
+  if (tape) {
+    tape->totals.resize(size_t(samples.n_rays));
+    tape->stop.resize(size_t(samples.n_rays));
+    tape->T.resize(size_t(samples.n_samples()));
+    tape->w.resize(size_t(samples.n_samples()));
+  }
   ThreadPool::global().parallel_for(
       samples.n_rays,
       [&](int64_t rb, int64_t re, int) {
         for (int64_t r = rb; r < re; ++r) {
           const int64_t b = samples.offsets[r], e = samples.offsets[r + 1];
-          const RayTotals t = ray_totals(b, e, samples.t0, samples.t1, sigma, rgb, t_stop, out.weights);
+          const RayTotals t = ray_totals(b, e, samples.t0, samples.t1, sigma, rgb, t_stop, out.weights, tape);
+          if (tape) {
+            tape->totals[size_t(r)] = t;
+            tape->stop[size_t(r)] = t.stop;
+          }
           composite_finish(t, background_of(options, r), out.rgb + 3 * r, out.opacity ? out.opacity + r : nullptr,
                            out.depth ? out.depth + r : nullptr);
           if (out.n_composited) out.n_composited[r] = int32_t(t.stop - b);
@@ -162,7 +180,7 @@ void composite_finish(const RayCompositeState& s, const float* bg, float* rgb, f
 
 void composite_backward(const PackedSamples& samples, const float* sigma, const float* rgb,
                         const CompositeOptions& options, const float* d_ray_rgb, const float* d_ray_opacity,
-                        const float* d_ray_depth, float* d_sigma, float* d_rgb) {
+                        const float* d_ray_depth, float* d_sigma, float* d_rgb, const CompositeTape* tape) {
   const double t_stop = std::max(0.0f, options.t_stop);
   const float* t0 = samples.t0;
   const float* t1 = samples.t1;
@@ -171,8 +189,14 @@ void composite_backward(const PackedSamples& samples, const float* sigma, const 
       [&](int64_t rb, int64_t re, int) {
         for (int64_t r = rb; r < re; ++r) {
           const int64_t b = samples.offsets[r], e = samples.offsets[r + 1];
-          // Pass 1: totals and the termination point, exactly as the forward.
-          const RayTotals tot = ray_totals(b, e, t0, t1, sigma, rgb, t_stop, nullptr);
+          // Pass 1: totals and the termination point, exactly as the forward (or the forward's).
+          RayTotals tot;
+          if (tape) {
+            static_cast<RayCompositeState&>(tot) = tape->totals[size_t(r)];
+            tot.stop = tape->stop[size_t(r)];
+          } else {
+            tot = ray_totals(b, e, t0, t1, sigma, rgb, t_stop, nullptr);
+          }
           const double opacity = -std::expm1(-tot.S);
           const double T_end = std::exp(-tot.S);
           const float* bg = background_of(options, r);
@@ -188,7 +212,8 @@ void composite_backward(const PackedSamples& samples, const float* sigma, const 
           double T = 1.0;  // exp(-S), carried over from the previous sample's T_next (same value)
           for (int64_t i = b; i < tot.stop; ++i) {
             const Segment s = segment(sigma[i], t0[i], t1[i]);
-            const double w = T * -std::expm1(-s.tau);
+            if (tape) T = tape->T[size_t(i)];
+            const double w = tape ? tape->w[size_t(i)] : T * -std::expm1(-s.tau);
             const float* c = rgb + 3 * i;
             if (w > 0.0) {
               pc[0] += w * c[0];
@@ -196,9 +221,14 @@ void composite_backward(const PackedSamples& samples, const float* sigma, const 
               pc[2] += w * c[2];
               pd += w * s.mid;
             }
-            S += s.tau;
-            const double T_next = std::exp(-S);
             const bool last = i + 1 == tot.stop;  // the suffix is exactly empty: no rounding residue
+            double T_next;
+            if (tape) {
+              T_next = last ? T_end : tape->T[size_t(i) + 1];
+            } else {
+              S += s.tau;
+              T_next = std::exp(-S);
+            }
             double d_tau = common;
             for (int ch = 0; ch < 3; ++ch) {
               const double suffix = last ? 0.0 : tot.rgb[ch] - pc[ch];

@@ -97,6 +97,25 @@ struct CompositeOptions {
   const float* background_per_ray = nullptr;  // [n_rays, 3] or null
 };
 
+// Compositing a ray in pieces, for rendering with early termination (a few samples of each ray
+// are marched and evaluated at a time, and rays stop being marched once they are opaque). A ray's
+// pieces continued in order on one state give exactly composite_forward's result over all of them.
+struct RayCompositeState {
+  double rgb[3] = {0, 0, 0};
+  double depth = 0;      // sum w_i m_i
+  double S = 0;          // optical depth composited
+  bool stopped = false;  // transmittance fell below t_stop (or to 0): later samples would not count
+};
+
+// What a forward composite computed that its backward would compute again: each ray's totals
+// and termination, each composited sample's transmittance T_i and weight w_i (in double, the
+// values the backward's sweeps reproduce exactly). Filled by composite_forward when asked for.
+struct CompositeTape {
+  std::vector<RayCompositeState> totals;  // [n_rays]
+  std::vector<int64_t> stop;              // [n_rays]: first sample not composited
+  std::vector<double> T, w;               // [n_samples]; set for composited samples only
+};
+
 // Caller-owned outputs; any pointer but rgb may be null.
 struct CompositeOutputs {
   float* rgb = nullptr;             // [n_rays, 3]
@@ -104,6 +123,7 @@ struct CompositeOutputs {
   float* depth = nullptr;           // [n_rays], sum w_i m_i, or kNoDepth when opacity == 0
   float* weights = nullptr;         // [n_samples], w_i (0 after termination)
   int32_t* n_composited = nullptr;  // [n_rays], samples before termination (statistics)
+  CompositeTape* tape = nullptr;    // for composite_backward (sized here)
 };
 
 // Forward compositing. sigma: [n_samples]; rgb: [n_samples, 3].
@@ -118,15 +138,6 @@ void composite_forward(const PackedSamples& samples, const float* sigma, const f
 int64_t composite_count_continue(double* S, bool* stopped, int64_t b, int64_t e, const float* t0, const float* t1,
                                  const float* sigma, float t_stop);
 
-// Compositing a ray in pieces, for rendering with early termination (a few samples of each ray
-// are marched and evaluated at a time, and rays stop being marched once they are opaque). A ray's
-// pieces continued in order on one state give exactly composite_forward's result over all of them.
-struct RayCompositeState {
-  double rgb[3] = {0, 0, 0};
-  double depth = 0;      // sum w_i m_i
-  double S = 0;          // optical depth composited
-  bool stopped = false;  // transmittance fell below t_stop (or to 0): later samples would not count
-};
 // Continues s over samples [b, e) (t0, t1, sigma [n], rgb [n, 3]); returns how many it composited.
 int64_t composite_continue(RayCompositeState& s, int64_t b, int64_t e, const float* t0, const float* t1,
                            const float* sigma, const float* rgb, float t_stop);
@@ -144,9 +155,11 @@ void composite_finish(const RayCompositeState& s, const float* background, float
 //   dL/dsigma_i = dL/dtau_i * delta_i; 0 where sigma was clamped (NaN, negative, or above
 //   FLT_MAX: the clamp's derivative) and on an unbounded segment (alpha is a step function of
 //   sigma there, 0 at sigma = 0 and 1 above, so no finite derivative exists).
+// With the forward's tape (same inputs and options) it reads T_i and w_i instead of recomputing
+// them (no exponentials per sample): the same floats.
 void composite_backward(const PackedSamples& samples, const float* sigma, const float* rgb,
                         const CompositeOptions& options, const float* d_ray_rgb, const float* d_ray_opacity,
-                        const float* d_ray_depth, float* d_sigma, float* d_rgb);
+                        const float* d_ray_depth, float* d_sigma, float* d_rgb, const CompositeTape* tape = nullptr);
 
 // Convenience owning form of composite_forward.
 struct CompositeResult {

@@ -4,6 +4,8 @@
 // documented depth sentinel kNoDepth).
 #include <gtest/gtest.h>
 
+#include <bit>
+
 #include <cmath>
 #include <limits>
 #include <random>
@@ -248,6 +250,57 @@ TEST(VolumeRenderer, MultiRayBackwardEqualsPerRayAndIsDeterministic) {
   Grads a = backward(all, o, g), b = backward(all, o, g);
   EXPECT_EQ(a.d_sigma, b.d_sigma);
   expect_all_finite(a.d_sigma, "d_sigma");
+}
+
+// The forward's tape spares the backward its recomputation and changes no float: rays with
+// early termination, zero-sample rays, and the stiff cases (huge, infinite, NaN and negative
+// densities, zero-length and unbounded segments), with all three loss terms and per-ray
+// backgrounds.
+TEST(VolumeRenderer, BackwardFromTheForwardsTapeEqualsRecomputingIt) {
+  Batch all;
+  for (uint64_t s = 0; s < 200; ++s) {
+    const Batch b = random_ray(500 + s, int(s % 23), s % 3 == 0 ? 60.0 : 4.0);
+    for (size_t i = 0; i < b.t0.size(); ++i)
+      all.add(b.t0[i], b.t1[i], b.sigma[i], b.rgb[3 * i], b.rgb[3 * i + 1], b.rgb[3 * i + 2]);
+    all.end_ray();
+  }
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  for (const float odd : {1e30f, kInf, nan, -3.0f, 0.0f}) {
+    all.add(0.5f, 0.6f, 2.0f);
+    all.add(0.6f, 0.6f, odd);  // zero length
+    all.add(0.6f, 0.7f, odd);
+    all.add(0.7f, kInf, 1.0f);  // unbounded
+    all.end_ray();
+  }
+  const int64_t nr = all.n_rays();
+  std::vector<float> bg(static_cast<size_t>(nr) * 3), g(static_cast<size_t>(nr) * 3), go(static_cast<size_t>(nr)),
+      gd(static_cast<size_t>(nr));
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<float> u(-1, 1);
+  for (float& v : bg) v = 0.5f + 0.5f * u(rng);
+  for (auto* v : {&g, &go, &gd})
+    for (float& x : *v) x = u(rng);
+  for (const float t_stop : {kDefaultTransmittanceStop, 0.0f, 0.3f}) {
+    CompositeOptions o = opts(t_stop);
+    o.background_per_ray = bg.data();
+    std::vector<float> rgb(size_t(nr) * 3);
+    CompositeTape tape;
+    CompositeOutputs out;
+    out.rgb = rgb.data();
+    out.tape = &tape;
+    composite_forward(all.view(), all.sigma.data(), all.rgb.data(), o, out);
+    Grads a = backward(all, o, g, &go, &gd), b;
+    b.d_sigma.assign(all.t0.size(), -7.0f);
+    b.d_rgb.assign(all.rgb.size(), -7.0f);
+    composite_backward(all.view(), all.sigma.data(), all.rgb.data(), o, g.data(), go.data(), gd.data(),
+                       b.d_sigma.data(), b.d_rgb.data(), &tape);
+    for (size_t i = 0; i < a.d_sigma.size(); ++i)
+      ASSERT_EQ(std::bit_cast<uint32_t>(a.d_sigma[i]), std::bit_cast<uint32_t>(b.d_sigma[i]))
+          << "d_sigma[" << i << "] t_stop " << t_stop;
+    for (size_t i = 0; i < a.d_rgb.size(); ++i)
+      ASSERT_EQ(std::bit_cast<uint32_t>(a.d_rgb[i]), std::bit_cast<uint32_t>(b.d_rgb[i]))
+          << "d_rgb[" << i << "] t_stop " << t_stop;
+  }
 }
 
 // Case 1: sigma = 1e30 at the first sample.
