@@ -6,7 +6,7 @@
 #include <cmath>
 #include <limits>
 
-#if defined(__AVX512BW__)
+#if defined(__AVX512F__)
 #include <immintrin.h>
 #endif
 
@@ -63,7 +63,8 @@ void min_plus(uint8_t* __restrict out, const uint8_t* a, const uint8_t* __restri
 
 void OccupancyGrid::rebuild_cell_distances() {
   const int r = m_res;
-  m_cell_dist.resize(size_t(cells_per_cascade()));
+  // 3 bytes past the last cell for the vector walk's 4-byte lookups (never a distance).
+  m_cell_dist.assign(size_t(cells_per_cascade()) + 3, 255);
   uint8_t* dist = m_cell_dist.data();
   // 0 where occupied, 255 elsewhere: a word of bits at a time.
   const int64_t n = cells_per_cascade();
@@ -519,7 +520,8 @@ namespace {
 // occupied cell. Otherwise every cell nearer than the cell distance field says is empty: the walk
 // leaves that cube of cells in one jump and resumes at the first midpoint past it. The anchor
 // moves to the end of each emitted sample, so a march resumed at that end (the training march's
-// next round: t0 = the end, jitter 0) repeats this one exactly.
+// next round: t0 = the end, jitter 0) repeats this one exactly. Its multiply-adds are explicit
+// fmas, as march_lanes' vector ones, so the two give the same floats.
 struct LatticeWalk {
   float o[3], d[3], inv_d[3];
   int sign[3];  // of d
@@ -535,7 +537,7 @@ struct LatticeWalk {
   LatticeWalk() = default;
   LatticeWalk(const float o_[3], const float d_[3], float t0, float t1_, float dt, float jitter, int max_samples_,
               float* t_out_)
-      : anchor(t0 + jitter * dt), t1(t1_), max_samples(max_samples_), t_out(t_out_) {
+      : anchor(std::fma(jitter, dt, t0)), t1(t1_), max_samples(max_samples_), t_out(t_out_) {
     for (int a = 0; a < 3; ++a) {
       o[a] = o_[a];
       d[a] = d_[a];
@@ -549,10 +551,10 @@ struct LatticeWalk {
   // distances.
   bool locate(const uint8_t* dist, int res, float dt) {
     if (count >= max_samples) return false;
-    tk = anchor + float(k) * dt;
+    tk = std::fma(float(k), dt, anchor);
     if (!(tk < t1)) return false;
     const float tm = tk + 0.5f * dt, fres = float(res);
-    for (int a = 0; a < 3; ++a) c[a] = std::clamp(int((o[a] + tm * d[a]) * fres), 0, res - 1);
+    for (int a = 0; a < 3; ++a) c[a] = std::clamp(int(std::fma(tm, d[a], o[a]) * fres), 0, res - 1);
     at = (size_t(c[2]) * size_t(res) + size_t(c[1])) * size_t(res) + size_t(c[0]);
     __builtin_prefetch(dist + at);
     return true;
@@ -576,14 +578,133 @@ struct LatticeWalk {
     for (int a = 0; a < 3; ++a) {
       if (sign[a] == 0) continue;
       const int face = sign[a] > 0 ? std::min(c[a] + reach, res) : std::max(c[a] - reach + 1, 0);
-      t_exit = std::min(t_exit, (float(face) * inv_res - o[a]) * inv_d[a]);
+      t_exit = std::min(t_exit, std::fma(float(face), inv_res, -o[a]) * inv_d[a]);
     }
     if (!(t_exit < t1)) return false;
     // The first midpoint at or past the exit; always forward, even when rounding says otherwise.
-    k = std::max(k + 1, int64_t(std::ceil((t_exit - anchor) * inv_dt - 0.5f)));
+    // At most 2^30 lattice steps from the anchor (beyond that a float t no longer resolves them).
+    k = std::max(k + 1, int64_t(std::min(std::ceil(std::fma(t_exit - anchor, inv_dt, -0.5f)), float(1 << 30))));
     return true;
   }
 };
+
+#if defined(__AVX512F__)
+// LatticeWalk's walk, sixteen rays at a time in the lanes of AVX-512 vectors (a finished lane
+// takes the next ray): the lanes' cell-distance lookups are one gather, so sixteen cache misses
+// are in flight where the scalar walks kept four, and a step's arithmetic is one instruction for
+// all of them. LatticeWalk's rules in its float operations (the same fused multiply-adds), so
+// march() and march_many() give the same samples. dist must be readable 3 bytes past its last
+// cell (a lane's lookup reads 4 bytes).
+void march_lanes(const OccupancyGrid::MarchRay* rays, int64_t n, float dt, const uint8_t* dist, int res) {
+  constexpr int L = 16;
+  alignas(64) float o[3][L], d[3][L], inv_d[3][L], anchor[L], t_end[L], tk_out[L], te_out[L];
+  alignas(64) int32_t k[L], count[L], max_count[L];
+  float* t_out[L];
+  int* count_out[L];
+  __mmask16 live = 0, positive[3] = {0, 0, 0}, zero[3] = {0, 0, 0};
+  int64_t next = 0;
+  // The next ray with an interval into lane l (its walk starts at its jittered first sample);
+  // false when none is left.
+  auto admit = [&](int l) {
+    const __mmask16 bit = __mmask16(1u << l);
+    for (; next < n; ++next) {
+      const OccupancyGrid::MarchRay& r = rays[next];
+      *r.count = 0;
+      if (!(r.t1 > r.t0)) continue;
+      for (int a = 0; a < 3; ++a) {
+        o[a][l] = r.o[a];
+        d[a][l] = r.d[a];
+        inv_d[a][l] = r.d[a] != 0.0f ? 1.0f / r.d[a] : 0.0f;
+        positive[a] = r.d[a] > 0.0f ? __mmask16(positive[a] | bit) : __mmask16(positive[a] & ~bit);
+        zero[a] = r.d[a] == 0.0f ? __mmask16(zero[a] | bit) : __mmask16(zero[a] & ~bit);
+      }
+      anchor[l] = std::fma(r.jitter, dt, r.t0);
+      t_end[l] = r.t1;
+      k[l] = 0;
+      count[l] = 0;
+      max_count[l] = r.max_samples;
+      t_out[l] = r.t_out;
+      count_out[l] = r.count;
+      ++next;
+      return true;
+    }
+    return false;
+  };
+  for (int l = 0; l < L && admit(l); ++l) live = __mmask16(live | (1u << l));
+  const __m512 vdt = _mm512_set1_ps(dt), vhalf = _mm512_set1_ps(0.5f * dt), vres_f = _mm512_set1_ps(float(res)),
+               vinv_res = _mm512_set1_ps(1.0f / float(res)), vinv_dt = _mm512_set1_ps(1.0f / dt),
+               vinf = _mm512_set1_ps(std::numeric_limits<float>::infinity()), vpoint5 = _mm512_set1_ps(0.5f),
+               vk_cap = _mm512_set1_ps(float(1 << 30));
+  const __m512i vres = _mm512_set1_epi32(res), vres1 = _mm512_set1_epi32(res - 1), vzero = _mm512_setzero_si512(),
+                vone = _mm512_set1_epi32(1), vbyte = _mm512_set1_epi32(0xFF);
+  while (live) {
+    const __m512 vanchor = _mm512_load_ps(anchor), vt_end = _mm512_load_ps(t_end);
+    __m512i vk = _mm512_load_si512(k), vcount = _mm512_load_si512(count);
+    // The next sample of each walk (LatticeWalk::locate): done past the interval or the count.
+    const __m512 tk = _mm512_fmadd_ps(_mm512_cvtepi32_ps(vk), vdt, vanchor);
+    const __mmask16 valid = _mm512_mask_cmplt_epi32_mask(live, vcount, _mm512_load_si512(max_count)) &
+                            _mm512_cmp_ps_mask(tk, vt_end, _CMP_LT_OQ);
+    const __m512 tm = _mm512_add_ps(tk, vhalf);
+    __m512i c[3];
+    __m512 vo[3];
+    for (int a = 0; a < 3; ++a) {
+      vo[a] = _mm512_load_ps(o[a]);
+      const __m512 p = _mm512_mul_ps(_mm512_fmadd_ps(tm, _mm512_load_ps(d[a]), vo[a]), vres_f);
+      c[a] = _mm512_min_epi32(_mm512_max_epi32(_mm512_cvttps_epi32(p), vzero), vres1);
+    }
+    const __m512i at =
+        _mm512_add_epi32(_mm512_mullo_epi32(_mm512_add_epi32(_mm512_mullo_epi32(c[2], vres), c[1]), vres), c[0]);
+    const __m512i reach = _mm512_and_si512(_mm512_mask_i32gather_epi32(vzero, valid, at, dist, 1), vbyte);
+    // Occupied: the sample is emitted and the lattice restarts at its end (LatticeWalk::visit).
+    const __mmask16 emit = _mm512_mask_cmpeq_epi32_mask(valid, reach, vzero);
+    __m512 new_anchor = vanchor;
+    if (emit) {
+      const __m512 t_next = _mm512_add_ps(tk, vdt);
+      _mm512_store_ps(tk_out, tk);
+      _mm512_store_ps(te_out, _mm512_min_ps(t_next, vt_end));
+      for (unsigned m = emit; m != 0; m &= m - 1) {
+        const int l = __builtin_ctz(m);
+        t_out[l][2 * count[l]] = tk_out[l];
+        t_out[l][2 * count[l] + 1] = te_out[l];
+      }
+      vcount = _mm512_mask_add_epi32(vcount, emit, vcount, vone);
+      new_anchor = _mm512_mask_mov_ps(vanchor, emit, t_next);
+      vk = _mm512_mask_mov_epi32(vk, emit, vzero);
+    }
+    // Empty: leave the cube of cells within reach - 1 of the sample's cell, resuming at the
+    // first midpoint past it; done when the exit is past the interval.
+    const __mmask16 jump = valid & ~emit;
+    __mmask16 finished = live & ~valid;
+    if (jump) {
+      __m512 t_exit = vinf;
+      for (int a = 0; a < 3; ++a) {
+        const __m512i up = _mm512_min_epi32(_mm512_add_epi32(c[a], reach), vres);
+        const __m512i down = _mm512_max_epi32(_mm512_add_epi32(_mm512_sub_epi32(c[a], reach), vone), vzero);
+        const __m512i face = _mm512_mask_mov_epi32(down, positive[a], up);
+        const __m512 t =
+            _mm512_mul_ps(_mm512_fmsub_ps(_mm512_cvtepi32_ps(face), vinv_res, vo[a]), _mm512_load_ps(inv_d[a]));
+        t_exit = _mm512_min_ps(t_exit, _mm512_mask_mov_ps(t, zero[a], vinf));
+      }
+      const __mmask16 inside = _mm512_mask_cmp_ps_mask(jump, t_exit, vt_end, _CMP_LT_OQ);
+      finished |= jump & ~inside;
+      // At most 2^30 lattice steps a ray (beyond that a float t no longer resolves them).
+      const __m512 steps = _mm512_min_ps(
+          _mm512_roundscale_ps(_mm512_fmsub_ps(_mm512_sub_ps(t_exit, vanchor), vinv_dt, vpoint5),
+                               _MM_FROUND_TO_POS_INF | _MM_FROUND_NO_EXC),
+          vk_cap);
+      vk = _mm512_mask_max_epi32(vk, inside, _mm512_add_epi32(vk, vone), _mm512_cvtps_epi32(steps));
+    }
+    _mm512_store_ps(anchor, new_anchor);
+    _mm512_store_si512(k, vk);
+    _mm512_store_si512(count, vcount);
+    for (unsigned m = finished; m != 0; m &= m - 1) {
+      const int l = __builtin_ctz(m);
+      *count_out[l] = count[l];
+      if (!admit(l)) live = __mmask16(live & ~(1u << l));
+    }
+  }
+}
+#endif
 
 }  // namespace
 
@@ -606,6 +727,11 @@ void OccupancyGrid::march_many(const MarchRay* rays, int64_t n, float dt, float 
     }
     return;
   }
+#if defined(__AVX512F__)
+  // (bench_march on a trained lego_half grid, one thread, 32k rays of at most 4 samples: 10.2 ms
+  // with four scalar walks side by side, 3.4 ms in vector lanes; whole rays 19.7 -> 7.3 ms.)
+  march_lanes(rays, n, dt, m_cell_dist.data(), m_res);
+#else
   // kWalks walks side by side, a step of each in turn; a finished walk's place takes the next ray.
   // (bench_march on a trained lego_half grid, one thread, 4 samples a ray as the training march's
   // first round: 25.8 ms one walk at a time, 16.0 two, 12.1 four; with each walk's next distance
@@ -647,6 +773,7 @@ void OccupancyGrid::march_many(const MarchRay* rays, int64_t n, float dt, float 
       }
     }
   }
+#endif
 }
 
 }  // namespace pleno

@@ -378,8 +378,9 @@ TEST(OccupancyGrid, CellDistancesAreChessboardDistancesToTheNearestOccupiedCell)
   EXPECT_EQ(OccupancyGrid(16, 2).cell_distance(0, 0, 0), -1);
 }
 
-// march_many gives every ray exactly march()'s samples, with one cascade (walks interleaved) and
-// with two (one ray at a time), whatever the rays' room, and none to rays with nothing to march.
+// march_many gives every ray exactly march()'s samples, with one cascade (walks interleaved, or
+// in vector lanes) and with two (one ray at a time), whatever the rays' room and direction (some
+// along axes), and none to rays with nothing to march.
 TEST(OccupancyGrid, MarchManyEqualsMarchingEachRayAlone) {
   for (const int cascades : {1, 2}) {
     SCOPED_TRACE(cascades);
@@ -403,6 +404,12 @@ TEST(OccupancyGrid, MarchManyEqualsMarchingEachRayAlone) {
         len += r.d[a] * r.d[a];
       }
       for (float& v : r.d) v /= std::sqrt(len);
+      if (i % 17 == 0) {
+        // Along an axis or a face diagonal: directions with zero components.
+        for (float& v : r.d) v = 0.0f;
+        r.d[i % 3] = (i / 3) % 2 ? 1.0f : -1.0f;
+        if (i % 34 == 0) r.d[(i + 1) % 3] = r.d[i % 3] = std::sqrt(0.5f);
+      }
       float exit = 1e9f;
       for (int a = 0; a < 3; ++a)
         if (r.d[a] != 0) exit = std::min(exit, ((r.d[a] > 0 ? 1.0f : 0.0f) - r.o[a]) / r.d[a]);
