@@ -54,8 +54,9 @@ namespace {
 
 // out[x] = min(a[x], b[x] + add), the sum saturating at 255 (a distance not yet reached), for x
 // in [0, n). Written for the compiler to vectorise. out may be a (each element is read before it
-// is written), never b.
-void min_plus(uint8_t* __restrict out, const uint8_t* a, const uint8_t* __restrict b, int n, int add) {
+// is written), never b: only b is __restrict (a restrict-qualified out would promise that a
+// never reaches what out writes).
+void min_plus(uint8_t* out, const uint8_t* a, const uint8_t* __restrict b, int n, int add) {
   for (int x = 0; x < n; ++x) out[x] = uint8_t(std::min<int>(a[x], std::min(int(b[x]) + add, 255)));
 }
 
