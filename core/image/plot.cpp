@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <utility>
 
 #include "core/util/error.h"
 
@@ -253,14 +254,34 @@ ImageU8 plot_lines(const std::vector<PlotSeries>& series, const PlotOptions& o) 
     }
   }
 
-  // Legend in the top-right corner of the plot area.
+  // Legend in the corner of the plot area where it hides the fewest drawn series pixels (the
+  // top-right one unless another hides fewer): a curve climbing into the top right stays visible.
   if (o.legend) {
     int w = 0, n = 0;
     for (const auto& s : series)
       if (!s.name.empty()) w = std::max(w, text_width(s.name, scale)), ++n;
     if (n > 0) {
       const int sw = 16 * scale, bw = w + sw + 12 * scale, bh = n * line_h + 6 * scale;
-      const int bx = right - bw - 6 * scale, by = top + 6 * scale;
+      auto hidden = [&](int x0, int y0) {
+        int64_t count = 0;
+        for (int y = std::max(0, y0); y < std::min(o.height, y0 + bh); ++y)
+          for (int x = std::max(0, x0); x < std::min(o.width, x0 + bw); ++x) {
+            const uint8_t* q = &img.data[(size_t(y) * size_t(o.width) + size_t(x)) * 3];
+            const bool background = (q[0] == white[0] && q[1] == white[1] && q[2] == white[2]) ||
+                                    (q[0] == grey[0] && q[1] == grey[1] && q[2] == grey[2]);
+            count += !background;
+          }
+        return count;
+      };
+      const int x_right = right - bw - 6 * scale, x_left = left + 6 * scale;
+      const int y_top = top + 6 * scale, y_bottom = bottom - bh - 6 * scale;
+      int bx = x_right, by = y_top;
+      int64_t best = hidden(bx, by);
+      for (const auto& [cx, cy] : {std::pair<int, int>{x_left, y_top}, {x_right, y_bottom}, {x_left, y_bottom}}) {
+        if (best == 0) break;
+        const int64_t h = hidden(cx, cy);
+        if (h < best) best = h, bx = cx, by = cy;
+      }
       fill_rect(img, bx, by, bx + bw, by + bh, white);
       fill_rect(img, bx, by, bx + bw, by + 1, black);
       fill_rect(img, bx, by + bh - 1, bx + bw, by + bh, black);

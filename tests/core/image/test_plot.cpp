@@ -66,6 +66,44 @@ TEST(Plot, DrawsSeriesInTheirColoursWithinTheImage) {
   EXPECT_FALSE(red_top_left);
 }
 
+// The legend goes to the plot area's corner where it hides the fewest series pixels: a curve
+// that climbs into the top-right corner (where the legend used to sit) stays whole, and a plot
+// whose top right is empty keeps the legend there.
+TEST(Plot, LegendAvoidsTheCurves) {
+  PlotSeries a;
+  a.name = "a curve climbing to the top right";
+  a.rgb = {255, 0, 0};
+  a.has_colour = true;
+  for (int i = 0; i <= 100; ++i) {
+    a.x.push_back(i);
+    a.y.push_back(i * 0.3);
+  }
+  PlotOptions o;
+  o.legend = false;
+  const int whole = count_colour(plot_lines({a}, o), {255, 0, 0});
+  o.legend = true;
+  const ImageU8 with = plot_lines({a}, o);
+  // All of the curve, plus the legend's red swatch.
+  EXPECT_GE(count_colour(with, {255, 0, 0}), whole);
+  // The legend's frame and text (black, inside the plot area, clear of the axes and their
+  // labels): the top-left corner is the empty one for this curve.
+  int black_top_left = 0, black_top_right = 0;
+  for (int y = 40; y < 150; ++y)
+    for (int x = 90; x < o.width - 25; ++x) {
+      const bool black = with.at(x, y, 0) == 0 && with.at(x, y, 1) == 0 && with.at(x, y, 2) == 0;
+      (x < o.width / 2 ? black_top_left : black_top_right) += black;
+    }
+  EXPECT_GT(black_top_left, black_top_right);
+  // A falling curve leaves the top right empty: the legend stays there.
+  for (double& y : a.y) y = 30 - y;
+  const ImageU8 falling = plot_lines({a}, o);
+  int frame_right = 0;
+  for (int y = 40; y < 150; ++y)
+    for (int x = o.width / 2; x < o.width - 25; ++x)
+      frame_right += falling.at(x, y, 0) == 0 && falling.at(x, y, 1) == 0 && falling.at(x, y, 2) == 0;
+  EXPECT_GT(frame_right, 100);
+}
+
 TEST(Plot, LogAxesSkipNonPositiveValues) {
   PlotSeries s;
   s.x = {0, 1, 10, 100};
