@@ -147,9 +147,9 @@ void composite_finish(const RayCompositeState& s, const float* background, float
 
 // Backward compositing. Given dL/d(ray colour) [n_rays, 3] and optionally dL/d(opacity) [n_rays]
 // and dL/d(depth) [n_rays] (null = 0), WRITES dL/dsigma [n_samples] and dL/dc [n_samples, 3] for
-// every sample (0 after termination). Recomputes T from the inputs (two forward sweeps per ray:
-// totals, then suffix sums as total - prefix in double), so nothing per sample is stored between
-// forward and backward; pass the same inputs and options as the forward.
+// every sample (0 after termination). Without a tape it recomputes T from the inputs (two forward
+// sweeps per ray: totals, then suffix sums as total - prefix in double), so nothing per sample
+// need be stored between forward and backward; pass the same inputs and options as the forward.
 //   dL/dtau_i = sum_ch g_ch (T_{i+1} c_i - sum_{k>i} w_k c_k - T_end bg) + g_O T_end
 //             + g_D (T_{i+1} m_i - sum_{k>i} w_k m_k)
 //   dL/dsigma_i = dL/dtau_i * delta_i; 0 where sigma was clamped (NaN, negative, or above
