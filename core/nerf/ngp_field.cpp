@@ -325,9 +325,9 @@ nlohmann::json ngp_default_config() {
         // 2^18 entries a level instead of the paper's 2^19: the same PSNR per step on lego_half
         // (23.84 / 25.76 / 27.21 dB at 250 / 500 / 1000 steps against 23.83 / 25.75 / 27.15),
         // half the table bytes for the cache, the Adam pass and the gradient reset. Late in a
-        // long run 2^19 learns a little more per step but costs ~17% a step: 34.86 dB at 1,800
-        // s twice against 34.81 / 34.74, and 0.2-0.4 dB less at 60 s (bench/RESULTS.md, sixteenth
-        // session).
+        // long run 2^19 learns a little more per step but costs ~17% a step: 34.86 / 34.86 / 34.87
+        // dB at 1,800 s against 34.81 / 34.74 / 34.73, and 0.2-0.4 dB less at 60 s
+        // (bench/RESULTS.md, sixteenth and seventeenth sessions).
         {"log2_hashmap_size", 18},
         {"base_resolution", 16},
         {"finest_resolution", 2048}}},
