@@ -34,8 +34,7 @@ Data make_data(int64_t n_rays, int n, float density_scale) {
   return d;
 }
 
-// Args: samples per ray, optical depth of a full ray, t_stop x 1e6 (0 = no early termination);
-// the backward's fourth: the forward's tape (1) or not (0).
+// Args: samples per ray, optical depth of a full ray, t_stop x 1e6 (0 = no early termination).
 void BM_CompositeForward(benchmark::State& st) {
   const int64_t n_rays = 4096;
   Data d = make_data(n_rays, int(st.range(0)), float(st.range(1)));
