@@ -101,6 +101,10 @@ Action add_import_command(CLI::App& root) {
   sub->add_option("--overlap", args->o.sequential_overlap, "Sequential matcher: neighbours matched per image")
       ->check(CLI::Range(1, 1000))
       ->capture_default_str();
+  sub->add_option("--camera-model", args->o.camera_model,
+                  "Lens model COLMAP estimates: OPENCV (phone photos), PINHOLE or SIMPLE_RADIAL for undistorted images, "
+                  "RADIAL, SIMPLE_PINHOLE, OPENCV_FISHEYE")
+      ->capture_default_str();
   sub->add_option("--threads", args->o.threads, "COLMAP threads (-1: all cores)")->capture_default_str();
   sub->add_option("--reference", args->reference,
                   "A transforms.json with poses of the same images: report rotation and camera-centre errors after a "

@@ -206,6 +206,12 @@ ImportResult run_import(const ImportOptions& o) {
   if (o.frames < 1) throw_error("", "--frames", "expected at least 1");
   if (o.sift_max_image_size < 100 || o.sift_max_features < 100)
     throw_error("", "sift", "expected a SIFT image size and feature count of at least 100");
+  if (std::find(std::begin(kImportCameraModels), std::end(kImportCameraModels), o.camera_model) ==
+      std::end(kImportCameraModels)) {
+    std::string names;
+    for (const char* m : kImportCameraModels) names += std::string(names.empty() ? "" : ", ") + m;
+    throw_error("", "--camera-model", "\"" + o.camera_model + "\" is not supported; expected one of " + names);
+  }
   std::error_code ec;
   if (!fs::exists(o.input, ec)) throw_error(o.input, "", "no such photo folder or video file");
   const bool video = !fs::is_directory(o.input, ec);
@@ -254,6 +260,8 @@ ImportResult run_import(const ImportOptions& o) {
   keys[kFrames] = key.dump();
   key["sift_max_image_size"] = o.sift_max_image_size;
   key["sift_max_features"] = o.sift_max_features;
+  // Only when not the default, so imports stopped before the option existed still resume.
+  if (o.camera_model != "OPENCV") key["camera_model"] = o.camera_model;
   keys[kFeatures] = key.dump();
   key["matcher"] = import_matcher_name(o.matcher);
   key["overlap"] = o.sequential_overlap;
@@ -369,7 +377,7 @@ ImportResult run_import(const ImportOptions& o) {
       static const std::regex re(R"(Processed file \[(\d+)/(\d+)\])");
       run_colmap(sr,
                  {"feature_extractor", "--database_path", db, "--image_path", images_dir,
-                  "--ImageReader.camera_model", "OPENCV", "--ImageReader.single_camera", single ? "1" : "0",
+                  "--ImageReader.camera_model", o.camera_model, "--ImageReader.single_camera", single ? "1" : "0",
                   "--SiftExtraction.use_gpu", "0", "--SiftExtraction.num_threads", std::to_string(o.threads),
                   "--SiftExtraction.max_image_size", std::to_string(o.sift_max_image_size),
                   "--SiftExtraction.max_num_features", std::to_string(o.sift_max_features)},

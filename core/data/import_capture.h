@@ -35,6 +35,9 @@
 namespace pleno {
 
 inline constexpr int kExhaustiveMaxImages = 150;
+// The COLMAP camera models an import can estimate (those the dataset loaders read).
+inline constexpr const char* kImportCameraModels[] = {"SIMPLE_PINHOLE", "PINHOLE", "SIMPLE_RADIAL", "RADIAL",
+                                                       "OPENCV", "OPENCV_FISHEYE"};
 
 enum class ImportMatcher { kAuto, kExhaustive, kSequential };
 bool parse_import_matcher(const std::string& s, ImportMatcher* m);
@@ -66,6 +69,12 @@ struct ImportOptions {
   int sift_max_image_size = 800;
   int sift_max_features = 1024;
   int sequential_overlap = 10;  // sequential matcher: neighbours matched per image
+  // The lens model COLMAP estimates (kImportCameraModels). OPENCV (focal lengths, principal
+  // point, k1 k2 p1 p2) suits phone photos; for images known to be undistorted PINHOLE or
+  // SIMPLE_RADIAL estimate fewer numbers, which a capture with little depth range (a turntable
+  // orbit) pins down better: on the built-in turntable OPENCV's focal length wanders 7% from run
+  // to run, traded against k1 (tests/core/data/test_import.cpp).
+  std::string camera_model = "OPENCV";
   int threads = -1;             // COLMAP threads (-1: all cores)
   std::string colmap;           // program; "" = PLENO_COLMAP or `colmap` on PATH
   const std::atomic<bool>* cancel = nullptr;

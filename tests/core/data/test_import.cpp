@@ -522,6 +522,12 @@ TEST(ImportBadInput, EmptyFolderMissingInputAndMissingColmap) {
   e = error_of([&] { run_import(o); });
   EXPECT_NE(e.find("COLMAP not found"), std::string::npos) << e;
   EXPECT_NE(e.find("apt-get install colmap"), std::string::npos) << e;
+  // An unknown lens model is refused by name before COLMAP is looked for.
+  o.camera_model = "PINHOLE_PLUS";
+  e = error_of([&] { run_import(o); });
+  EXPECT_NE(e.find("--camera-model"), std::string::npos) << e;
+  EXPECT_NE(e.find("PINHOLE_PLUS"), std::string::npos) << e;
+  EXPECT_NE(e.find("SIMPLE_RADIAL"), std::string::npos) << e;
 }
 
 TEST(ImportBadInput, UnreadableVideo) {
@@ -634,6 +640,7 @@ ImportOptions turntable_import(const fs::path& dir, const std::string& colmap) {
   o.matcher = ImportMatcher::kSequential;  // the orbit's order, as a video's
   o.sift_max_image_size = 320;
   o.sift_max_features = 1024;
+  o.camera_model = "PINHOLE";  // the truth's lens; see BuiltinPhotosRecoverTheTrueCameras
   o.colmap = colmap;
   return o;
 }
@@ -677,13 +684,14 @@ TEST(ImportEndToEnd, BuiltinPhotosRecoverTheTrueCameras) {
   EXPECT_LT(c.max_rotation_deg, 3.0);
   EXPECT_LT(c.median_centre_rel, 0.02);
   EXPECT_LT(c.max_centre_rel, 0.06);
-  // The lens COLMAP recovered casts the true rays. With a pinhole truth and OPENCV distortion
-  // (focal lengths, principal point, k1 k2 p1 p2) to estimate, COLMAP's estimate varies from
-  // run to run (its threads): 14 runs gave fx 414-482 px for 444 (CI once failed the 10% bound
-  // this test had) and the principal point off by up to 6 px, which a small rotation of the
-  // camera absorbs (the poses are checked above). So the check is on the lens's shape: a 9 x 9
-  // grid of pixels' ray directions against the true camera's, after the rotation that best
-  // aligns the two bundles (runs: median 0.06-0.55 deg, max 0.10-0.92; 1 px is 0.13 deg).
+  // The lens COLMAP recovered casts the true rays: a 9 x 9 grid of pixels' ray directions
+  // against the true camera's, after the rotation that best aligns the two bundles (a principal
+  // point off by a pixel or two is absorbed by a small rotation of the camera, checked above).
+  // The import estimates the truth's model, PINHOLE: with OPENCV's k1 k2 p1 p2 as well, this
+  // orbit's small depth range let COLMAP trade the focal length against k1 from run to run (26
+  // runs: fx 407-482 px for 444, rays off by a median 0.06-1.39 deg; CI failed the 1-degree bound
+  // once). PINHOLE, 10 runs: fx within 0.7%, rays off by a median 0.03-0.07 / max 0.05-0.16 deg
+  // (1 px is 0.13 deg).
   const Dataset ds = load_dataset(o.out_dir);
   const Intrinsics& got = ds.train[0].intrinsics;
   const Intrinsics& want = truth.train[0].intrinsics;
@@ -705,9 +713,10 @@ TEST(ImportEndToEnd, BuiltinPhotosRecoverTheTrueCameras) {
               "max %.3f deg after a %.2f deg rotation\n",
               got.fx, got.fy, want.fx, got.cx, got.cy, got.distortion.k1, got.distortion.k2, ray_deg[40],
               ray_deg.back(), Eigen::AngleAxisd(rot).angle() * 180.0 / M_PI);
-  EXPECT_NEAR(got.fx, want.fx, 0.2 * want.fx);  // a lens of the right kind at all
-  EXPECT_LT(ray_deg[40], 1.0);
-  EXPECT_LT(ray_deg.back(), 2.5);
+  EXPECT_NEAR(got.fx, want.fx, 0.03 * want.fx);
+  EXPECT_NEAR(got.fy, want.fy, 0.03 * want.fy);
+  EXPECT_LT(ray_deg[40], 0.3);
+  EXPECT_LT(ray_deg.back(), 0.6);
 }
 
 TEST(ImportEndToEnd, AMappingThatStallsPartwayIsMappedAgain) {
