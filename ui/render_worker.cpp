@@ -164,6 +164,9 @@ void RenderWorker::render_band(const RenderRequest& req, const Intrinsics& level
   opts.max_samples_per_ray = req.max_samples_per_ray;
   // The live view marches at the training step, not the renders' finer one: frame time.
   opts.march_steps = req.model->march_steps();
+  // One ray a pixel a pass: the still camera's jittered passes average over the pixel already,
+  // for a model trained on several rays a pixel too.
+  opts.pixel_rays = 1;
   const RenderedImage img = req.model->render(band, req.c2w, opts);
   const int w = level.width;
   if (pass > 0) {

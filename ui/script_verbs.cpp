@@ -571,6 +571,7 @@ ScriptHost::Result Viewer::script_bench_render(const ScriptAction& a, int frame)
     m_worker.post("bench", [model, mail, intr, pose, bg, n] {
       RenderOptions ro;
       ro.background = bg;
+      ro.pixel_rays = 1;  // one ray a pixel, as a pass of the live view
       const double t0 = ui::now_seconds();
       double samples = 0;
       for (int i = 0; i < n; ++i) {

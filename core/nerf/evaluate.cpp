@@ -29,7 +29,7 @@ EvalResult evaluate(const NerfModel& model, const Dataset& data, const std::vect
     RenderedImage r = model.render(v.intrinsics, v.c2w, ro);
     EvalRender out;
     for (float k : r.samples) out.samples += k;
-    out.rays = double(r.samples.size());
+    out.rays = double(r.samples.size()) * model.render_pixel_rays();  // samples are summed over a pixel's rays
     out.rgb = std::move(r.rgb);
     return out;
   });

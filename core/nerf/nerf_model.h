@@ -34,7 +34,14 @@ struct RenderOptions {
   // Marching steps along the inner cube's diagonal for this render; 0: the model's
   // render_march_steps() (grid models only; hierarchical ones sample as they trained).
   int march_steps = 0;
+  // Rays a pixel is rendered with, on an s x s grid of its sub-pixel centres, averaged (1, 4, 9 or
+  // 16); 0: the model's render_pixel_rays().
+  int pixel_rays = 0;
 };
+
+// The side s of an s x s grid of rays a pixel (render and training pixel_rays): s for n = s * s
+// with s in 1..4, else 0.
+int pixel_rays_side(int n);
 
 struct RenderedImage {
   ImageF rgb;                  // [h, w, 3], composited on the background
@@ -109,6 +116,10 @@ class NerfModel {
   // with less (lego_half, 1,000 steps trained at 512: 30.18 dB at 1,024 against 30.04;
   // bench/RESULTS.md). Models trained at a finer step render at their own.
   int render_march_steps() const { return std::max(m_march_steps, kInstantNgpMarchSteps); }
+  // Rays a pixel renders with (RenderOptions::pixel_rays): a field trained on pixel means over
+  // that many rays (TrainerOptions::pixel_rays) renders the same way. 1 by default.
+  int render_pixel_rays() const { return m_pixel_rays; }
+  void set_render_pixel_rays(int n);  // throws pleno::Error unless n is 1, 4, 9 or 16
   // Cone-stepping angle (step / distance) outside the inner cascade: 1/256 with cascades, else 0.
   float cone() const { return m_cone; }
   // World point -> field box [0, 1]^3 (through the contraction when space() has one).
@@ -188,6 +199,7 @@ class NerfModel {
   Eigen::Vector3f m_min, m_inv_size;
   float m_step;
   int m_march_steps;
+  int m_pixel_rays = 1;
   float m_cone = 0.0f;
   SceneSpace m_space;
   std::vector<float> m_params;

@@ -14,6 +14,20 @@ namespace {
 // A float as the shortest double that prints back to it (0.01f is 0.01, not 0.009999999776).
 double tidy(float f) { return std::stod(strprintf("%.7g", double(f))); }
 
+// How a training pixel is rendered (TrainerOptions::pixel_rays, pixel_jitter, pixel_rays_epochs).
+std::string pixel_rays_text(const TrainerOptions& o) {
+  const std::string one = strprintf("one ray a pixel within %g of its width around the centre", tidy(o.pixel_jitter));
+  if (o.pixel_rays == 1) return "; " + one;
+  const int side = pixel_rays_side(o.pixel_rays);
+  const std::string several =
+      strprintf("%d rays a pixel, one inside each cell of a %dx%d grid over it, their mean against the photo (renders "
+                "average the same %d)",
+                o.pixel_rays, side, side, o.pixel_rays);
+  if (!(o.pixel_rays_epochs > 0)) return "; " + several;
+  return "; " + one + strprintf(" until the run has trained %g pixels per training pixel, then ", tidy(o.pixel_rays_epochs)) +
+         several;
+}
+
 const char* camera_model_name(CameraModel m) {
   switch (m) {
     case CameraModel::kPinhole: return "pinhole";
@@ -98,10 +112,12 @@ ResolvedConfig resolve_training_config(const Trainer& trainer) {
                                                     {"uniform_share", tidy(o.error_map_uniform)}}
                                    : nlohmann::json{{"type", "uniform"}};
   j["pixel_selection"]["jitter"] = tidy(o.pixel_jitter);
+  j["pixel_selection"]["rays_per_pixel"] = o.pixel_rays;
+  j["pixel_selection"]["rays_per_pixel_after_epochs"] = tidy(o.pixel_rays_epochs);
   line((error_map ? strprintf("pixel selection: by error (%dx%d cells per view, %.0f%% of the rays uniform)",
                               o.error_map_resolution, o.error_map_resolution, 100.0 * o.error_map_uniform)
                   : std::string("pixel selection: uniform over the training views (error map off)")) +
-       strprintf("; each ray within %g of its pixel's width around the centre", tidy(o.pixel_jitter)));
+       pixel_rays_text(o));
 
   // Field.
   const nlohmann::json field = model.field().config();

@@ -53,6 +53,8 @@ nlohmann::json TrainerOptions::to_json() const {
           {"lr_decay_min_step", lr_decay_min_step},
           {"random_background", random_background},
           {"pixel_jitter", pixel_jitter},
+          {"pixel_rays", pixel_rays},
+          {"pixel_rays_epochs", pixel_rays_epochs},
           {"error_map_resolution", error_map_resolution},
           {"error_map_uniform", error_map_uniform},
           {"transmittance_stop", transmittance_stop},
@@ -122,6 +124,15 @@ TrainerOptions TrainerOptions::from_json(const nlohmann::json& j) {
   if (!(o.pixel_jitter >= 0.0f && o.pixel_jitter <= 1.0f))
     throw Error(error_text("", "trainer.pixel_jitter", "expected a number in [0, 1], got " +
                                                            std::to_string(o.pixel_jitter)));
+  // Snapshots from before the option trained one ray a pixel.
+  o.pixel_rays = j.value("pixel_rays", 1);
+  if (o.pixel_rays != 0 && pixel_rays_side(o.pixel_rays) == 0)
+    throw Error(error_text("", "trainer.pixel_rays", "expected 0 (auto), 1, 4, 9 or 16 rays a pixel, got " +
+                                                         std::to_string(o.pixel_rays)));
+  o.pixel_rays_epochs = j.value("pixel_rays_epochs", o.pixel_rays_epochs);
+  if (!(o.pixel_rays_epochs >= 0 && std::isfinite(o.pixel_rays_epochs)))
+    throw Error(error_text("", "trainer.pixel_rays_epochs", "expected a finite number >= 0, got " +
+                                                                std::to_string(o.pixel_rays_epochs)));
   o.error_map_resolution = j.value("error_map_resolution", o.error_map_resolution);
   o.error_map_uniform = j.value("error_map_uniform", o.error_map_uniform);
   o.transmittance_stop = j.value("transmittance_stop", o.transmittance_stop);
@@ -201,7 +212,7 @@ void unpack_adam_state(const std::vector<float>& in, Adam* adam) {
 }  // namespace
 
 TrainingRays sample_training_rays(const Dataset& data, const TrainerOptions& options, int n, uint64_t step_seed,
-                                  const ErrorMap& error_map) {
+                                  const ErrorMap& error_map, int rays_per_pixel) {
   TrainingRays t;
   t.origins.resize(size_t(n));
   t.dirs.resize(size_t(n));
@@ -211,11 +222,18 @@ TrainingRays sample_training_rays(const Dataset& data, const TrainerOptions& opt
   t.image.resize(size_t(n));
   const bool by_error = !error_map.empty();
   if (by_error) t.cell.resize(size_t(n));
+  // Pixel g's rays are rays [g * k, (g + 1) * k): one pick, target and background, each ray in its
+  // own cell of the pixel's side x side grid.
+  const int k = rays_per_pixel, side = pixel_rays_side(k);
+  if (side == 0 || n % k != 0)
+    throw Error(error_text("", "trainer.pixel_rays", strprintf("expected 1, 4, 9 or 16 dividing the %d rays, got %d", n, k)));
+  // A single ray within pixel_jitter of the pixel's centre; several tile the whole pixel.
+  const float spread = k == 1 ? options.pixel_jitter : 1.0f;
   ThreadPool::global().parallel_for(
-      n,
+      n / k,
       [&](int64_t b, int64_t e, int) {
-        // In groups of kGroup rays: first every ray's pixel, whose value is prefetched (a random
-        // pixel of a random view is a cache miss), then the rays themselves.
+        // In groups of kGroup pixels: first every pixel's pick, whose value is prefetched (a
+        // random pixel of a random view is a cache miss), then the rays themselves.
         constexpr int64_t kGroup = 16;
         struct Pick {
           SplitMix64 rng;
@@ -243,32 +261,66 @@ TrainingRays sample_training_rays(const Dataset& data, const TrainerOptions& opt
             __builtin_prefetch(view->pixel_address(x, y));
             picks[r - g] = {rng, vi, x, y};
           }
-          for (int64_t r = g; r < g_end; ++r) {
-            Pick& pick = picks[r - g];
+          for (int64_t pg = g; pg < g_end; ++pg) {
+            Pick& pick = picks[pg - g];
             SplitMix64& rng = pick.rng;
             auto u = [&rng] { return rng.uniform_float(); };
             const int vi = pick.vi, x = pick.x, y = pick.y;
             const View& v = data.train[size_t(vi)];
-            t.image[size_t(r)] = int32_t(vi);
-            if (by_error) t.cell[size_t(r)] = error_map.cell_of(vi, x, y, v.width(), v.height());
-            // (Draws in statement order: the order of a call's arguments is unspecified.)
-            const float ux = u(), uy = u();
-            const float jx = 0.5f + options.pixel_jitter * (ux - 0.5f), jy = 0.5f + options.pixel_jitter * (uy - 0.5f);
-            const Ray ray = pixel_ray(v.intrinsics, v.c2w, x + jx, y + jy);
-            t.origins[r] = ray.origin;
-            t.dirs[r] = ray.direction;
-            Eigen::Vector3f bg = data.background;
-            if (options.random_background && v.channels() == 4)
-              for (int c = 0; c < 3; ++c) bg[c] = u();
             const float alpha = v.channels() == 4 ? v.value(x, y, 3) : 1.0f;
-            for (int c = 0; c < 3; ++c) t.target[r][c] = v.value(x, y, c) * alpha + bg[c] * (1.0f - alpha);
-            t.background[r] = bg;
-            t.jitter[r] = u();
+            const int32_t cell = by_error ? error_map.cell_of(vi, x, y, v.width(), v.height()) : 0;
+            Eigen::Vector3f bg = data.background;
+            for (int j = 0; j < k; ++j) {
+              const int64_t r = pg * k + j;
+              t.image[size_t(r)] = int32_t(vi);
+              if (by_error) t.cell[size_t(r)] = cell;
+              // (Draws in statement order: the order of a call's arguments is unspecified.)
+              const float ux = u(), uy = u();
+              const float cx = (float(j % side) + ux) / float(side), cy = (float(j / side) + uy) / float(side);
+              const float jx = 0.5f + spread * (cx - 0.5f), jy = 0.5f + spread * (cy - 0.5f);
+              const Ray ray = pixel_ray(v.intrinsics, v.c2w, x + jx, y + jy);
+              t.origins[r] = ray.origin;
+              t.dirs[r] = ray.direction;
+              if (j == 0 && options.random_background && v.channels() == 4)
+                for (int c = 0; c < 3; ++c) bg[c] = u();
+              for (int c = 0; c < 3; ++c) t.target[r][c] = v.value(x, y, c) * alpha + bg[c] * (1.0f - alpha);
+              t.background[r] = bg;
+              t.jitter[r] = u();
+            }
           }
         }
       },
       64);
   return t;
+}
+
+PixelLoss pixel_mean_loss(const LossConfig& cfg, const float* ray_rgb, const float* ray_target, int64_t n_rays, int k,
+                          float* pixel_rgb, float* d_ray_rgb) {
+  const int64_t np = n_rays / k;
+  std::vector<float> pixel_target;
+  const float* target = ray_target;
+  if (k == 1) {
+    std::copy(ray_rgb, ray_rgb + n_rays * 3, pixel_rgb);
+  } else {
+    pixel_target.resize(size_t(np) * 3);
+    for (int64_t p = 0; p < np; ++p)
+      for (int c = 0; c < 3; ++c) {
+        float sum = 0;
+        for (int j = 0; j < k; ++j) sum += ray_rgb[(p * k + j) * 3 + c];
+        pixel_rgb[p * 3 + c] = sum / float(k);
+        pixel_target[size_t(p) * 3 + c] = ray_target[p * k * 3 + c];
+      }
+    target = pixel_target.data();
+  }
+  PixelLoss out;
+  out.loss = compute_loss(cfg, pixel_rgb, target, np * 3, d_ray_rgb);
+  out.sq_err = mse(pixel_rgb, target, np * 3) * double(np * 3);
+  // d(mean)/d(ray) = 1 / k into every ray of the pixel, from the last ray back (in place: ray r
+  // reads pixel r / k, which no later ray has overwritten).
+  if (k > 1)
+    for (int64_t r = n_rays - 1; r >= 0; --r)
+      for (int c = 0; c < 3; ++c) d_ray_rgb[r * 3 + c] = d_ray_rgb[(r / k) * 3 + c] / float(k);
+  return out;
 }
 
 // nerf: the paper's 5e-4 is tuned for 300k steps of 4096 rays; within minutes on two cores (tens
@@ -298,6 +350,7 @@ Trainer::Trainer(std::shared_ptr<const Dataset> dataset, const TrainerOptions& o
   m_model = std::make_unique<NerfModel>(field_config, m_dataset->aabb, m_options.occupancy_resolution,
                                         cascades, m_scene.space, m_options.march_steps);
   m_model->grid().set_threshold_cap(m_options.occupancy_threshold_at(0));
+  if (m_options.pixel_rays == 0) m_options.pixel_rays = m_model->hierarchical() ? 1 : 4;
   m_model->init_params(m_options.seed + 1);
   init();
 }
@@ -305,6 +358,7 @@ Trainer::Trainer(std::shared_ptr<const Dataset> dataset, const TrainerOptions& o
 Trainer::Trainer(std::shared_ptr<const Dataset> dataset, const Snapshot& snap) : m_dataset(std::move(dataset)) {
   if (!m_dataset || m_dataset->train.empty()) throw Error("trainer: the dataset has no training views");
   m_options = TrainerOptions::from_json(snap.config.value("trainer", nlohmann::json::object()));
+  if (m_options.pixel_rays == 0) m_options.pixel_rays = 1;  // saved unresolved: never by a Trainer
   if (!(m_options.lr > 0)) m_options.lr = default_learning_rate(m_options.model);
   m_model = model_from_snapshot(snap);
   m_scene.requested = m_options.scene;
@@ -322,11 +376,17 @@ Trainer::Trainer(std::shared_ptr<const Dataset> dataset, const Snapshot& snap) :
   m_step = snap.config.value("step", int64_t(0));
   m_seconds = snap.config.value("train_seconds", 0.0);
   m_samples_per_ray = snap.config.value("samples_per_ray", 16.0);
+  m_pixels_trained = snap.config.value("pixels_trained", int64_t(0));
   init();
   if (!snap.optimizer_state.empty()) unpack_adam_state(snap.optimizer_state, m_adam.get());
 }
 
 void Trainer::init() {
+  if (m_options.pixel_rays != 1 && m_model->hierarchical())
+    throw Error(error_text("", "trainer.pixel_rays", "expected 1 for the nerf model (several rays a pixel need a grid model, ngp)"));
+  m_train_pixels = 0;
+  for (const View& v : m_dataset->train) m_train_pixels += int64_t(v.width()) * v.height();
+  m_model->set_render_pixel_rays(pixel_rays_now());
   m_adam = std::make_unique<Adam>(m_model->params().size(), m_model->param_groups(), adam_options(m_options));
   m_grads.assign(m_model->params().size(), 0.0f);
   m_grads_dirty = false;
@@ -351,7 +411,9 @@ Snapshot Trainer::snapshot() const {
               {"scene", m_model->space().to_json()},
               {"step", m_step},
               {"train_seconds", m_seconds},
-              {"samples_per_ray", m_samples_per_ray}};
+              {"samples_per_ray", m_samples_per_ray},
+              {"pixels_trained", m_pixels_trained},
+              {"render_pixel_rays", m_model->render_pixel_rays()}};
   record_dataset(*m_dataset, &s.config);
   s.params = m_model->params();
   s.optimizer_state = pack_adam_state(*m_adam);
@@ -374,6 +436,8 @@ std::unique_ptr<NerfModel> model_from_snapshot(const Snapshot& snap) {
                                            snap.occupancy_resolution > 0 ? snap.occupancy_cascades : 1,
                                            SceneSpace::from_json(c.value("scene", nlohmann::json())),
                                            trained_with.march_steps);
+  // What it rendered with when saved (snapshots from before the option: one ray a pixel).
+  model->set_render_pixel_rays(c.value("render_pixel_rays", 1));
   if (snap.params.size() != model->params().size())
     throw Error(error_text("snapshot", "params",
                            "holds " + std::to_string(snap.params.size()) + " parameters but its field config needs " +
@@ -389,6 +453,11 @@ double Trainer::progress() const {
   if (m_options.budget_steps > 0) p = std::max(p, double(m_step) / double(m_options.budget_steps));
   if (m_options.budget_seconds > 0) p = std::max(p, m_seconds / m_options.budget_seconds);
   return std::min(p, 1.0);
+}
+
+int Trainer::pixel_rays_now() const {
+  if (m_options.pixel_rays == 1) return 1;
+  return double(m_pixels_trained) >= m_options.pixel_rays_epochs * double(m_train_pixels) ? m_options.pixel_rays : 1;
 }
 
 double Trainer::learning_rate() const { return double(m_options.lr) * m_options.lr_factor(m_step, progress()); }
@@ -419,10 +488,13 @@ void Trainer::train_chunk(const PackedSamples& s, const float* pos, const float*
   couts.weights = weights_out;
   couts.tape = &m_tape;
   composite_forward(s, m_sigma.data(), m_rgb.data(), copts, couts);
-  // The loss is the mean over the batch's rays and channels: this chunk's mean, weighted by its share.
+  // The loss is the mean over the batch's pixels and channels: this chunk's mean, weighted by its share.
   const double share = double(nr) / double(n_batch);
-  *loss += share * compute_loss(m_options.loss, m_pred.data(), target, nr * 3, m_d_pred.data());
-  *sq_err += mse(m_pred.data(), target, nr * 3) * double(nr * 3);
+  m_pixel_pred.resize(size_t(nr / m_step_pixel_rays) * 3);
+  const PixelLoss l = pixel_mean_loss(m_options.loss, m_pred.data(), target, nr, m_step_pixel_rays,
+                                      m_pixel_pred.data(), m_d_pred.data());
+  *loss += share * l.loss;
+  *sq_err += l.sq_err;
   for (float& g : m_d_pred) g = float(g * share);
   if (ns > 0) {
     composite_backward(s, m_sigma.data(), m_rgb.data(), copts, m_d_pred.data(), nullptr, nullptr, m_d_sigma.data(),
@@ -440,7 +512,7 @@ void Trainer::clear_stale_gradient() {
 
 void Trainer::finish_step(StepStats* stats, bool has_samples, double loss, double sq_err, int64_t n_rays,
                           std::chrono::steady_clock::time_point t_start) {
-  const double mse_batch = sq_err / (3.0 * double(std::max<int64_t>(1, n_rays)));
+  const double mse_batch = sq_err / (3.0 * double(std::max<int64_t>(1, n_rays / m_step_pixel_rays)));
   stats->rays = n_rays;
   stats->loss = mse_batch;
   stats->psnr = psnr_from_mse(mse_batch);
@@ -496,8 +568,11 @@ StepStats Trainer::step() {
   NerfModel& model = *m_model;
   const Dataset& data = *m_dataset;
   const int max_s = m_options.max_samples_per_ray;
-  const int n_rays_marched = int(std::clamp<double>(
+  // Whole pixels of pixel_rays_now() rays each.
+  const int per_pixel = m_step_pixel_rays = pixel_rays_now();
+  int n_rays_marched = int(std::clamp<double>(
       double(m_options.target_samples) / std::max(1.0, m_samples_per_ray), 64.0, double(m_options.max_rays)));
+  n_rays_marched = std::max(per_pixel, n_rays_marched - n_rays_marched % per_pixel);
   const uint64_t step_seed = mix_seeds(m_options.seed, uint64_t(m_step));
 
   // 1. Rays: random pixels of random training views, jittered around the pixel centre; targets.
@@ -505,7 +580,7 @@ StepStats Trainer::step() {
     if (m_error_map.empty()) m_error_map = ErrorMap(int(data.train.size()), m_options.error_map_resolution);
     m_error_map.rebuild();
   }
-  const TrainingRays rays = sample_training_rays(data, m_options, n_rays_marched, step_seed, m_error_map);
+  const TrainingRays rays = sample_training_rays(data, m_options, n_rays_marched, step_seed, m_error_map, per_pixel);
   // 2. March. With compaction, in rounds with a density-only pass that stops each ray where it
   //    becomes opaque: only the samples before that point are kept (and trained), and the
   //    densities feed the occupancy grid; rays known to fall past the sample budget (step 3)
@@ -529,8 +604,9 @@ StepStats Trainer::step() {
 
   // 3. Keep only as many rays as fit the sample budget (the running estimate of samples per ray
   //    is off while the grid changes; early on every cell is occupied).
-  const int n_rays =
+  int n_rays =
       int(rays_within_budget(n_rays_marched, m_options.target_samples, [&](int64_t r) { return marched.count(r); }));
+  n_rays = std::max(per_pixel, n_rays - n_rays % per_pixel);
   marched.truncate(n_rays);
   const std::vector<int64_t>& offsets = marched.offsets;
   const int64_t ns = marched.n_samples();
@@ -543,8 +619,8 @@ StepStats Trainer::step() {
   double loss = 0, sq_err = 0;
   std::vector<int64_t> chunk_offsets;
   for (int r0 = 0; r0 < n_rays;) {
-    int r1 = r0 + 1;
-    while (r1 < n_rays && offsets[size_t(r1) + 1] - offsets[size_t(r0)] <= kChunkSamples) ++r1;
+    int r1 = r0 + per_pixel;
+    while (r1 < n_rays && offsets[size_t(r1 + per_pixel)] - offsets[size_t(r0)] <= kChunkSamples) r1 += per_pixel;
     const int nr = r1 - r0;
     const int64_t s0 = offsets[size_t(r0)];
     chunk_offsets.resize(size_t(nr) + 1);
@@ -559,20 +635,22 @@ StepStats Trainer::step() {
                 reuse ? m_encoding_rows.data() + s0 : nullptr, model.params().data(), m_grads.data(),
                 target.data(), bg.data(), n_rays, &loss, &sq_err, nullptr);
     if (!rays.cell.empty()) {
-      // The error map follows each trained ray's squared error (mean over the channels), in ray order.
-      for (int k = 0; k < nr; ++k) {
+      // The error map follows each trained pixel's squared error (mean over the channels), in ray order.
+      for (int k = 0; k < nr / per_pixel; ++k) {
         float e = 0;
         for (int c = 0; c < 3; ++c) {
-          const float d = m_pred[size_t(k) * 3 + c] - target[size_t(k) * 3 + c];
+          const float d = m_pixel_pred[size_t(k) * 3 + c] - target[size_t(k) * per_pixel * 3 + c];
           e += d * d / 3.0f;
         }
-        m_error_map.record(rays.cell[size_t(r0 + k)], e);
+        m_error_map.record(rays.cell[size_t(r0 + k * per_pixel)], e);
       }
     }
     r0 = r1;
   }
   stats.seconds_train = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_marched).count();
   finish_step(&stats, ns > 0, loss, sq_err, n_rays, t_start);
+  m_pixels_trained += n_rays / per_pixel;
+  m_model->set_render_pixel_rays(pixel_rays_now());  // renders follow the training's pixels
 
   // 5. Batch sizing and the occupancy grid.
   m_samples_per_ray = 0.8 * m_samples_per_ray + 0.2 * std::max(1.0, double(ns) / double(n_rays));
@@ -642,6 +720,7 @@ StepStats Trainer::step_hierarchical() {
   // The fine render is the model's image: its error is what the step reports.
   stats.samples = stats.marched = n_evaluations;
   finish_step(&stats, n_evaluations > 0, loss_coarse + loss_fine, sq_coarse + sq_fine, n_rays, t_start);
+  m_pixels_trained += n_rays;
   stats.loss = sq_fine / (3.0 * n_rays);
   stats.psnr = psnr_from_mse(stats.loss);
   m_samples_per_ray = double(n_evaluations) / n_rays;

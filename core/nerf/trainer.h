@@ -116,6 +116,23 @@ struct TrainerOptions {
   // position instead of the pixel's value scored lower on both (30.86 / 31.92 at 1).
   // Snapshots from before the option trained at 1.
   float pixel_jitter = 0.25f;
+  // Rays a training pixel is rendered with once the run has trained pixel_rays_epochs pixels per
+  // training pixel (one ray a pixel before), averaged before the loss compares the mean with the
+  // photo's value: 1, 4, 9 or 16, one uniformly inside each cell of an s x s grid over the pixel
+  // (pixel_jitter is for single rays). A pixel's value is the mean over its footprint, so the
+  // field learns the scene unfiltered, and renders the same rays a pixel
+  // (NerfModel::render_pixel_rays) whatever a new view's footprint is. A single ray learns the
+  // photos filtered at the training views' footprints. Grid models (ngp) only.
+  // 0 (the default): 4 for grid models, 1 for nerf; the Trainer stores its decision here.
+  // Measured (bench/RESULTS.md, eighteenth session): the built-in scene 36.73 dB at 300 s against
+  // 34.07 with one ray throughout, lego_half 35.53 at 1,800 s against 34.73; 9 rays learn less per
+  // step than 4.
+  int pixel_rays = 0;
+  // From the start, 4 rays a pixel draw a quarter of the pixels a step: a young field learns less
+  // from them than from all of its photos' pixels (lego_half, 1,500 steps: 28.71 dB against 31.60;
+  // the built-in scene's 100 small views, each seen many times, gain 1.25 dB even so). 8 epochs
+  // are ~5,600 steps on lego_half and ~1,000 on the built-in scene.
+  double pixel_rays_epochs = 8;
   // Pixel selection by error (torch-ngp's error map; grid models): each training image is cut
   // into error_map_resolution^2 cells holding a running mean of the squared error of the rays
   // trained in them; a ray picks a cell with probability proportional to its error (with a
@@ -174,8 +191,21 @@ struct TrainingRays {
 
 // n training rays drawn with step_seed (Trainer::step passes its step's). With an error map (not
 // empty), a share 1 - uniform of the rays picks its cell by error and a pixel uniformly inside it.
+// rays_per_pixel (1, 4, 9, 16; dividing n): consecutive rays of one pixel, one inside each cell of
+// the pixel's grid (a single ray: within pixel_jitter of the centre).
 TrainingRays sample_training_rays(const Dataset& data, const TrainerOptions& options, int n, uint64_t step_seed,
-                                  const ErrorMap& error_map);
+                                  const ErrorMap& error_map, int rays_per_pixel = 1);
+
+// The loss of pixels rendered with k rays each (TrainerOptions::pixel_rays; rays [p k, (p+1) k)
+// are pixel p's, ray_target [n_rays, 3] repeats each pixel's target): pixel_rgb [n_rays / k, 3]
+// receives the rays' means, the loss (compute_loss) compares those with the targets, and
+// d_ray_rgb [n_rays, 3] receives dloss/d(ray colour) (overwritten). k = 1 is compute_loss itself.
+struct PixelLoss {
+  double loss = 0;    // compute_loss over the pixels
+  double sq_err = 0;  // sum of the pixels' squared errors over the channels
+};
+PixelLoss pixel_mean_loss(const LossConfig& cfg, const float* ray_rgb, const float* ray_target, int64_t n_rays, int k,
+                          float* pixel_rgb, float* d_ray_rgb);
 
 // The learning rate a model trains with unless told otherwise: ngp 1e-2 (instant-ngp), nerf 2e-3
 // (measured for short budgets; the paper's 5e-4 is for 300k steps).
@@ -197,6 +227,10 @@ class Trainer {
   double progress() const;
   double learning_rate() const;
   double mean_samples_per_ray() const { return m_samples_per_ray; }
+  // Pixels trained so far (a pixel of several rays counts once), and the rays a pixel the next
+  // step trains with (TrainerOptions::pixel_rays once pixel_rays_epochs is reached, else 1).
+  int64_t pixels_trained() const { return m_pixels_trained; }
+  int pixel_rays_now() const;
   const NerfModel& model() const { return *m_model; }
   // The model evaluations and renders should use: model() with the parameters' moving average
   // when TrainerOptions::ema_decay > 0 (refreshed on each call), else model() itself.
@@ -239,6 +273,9 @@ class Trainer {
   std::vector<float> m_grads;  // zero between steps: the optimiser's update clears it
   bool m_grads_dirty = false;  // a step accumulated into m_grads and no optimiser update cleared it
   int64_t m_step = 0, m_skipped = 0;
+  int64_t m_pixels_trained = 0;
+  int64_t m_train_pixels = 0;  // pixels of the training views
+  int m_step_pixel_rays = 1;   // of the step in progress
   double m_seconds = 0;
   double m_samples_per_ray = 256.0;  // running estimate of trained samples per ray, sizing the next batch
   // The compaction pass's encoding of the samples it evaluated, and each trained sample's row in
@@ -250,7 +287,7 @@ class Trainer {
   int64_t m_ema_steps = 0;
   mutable std::unique_ptr<NerfModel> m_ema_model;  // eval_model()'s copy
   // Scratch of train_chunk, reused between chunks and steps.
-  std::vector<float> m_sigma, m_rgb, m_d_sigma, m_d_rgb, m_pred, m_d_pred;
+  std::vector<float> m_sigma, m_rgb, m_d_sigma, m_d_rgb, m_pred, m_d_pred, m_pixel_pred;
   CompositeTape m_tape;  // the chunk's forward composite, for its backward
   ConditioningBuffer m_conditioning;
 };

@@ -191,7 +191,9 @@ TEST(Trainer, MarchStepsSetTheStepAndOldSnapshotsKeepTheirs) {
                                  {"occupancy_every_late", 0},
                                  {"march_steps", 3},
                                  {"pixel_jitter", 1.5},
-                                 {"pixel_jitter", -0.25}}) {
+                                 {"pixel_jitter", -0.25},
+                                 {"pixel_rays", 3},
+                                 {"pixel_rays", -1}}) {
     nlohmann::json j = small_options().to_json();
     j[key] = bad;
     try {
@@ -233,6 +235,206 @@ TEST(Trainer, TrainingRaysPassWithinTheirShareOfThePixelAroundItsCentre) {
   }
   EXPECT_EQ(TrainerOptions::from_json(nlohmann::json::object()).pixel_jitter, 1.0f);
   EXPECT_EQ(TrainerOptions::from_json(small_options().to_json()).pixel_jitter, TrainerOptions().pixel_jitter);
+}
+
+// With 4 rays a pixel a pixel's rays are consecutive, share its view, target and background, and
+// each passes anywhere through its own quarter of the pixel (cell j = (j % 2, j / 2)), whatever
+// pixel_jitter says. Snapshots from before the option trained one ray a pixel.
+TEST(Trainer, PixelRaysShareTheirPixelAndEachCrossesItsOwnCell) {
+  const auto data = small_scene();
+  TrainerOptions o = small_options();
+  o.pixel_jitter = 0.25f;  // for single rays: several tile the whole pixel
+  const int n = 4000;
+  const TrainingRays t = sample_training_rays(*data, o, n, 23, ErrorMap(), 4);
+  double lo[4] = {1, 1, 1, 1}, hi[4] = {0, 0, 0, 0};  // per cell, of the position within it (x and y)
+  for (int p = 0; p < n / 4; ++p) {
+    int px0 = -1, py0 = -1;
+    for (int j = 0; j < 4; ++j) {
+      const size_t r = size_t(p * 4 + j);
+      ASSERT_EQ(t.image[r], t.image[size_t(p * 4)]);
+      ASSERT_EQ(t.target[r], t.target[size_t(p * 4)]);
+      ASSERT_EQ(t.background[r], t.background[size_t(p * 4)]);
+      const View& v = data->train[size_t(t.image[r])];
+      const Eigen::Vector3d w = (t.origins[r] + 3.0f * t.dirs[r]).cast<double>();
+      Eigen::Vector2d px;
+      ASSERT_TRUE(world_to_pixel(v.intrinsics, v.c2w, w, &px));
+      const int x = int(std::floor(px.x())), y = int(std::floor(px.y()));
+      if (j == 0) px0 = x, py0 = y;
+      ASSERT_EQ(x, px0) << "pixel " << p << " ray " << j;
+      ASSERT_EQ(y, py0) << "pixel " << p << " ray " << j;
+      // Position within the ray's cell, in cell widths.
+      const double cx = 2 * (px.x() - x) - j % 2, cy = 2 * (px.y() - y) - j / 2;
+      for (const double f : {cx, cy}) lo[j] = std::min(lo[j], f), hi[j] = std::max(hi[j], f);
+    }
+  }
+  for (int j = 0; j < 4; ++j) {
+    EXPECT_GE(lo[j], -1e-3) << "cell " << j;
+    EXPECT_LE(hi[j], 1 + 1e-3) << "cell " << j;
+    EXPECT_LT(lo[j], 0.05) << "cell " << j;
+    EXPECT_GT(hi[j], 0.95) << "cell " << j;
+  }
+  // A batch that does not divide into whole pixels is refused.
+  EXPECT_THROW(sample_training_rays(*data, o, 4001, 23, ErrorMap(), 4), Error);
+  o.pixel_rays = 4;
+  EXPECT_EQ(TrainerOptions::from_json(nlohmann::json::object()).pixel_rays, 1);
+  EXPECT_EQ(TrainerOptions::from_json(o.to_json()).pixel_rays, 4);
+}
+
+// Several rays a pixel start once the run has trained pixel_rays_epochs pixels per training
+// pixel (renders follow), and a run resumed before that point switches at the same step.
+TEST(Trainer, PixelRaysStartAfterTheirEpochsAlsoWhenResumed) {
+  TrainerOptions o = small_options();
+  o.pixel_rays = 4;
+  o.pixel_rays_epochs = 3;
+  const auto data = small_scene();
+  int64_t train_pixels = 0;
+  for (const View& v : data->train) train_pixels += int64_t(v.width()) * v.height();
+  Trainer t(data, o);
+  std::unique_ptr<Trainer> resumed;
+  int64_t switched = -1;
+  for (int i = 0; i < 400 && switched < 0; ++i) {
+    const int64_t before = t.pixels_trained();
+    const bool due = double(before) >= 3.0 * double(train_pixels);
+    ASSERT_EQ(t.pixel_rays_now(), due ? 4 : 1) << "step " << i;
+    ASSERT_EQ(t.model().render_pixel_rays(), due ? 4 : 1) << "step " << i;
+    if (i == 5) {
+      const Snapshot snap = t.snapshot();
+      EXPECT_EQ(model_from_snapshot(snap)->render_pixel_rays(), 1);
+      resumed = std::make_unique<Trainer>(data, snap);
+    }
+    const StepStats s = t.step();
+    ASSERT_FALSE(s.skipped);
+    EXPECT_EQ(t.pixels_trained() - before, due ? s.rays / 4 : s.rays) << "step " << i;
+    if (due) {
+      EXPECT_EQ(s.rays % 4, 0);
+      switched = i;
+    }
+  }
+  ASSERT_GT(switched, 6) << "the test needs the switch after the snapshot";
+  for (int64_t i = 5; i <= switched; ++i) resumed->step();
+  EXPECT_EQ(resumed->pixel_rays_now(), 4);
+  EXPECT_EQ(resumed->pixels_trained(), t.pixels_trained());
+  EXPECT_EQ(resumed->model().params(), t.model().params());
+  EXPECT_EQ(model_from_snapshot(t.snapshot())->render_pixel_rays(), 4);
+}
+
+// The loss of pixels rendered with k rays: k = 1 is compute_loss and the squared error
+// themselves; k = 4 compares the rays' means with the pixels' targets, and its ray gradient
+// matches central differences of that loss (L2 and Huber).
+TEST(Trainer, PixelMeanLossIsTheLossOfTheRaysMeansWithItsGradient) {
+  const int np = 37, k = 4, n = np * k;
+  std::vector<float> rgb(size_t(n) * 3), target(size_t(n) * 3);
+  uint64_t state = 99;
+  auto next = [&state] {
+    state = state * 6364136223846793005ull + 1442695040888963407ull;
+    return float(state >> 40) / float(1 << 24);
+  };
+  for (float& v : rgb) v = next();
+  for (int p = 0; p < np; ++p)
+    for (int c = 0; c < 3; ++c) {
+      const float t = next();
+      for (int j = 0; j < k; ++j) target[size_t(p * k + j) * 3 + c] = t;
+    }
+  for (const LossConfig cfg : {LossConfig{LossType::kL2, 0.1f}, LossConfig{LossType::kHuber, 0.1f}}) {
+    std::vector<float> pix1(size_t(n) * 3), d1(size_t(n) * 3), dref(size_t(n) * 3);
+    const PixelLoss one = pixel_mean_loss(cfg, rgb.data(), target.data(), n, 1, pix1.data(), d1.data());
+    EXPECT_EQ(one.loss, compute_loss(cfg, rgb.data(), target.data(), n * 3, dref.data()));
+    EXPECT_EQ(one.sq_err, mse(rgb.data(), target.data(), n * 3) * double(n * 3));
+    EXPECT_EQ(d1, dref);
+    EXPECT_EQ(pix1, rgb);
+
+    std::vector<float> pix(size_t(np) * 3), d(size_t(n) * 3);
+    const PixelLoss four = pixel_mean_loss(cfg, rgb.data(), target.data(), n, k, pix.data(), d.data());
+    // Against the means computed here, and the loss of those.
+    std::vector<float> mean(size_t(np) * 3), pt(size_t(np) * 3), unused(size_t(np) * 3);
+    double sq = 0;
+    for (int p = 0; p < np; ++p)
+      for (int c = 0; c < 3; ++c) {
+        double m = 0;
+        for (int j = 0; j < k; ++j) m += rgb[size_t(p * k + j) * 3 + c];
+        mean[size_t(p) * 3 + c] = float(m / k);
+        pt[size_t(p) * 3 + c] = target[size_t(p * k) * 3 + c];
+        ASSERT_NEAR(pix[size_t(p) * 3 + c], m / k, 1e-6);
+        sq += (m / k - pt[size_t(p) * 3 + c]) * (m / k - pt[size_t(p) * 3 + c]);
+      }
+    EXPECT_NEAR(four.loss, compute_loss(cfg, mean.data(), pt.data(), np * 3, unused.data()), 1e-7);
+    EXPECT_NEAR(four.sq_err, sq, 1e-5);
+    const float h = 1e-3f;
+    for (int i = 0; i < n * 3; i += 5) {
+      std::vector<float> plus = rgb, minus = rgb, scratch_p(size_t(np) * 3), scratch_d(size_t(n) * 3);
+      plus[size_t(i)] += h;
+      minus[size_t(i)] -= h;
+      const double lp = pixel_mean_loss(cfg, plus.data(), target.data(), n, k, scratch_p.data(), scratch_d.data()).loss;
+      const double lm = pixel_mean_loss(cfg, minus.data(), target.data(), n, k, scratch_p.data(), scratch_d.data()).loss;
+      ASSERT_NEAR(d[size_t(i)], (lp - lm) / (2 * h), 2e-6) << "ray value " << i;
+    }
+  }
+}
+
+// A field rendered with 4 rays a pixel is the mean of the four pinhole renders whose centres
+// sit at the quarter-pixel offsets (the principal point moved by -+0.25 px); a model trained with
+// 4 rays a pixel renders with 4, also from its snapshot; the nerf model refuses several. (Each
+// ray's colour does not depend on how rays are grouped into marching rounds; the samples
+// evaluated past a ray's termination do.)
+TEST(Trainer, FourRaysAPixelRenderTheMeanOfTheFourQuarterPixelRenders) {
+  TrainerOptions o = small_options();
+  o.pixel_rays = 4;
+  o.pixel_rays_epochs = 0;
+  Trainer t(small_scene(), o);
+  for (int i = 0; i < 60; ++i) ASSERT_FALSE(t.step().skipped);
+  EXPECT_EQ(t.model().render_pixel_rays(), 4);
+  const View& v = small_scene()->test[0];
+  RenderOptions ro;
+  ro.rays_per_batch = 301;  // a pixel's rays split over batches too
+  const RenderedImage four = t.model().render(v.intrinsics, v.c2w, ro);
+  ro.pixel_rays = 1;
+  std::vector<RenderedImage> quarter;
+  for (int j = 0; j < 4; ++j) {
+    Intrinsics in = v.intrinsics;
+    in.cx -= (j % 2 == 0 ? -0.25 : 0.25);
+    in.cy -= (j / 2 == 0 ? -0.25 : 0.25);
+    quarter.push_back(t.model().render(in, v.c2w, ro));
+  }
+  const size_t n = four.opacity.size();
+  int differs = 0;
+  for (size_t p = 0; p < n; ++p) {
+    for (int c = 0; c < 3; ++c) {
+      double m = 0;
+      for (const RenderedImage& q : quarter) m += q.rgb.data[p * 3 + c] / 4.0;
+      ASSERT_NEAR(four.rgb.data[p * 3 + c], m, 1e-5) << "pixel " << p;
+      differs += std::fabs(quarter[0].rgb.data[p * 3 + c] - quarter[3].rgb.data[p * 3 + c]) > 1e-3f;
+    }
+    double op = 0, depth = 0;
+    for (const RenderedImage& q : quarter) {
+      op += q.opacity[p] / 4.0;
+      if (q.opacity[p] > 0) depth += q.depth[p] * q.opacity[p] / 4.0;
+    }
+    ASSERT_NEAR(four.opacity[p], op, 1e-5) << "pixel " << p;
+    ASSERT_GT(four.samples[p], 0.0f) << "pixel " << p;
+    if (op > 0.5) ASSERT_NEAR(four.depth[p], depth / op, 1e-4) << "pixel " << p;
+    if (op == 0) ASSERT_TRUE(std::isinf(four.depth[p])) << "pixel " << p;
+  }
+  EXPECT_GT(differs, 10) << "the quarter renders should differ (edges), or the test shows nothing";
+  const Snapshot snap = t.snapshot();
+  EXPECT_EQ(model_from_snapshot(snap)->render_pixel_rays(), 4);
+  RenderOptions bad;
+  bad.pixel_rays = 2;
+  EXPECT_THROW(t.model().render(v.intrinsics, v.c2w, bad), Error);
+  TrainerOptions nerf = o;
+  nerf.model = "nerf";
+  nerf.field_overrides = nlohmann::json::object();
+  try {
+    Trainer tn(small_scene(), nerf);
+    FAIL() << "nerf with 4 rays a pixel accepted";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("trainer.pixel_rays"), std::string::npos) << e.what();
+  }
+  // The default (0) is 4 rays a pixel for grid models and 1 for nerf.
+  nerf.pixel_rays = 0;
+  EXPECT_EQ(Trainer(small_scene(), nerf).options().pixel_rays, 1);
+  TrainerOptions ngp = small_options();
+  ngp.pixel_rays = 0;
+  EXPECT_EQ(Trainer(small_scene(), ngp).options().pixel_rays, 4);
 }
 
 // The early occupancy threshold is the grid's cap through the refreshes of the first
