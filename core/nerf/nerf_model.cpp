@@ -381,7 +381,7 @@ RenderedImage NerfModel::render(const Intrinsics& intr, const Pose& c2w, const R
   out.depth.assign(size_t(w) * h, n_sub == 1 ? std::numeric_limits<float>::infinity() : 0.0f);
   out.samples.assign(size_t(w) * h, 0.0f);
   // Ray q is sub-pixel q % n_sub of pixel q / n_sub.
-  const int64_t n_pixels = int64_t(w) * h * n_sub;
+  const int64_t n_rays_all = int64_t(w) * h * n_sub;
   ThreadPool& pool = ThreadPool::global();
   // Rays are marched and evaluated in rounds of a few samples each, and a ray leaves the
   // rounds once it is opaque (transmittance below transmittance_stop) or has nothing more in
@@ -395,8 +395,8 @@ RenderedImage NerfModel::render(const Intrinsics& intr, const Pose& c2w, const R
   std::vector<float> pos, dirs, sigma, rgb, seg;
   std::vector<Eigen::Vector3f> ro, rd;  // origins and directions of the live rays
   SampleBuffer m;                       // this round's samples of the live rays
-  for (int64_t begin = 0; begin < n_pixels; begin += opts.rays_per_batch) {
-    const int64_t nr = std::min<int64_t>(opts.rays_per_batch, n_pixels - begin);
+  for (int64_t begin = 0; begin < n_rays_all; begin += opts.rays_per_batch) {
+    const int64_t nr = std::min<int64_t>(opts.rays_per_batch, n_rays_all - begin);
     std::vector<Eigen::Vector3f> origins(static_cast<size_t>(nr)), ray_dirs(static_cast<size_t>(nr));
     pool.parallel_for(nr, [&](int64_t b, int64_t e, int) {
       for (int64_t r = b; r < e; ++r) {
