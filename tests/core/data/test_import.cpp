@@ -689,7 +689,7 @@ TEST(ImportEndToEnd, BuiltinPhotosRecoverTheTrueCameras) {
   // point off by a pixel or two is absorbed by a small rotation of the camera, checked above).
   // The import estimates the truth's model, PINHOLE: with OPENCV's k1 k2 p1 p2 as well, this
   // orbit's small depth range let COLMAP trade the focal length against k1 from run to run (26
-  // runs: fx 407-482 px for 444, rays off by a median 0.06-1.39 deg; CI failed the 1-degree bound
+  // runs: fx 412-482 px for 444, rays off by a median 0.06-1.39 deg; CI failed the 1-degree bound
   // once). PINHOLE, 10 runs: fx within 0.7%, rays off by a median 0.03-0.07 / max 0.05-0.16 deg
   // (1 px is 0.13 deg).
   const Dataset ds = load_dataset(o.out_dir);
