@@ -688,7 +688,7 @@ TEST(ImportEndToEnd, BuiltinPhotosRecoverTheTrueCameras) {
   // against the true camera's, after the rotation that best aligns the two bundles (a principal
   // point off by a pixel or two is absorbed by a small rotation of the camera, checked above).
   // The import estimates the truth's model, PINHOLE: with OPENCV's k1 k2 p1 p2 as well, this
-  // orbit's small depth range let COLMAP trade the focal length against k1 from run to run (26
+  // orbit's small depth range let COLMAP trade the focal length against k1 from run to run (29
   // runs: fx 412-482 px for 444, rays off by a median 0.06-1.39 deg; CI failed the 1-degree bound
   // once). PINHOLE, 10 runs: fx within 0.7%, rays off by a median 0.03-0.07 / max 0.05-0.16 deg
   // (1 px is 0.13 deg).
