@@ -362,23 +362,32 @@ int pixel_rays_side(int n) {
   return 0;
 }
 
+namespace {
+
+// pixel_rays_side(n), or pleno::Error when n is not 1, 4, 9 or 16.
+int checked_pixel_rays_side(int n) {
+  const int side = pixel_rays_side(n);
+  if (side == 0) throw Error(error_text("", "pixel_rays", "expected 1, 4, 9 or 16 rays a pixel, got " + std::to_string(n)));
+  return side;
+}
+
+}  // namespace
+
 void NerfModel::set_render_pixel_rays(int n) {
-  if (pixel_rays_side(n) == 0)
-    throw Error(error_text("", "pixel_rays", "expected 1, 4, 9 or 16 rays a pixel, got " + std::to_string(n)));
+  checked_pixel_rays_side(n);
   m_pixel_rays = n;
 }
 
 RenderedImage NerfModel::render(const Intrinsics& intr, const Pose& c2w, const RenderOptions& opts) const {
   if (hierarchical()) return render_hierarchical(intr, c2w, opts);
   const int w = intr.width, h = intr.height;
-  const int n_sub = opts.pixel_rays > 0 ? opts.pixel_rays : m_pixel_rays, side = pixel_rays_side(n_sub);
-  if (side == 0)
-    throw Error(error_text("", "pixel_rays", "expected 1, 4, 9 or 16 rays a pixel, got " + std::to_string(n_sub)));
+  const int n_sub = opts.pixel_rays > 0 ? opts.pixel_rays : m_pixel_rays, side = checked_pixel_rays_side(n_sub);
   RenderedImage out;
   out.rgb = ImageF(w, h, 3);
   out.opacity.assign(size_t(w) * h, 0.0f);
-  // With several rays a pixel the composited depths add up here and are normalised at the end.
-  out.depth.assign(size_t(w) * h, n_sub == 1 ? std::numeric_limits<float>::infinity() : 0.0f);
+  // A pixel's rays add their share of colour, opacity and composited depth here; the depths are
+  // normalised at the end (with one ray a pixel every operation is exact: x / 1, 0 + x).
+  out.depth.assign(size_t(w) * h, 0.0f);
   out.samples.assign(size_t(w) * h, 0.0f);
   // Ray q is sub-pixel q % n_sub of pixel q / n_sub.
   const int64_t n_rays_all = int64_t(w) * h * n_sub;
@@ -402,9 +411,8 @@ RenderedImage NerfModel::render(const Intrinsics& intr, const Pose& c2w, const R
       for (int64_t r = b; r < e; ++r) {
         const int64_t q = begin + r, p = q / n_sub;
         const int k = int(q % n_sub);
-        const Ray ray = n_sub == 1 ? pixel_center_ray(intr, c2w, int(p % w), int(p / w))
-                                   : pixel_ray(intr, c2w, double(p % w) + (k % side + 0.5) / side,
-                                               double(p / w) + (k / side + 0.5) / side);
+        const Ray ray = pixel_ray(intr, c2w, double(p % w) + (k % side + 0.5) / side,
+                                  double(p / w) + (k / side + 0.5) / side);
         origins[size_t(r)] = ray.origin;
         ray_dirs[size_t(r)] = ray.direction;
       }
@@ -448,27 +456,17 @@ RenderedImage NerfModel::render(const Intrinsics& intr, const Pose& c2w, const R
       alive.resize(keep);
     }
     for (int64_t r = 0; r < nr; ++r) {
-      if (n_sub == 1) {
-        const size_t p = size_t(begin + r);
-        composite_finish(state[size_t(r)], opts.background.data(), &out.rgb.data[p * 3], &out.opacity[p],
-                         &out.depth[p]);
-        // Mean hit distance (the composited depth is unnormalised).
-        if (out.opacity[p] > 0) out.depth[p] /= out.opacity[p];
-        out.samples[p] = float(evaluated[size_t(r)]);
-      } else {
-        const size_t p = size_t((begin + r) / n_sub);
-        float rgb_r[3], opacity_r, depth_r;
-        composite_finish(state[size_t(r)], opts.background.data(), rgb_r, &opacity_r, &depth_r);
-        for (int c = 0; c < 3; ++c) out.rgb.data[p * 3 + c] += rgb_r[c] / float(n_sub);
-        out.opacity[p] += opacity_r / float(n_sub);
-        if (opacity_r > 0) out.depth[p] += depth_r / float(n_sub);
-        out.samples[p] += float(evaluated[size_t(r)]);
-      }
+      const size_t p = size_t((begin + r) / n_sub);
+      float rgb_r[3], opacity_r, depth_r;
+      composite_finish(state[size_t(r)], opts.background.data(), rgb_r, &opacity_r, &depth_r);
+      for (int c = 0; c < 3; ++c) out.rgb.data[p * 3 + c] += rgb_r[c] / float(n_sub);
+      out.opacity[p] += opacity_r / float(n_sub);
+      if (opacity_r > 0) out.depth[p] += depth_r / float(n_sub);
+      out.samples[p] += float(evaluated[size_t(r)]);
     }
   }
-  if (n_sub > 1)
-    for (size_t p = 0; p < out.depth.size(); ++p)
-      out.depth[p] = out.opacity[p] > 0 ? out.depth[p] / out.opacity[p] : std::numeric_limits<float>::infinity();
+  // Mean hit distance (the composited depth is unnormalised); kNoDepth where nothing was hit.
+  for (size_t p = 0; p < out.depth.size(); ++p) out.depth[p] = out.opacity[p] > 0 ? out.depth[p] / out.opacity[p] : kNoDepth;
   return out;
 }
 
